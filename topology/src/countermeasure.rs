@@ -1,0 +1,217 @@
+//! Choosing extra nodes to ground (Lemma 3, section 5 item 2b).
+//!
+//! Grounding more nodes never lowers λ̄1 nor raises λ̄max (Lemma 3), so the grounded
+//! eigenratio can be pushed back above the consensusability bound. Starting from
+//! the set already grounded, the greedy rule adds, one at a time, the node whose
+//! addition gives the largest grounded eigenratio (ties within [`TIE_TOL`] go to the
+//! lowest id), until M(A) — or a given target — is below δ̄.
+
+use crate::consensus::{self, Dynamics};
+use crate::error::{Error, Result};
+use crate::graph::{Graph, GroundSet};
+use crate::spectrum::{self, Method, Spectrum};
+use crate::synthesis::{self, Design, LoopRadius};
+use nalgebra::DMatrix;
+use serde::Serialize;
+
+/// Eigenratios closer than this count as tied.
+pub const TIE_TOL: f64 = 1e-12;
+
+/// The greedy choice and what it leads to.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Countermeasure {
+    /// The bound δ̄ must exceed (M(A) or the user's target).
+    pub target: f64,
+    /// The set grounded before the countermeasure.
+    pub initial: Vec<usize>,
+    /// δ̄ of the initial set.
+    #[serde(serialize_with = "crate::analysis::ser_f64_inf")]
+    pub initial_delta: f64,
+    /// Nodes added, in the order chosen.
+    pub added: Vec<usize>,
+    /// δ̄ after each addition (same length as `added`).
+    #[serde(serialize_with = "crate::analysis::ser_vec_inf")]
+    pub delta_history: Vec<f64>,
+    /// λ̄1 after each addition.
+    pub lambda_min_history: Vec<f64>,
+    /// The final grounded set, ascending.
+    pub final_set: Vec<usize>,
+    /// λ̄1 and λ̄max of the final set.
+    pub final_interval: [f64; 2],
+    /// Whether the current gain (if any) stabilises the final grounded loop.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub current_k_stabilises: Option<bool>,
+    /// Its spectral radius on the final grounded loop.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub current_k_radius: Option<LoopRadius>,
+    /// A gain designed for the final set when the current one does not stabilise it
+    /// (or none was given); absent when no dynamics were given.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub redesigned: Option<Design>,
+}
+
+/// Grows `initial` greedily until `target` < δ̄(S). With dynamics, also checks the
+/// current gain `k` on the result and redesigns when it fails.
+pub fn ground_more(
+    g: &Graph,
+    initial: &GroundSet,
+    target: f64,
+    dynamics: Option<(&Dynamics, Option<&DMatrix<f64>>)>,
+    method: Method,
+) -> Result<Countermeasure> {
+    if !target.is_finite() {
+        return Err(Error::NotFinite("the countermeasure target".into()));
+    }
+    if initial.is_empty() {
+        return Err(Error::InvalidGroundSet(
+            "the countermeasure starts from a grounded set; none given".into(),
+        ));
+    }
+    let mut set = initial.clone();
+    let mut spec = spectrum::grounded_spectrum(g, &set, method, false)?;
+    let initial_delta = spec.delta();
+    let (mut added, mut delta_history, mut lambda_min_history) = (vec![], vec![], vec![]);
+    while !consensus::consensusable(target, spec.delta()) {
+        let (v, s) = best_addition(g, &set, method)?;
+        set = set.with(v);
+        added.push(v);
+        delta_history.push(s.delta());
+        lambda_min_history.push(s.lo);
+        spec = s;
+    }
+    let mut cm = Countermeasure {
+        target,
+        initial: initial.nodes().to_vec(),
+        initial_delta,
+        added,
+        delta_history,
+        lambda_min_history,
+        final_set: set.nodes().to_vec(),
+        final_interval: [spec.lo, spec.hi],
+        current_k_stabilises: None,
+        current_k_radius: None,
+        redesigned: None,
+    };
+    if let Some((dynamics, k)) = dynamics {
+        let needs_design = match k {
+            Some(k) => {
+                let r = synthesis::loop_radius(
+                    dynamics,
+                    k,
+                    &full_modes(g, &set, &spec, method)?,
+                    false,
+                );
+                cm.current_k_stabilises = Some(r.radius < 1.0);
+                cm.current_k_radius = Some(r);
+                r.radius >= 1.0
+            }
+            None => true,
+        };
+        if needs_design {
+            cm.redesigned = Some(synthesis::grounded_for(&spec, &set, dynamics, None)?);
+        }
+    }
+    Ok(cm)
+}
+
+/// The spectrum with eigenvalues when they are cheap (dense path), so the radius is
+/// taken over the real modes.
+fn full_modes(g: &Graph, set: &GroundSet, spec: &Spectrum, method: Method) -> Result<Spectrum> {
+    if spec.eigenvalues.is_some() {
+        return Ok(spec.clone());
+    }
+    spectrum::grounded_spectrum(g, set, method, false)
+}
+
+/// The node whose grounding (added to `set`) maximises the grounded eigenratio.
+pub fn best_addition(g: &Graph, set: &GroundSet, method: Method) -> Result<(usize, Spectrum)> {
+    let mut best: Option<(usize, f64, Spectrum)> = None;
+    for v in (0..g.n()).filter(|&v| !set.contains(v)) {
+        if set.len() + 1 >= g.n() {
+            break;
+        }
+        let s = spectrum::grounded_spectrum(g, &set.with(v), method, false)?;
+        let r = s.eigenratio();
+        // Ascending ids: a later node must beat the best by more than the tie tolerance.
+        if best.as_ref().is_none_or(|(_, br, _)| r > br + TIE_TOL) {
+            best = Some((v, r, s));
+        }
+    }
+    best.map(|(v, _, s)| (v, s)).ok_or_else(|| {
+        Error::InvalidGroundSet("no node left to ground while keeping a follower".into())
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::generate::{self, RegularMethod};
+    use crate::rng::Rng;
+    use proptest::prelude::*;
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(64))]
+        /// Lemma 3: S ⊂ Q ⇒ λ̄1(S) ≤ λ̄1(Q) and λ̄max(S) ≥ λ̄max(Q).
+        #[test]
+        fn lemma3_monotonicity(seed in 0u64..10_000, n in 8usize..40, d in 3usize..7, picks in 1usize..6, extra in 1usize..5) {
+            prop_assume!((n * d) % 2 == 0 && d < n);
+            let g = generate::random_regular(n, d, seed, RegularMethod::Auto).unwrap();
+            prop_assume!(g.check_connected().is_ok());
+            let mut rng = Rng::new(seed ^ 0xABCD);
+            let mut nodes: Vec<usize> = (0..n).collect();
+            for i in (1..n).rev() { nodes.swap(i, rng.index(i + 1)); }
+            let m = picks.min(n - 2);
+            let q = (m + extra).min(n - 1);
+            let small = GroundSet::new(n, &nodes[..m]).unwrap();
+            let big = GroundSet::new(n, &nodes[..q]).unwrap();
+            let s = spectrum::grounded_spectrum(&g, &small, Method::Dense, false).unwrap();
+            let b = spectrum::grounded_spectrum(&g, &big, Method::Dense, false).unwrap();
+            prop_assert!(s.lo <= b.lo + 1e-12, "λ̄1 {} > {}", s.lo, b.lo);
+            prop_assert!(s.hi >= b.hi - 1e-12, "λ̄max {} < {}", s.hi, b.hi);
+        }
+    }
+
+    #[test]
+    fn greedy_picks_the_best_and_stops_at_the_target() {
+        let g = generate::random_regular(20, 6, 1051, RegularMethod::Auto).unwrap();
+        let s0 = GroundSet::new(20, &[0]).unwrap();
+        let cm = ground_more(&g, &s0, 1.07, None, Method::Dense).unwrap();
+        assert!(*cm.delta_history.last().unwrap() > 1.07);
+        assert_eq!(cm.added.len(), cm.delta_history.len());
+        // Each step is the best single addition, checked by brute force.
+        let mut set = s0.clone();
+        for &v in &cm.added {
+            let best = (0..20)
+                .filter(|u| !set.contains(*u))
+                .map(|u| {
+                    spectrum::grounded_spectrum(&g, &set.with(u), Method::Dense, false)
+                        .unwrap()
+                        .eigenratio()
+                })
+                .fold(f64::NEG_INFINITY, f64::max);
+            let got = spectrum::grounded_spectrum(&g, &set.with(v), Method::Dense, false)
+                .unwrap()
+                .eigenratio();
+            assert!(got >= best - TIE_TOL);
+            set = set.with(v);
+        }
+        // Already above the target: nothing added.
+        let none = ground_more(&g, &s0, 1.0, None, Method::Dense).unwrap();
+        assert!(none.added.is_empty());
+    }
+
+    #[test]
+    fn ties_go_to_the_lowest_id() {
+        // Grounding nodes of a cycle leaves paths whose spectra are known in closed form.
+        let g = generate::cycle(12).unwrap();
+        let s0 = GroundSet::new(12, &[0]).unwrap();
+        let (v, _) = best_addition(&g, &s0, Method::Dense).unwrap();
+        // Grounding the antipode (6) splits the cycle into two paths of 5: the best.
+        assert_eq!(v, 6);
+        let s1 = GroundSet::new(12, &[0, 6]).unwrap();
+        let (v, _) = best_addition(&g, &s1, Method::Dense).unwrap();
+        // The untouched path of five fixes λ̄1 and λ̄max whichever node of the other
+        // is added: every candidate ties, and the lowest id wins.
+        assert_eq!(v, 1);
+    }
+}

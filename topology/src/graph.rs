@@ -1,0 +1,326 @@
+//! Undirected simple graphs with 0-based node ids, their JSON file format, and the
+//! checks every other module relies on (simple, in range, connected).
+//!
+//! File format, everywhere in the project: `{"n": N, "edges": [[i, j], ...]}`.
+
+use crate::error::{Error, Result};
+use serde::{Deserialize, Serialize};
+
+/// An undirected simple graph. Edges are stored with `i < j`, sorted, and every
+/// adjacency list is ascending — the order in which the consensus law sums
+/// neighbours.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Graph {
+    n: usize,
+    edges: Vec<(usize, usize)>,
+    adj: Vec<Vec<usize>>,
+}
+
+/// The on-disk form of a graph.
+#[derive(Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct GraphFile {
+    n: usize,
+    edges: Vec<[usize; 2]>,
+}
+
+impl Graph {
+    /// Builds a graph from an edge list, rejecting self-loops, duplicate edges and
+    /// ids ≥ n with an error that names the edge.
+    pub fn from_edges(n: usize, edges: &[(usize, usize)]) -> Result<Self> {
+        let mut adj = vec![Vec::new(); n];
+        let mut norm = Vec::with_capacity(edges.len());
+        for &(i, j) in edges {
+            if i >= n || j >= n {
+                return Err(Error::NodeOutOfRange { i, j, n });
+            }
+            if i == j {
+                return Err(Error::SelfLoop(i));
+            }
+            norm.push((i.min(j), i.max(j)));
+        }
+        norm.sort_unstable();
+        if let Some(w) = norm.windows(2).find(|w| w[0] == w[1]) {
+            return Err(Error::DuplicateEdge(w[0].0, w[0].1));
+        }
+        for &(i, j) in &norm {
+            adj[i].push(j);
+            adj[j].push(i);
+        }
+        for a in &mut adj {
+            a.sort_unstable();
+        }
+        Ok(Graph {
+            n,
+            edges: norm,
+            adj,
+        })
+    }
+
+    /// Parses the JSON file format.
+    pub fn from_json(text: &str) -> Result<Self> {
+        let f: GraphFile =
+            serde_json::from_str(text).map_err(|e| Error::GraphFormat(e.to_string()))?;
+        let edges: Vec<(usize, usize)> = f.edges.iter().map(|e| (e[0], e[1])).collect();
+        Graph::from_edges(f.n, &edges)
+    }
+
+    /// Writes the JSON file format (one edge per line, so diffs stay readable).
+    pub fn to_json(&self) -> String {
+        let mut s = format!("{{\"n\": {}, \"edges\": [", self.n);
+        for (k, (i, j)) in self.edges.iter().enumerate() {
+            if k > 0 {
+                s.push(',');
+            }
+            s.push_str(&format!("\n  [{i}, {j}]"));
+        }
+        s.push_str("\n]}\n");
+        s
+    }
+
+    /// Number of nodes.
+    pub fn n(&self) -> usize {
+        self.n
+    }
+
+    /// Edges as `(i, j)` with `i < j`, sorted.
+    pub fn edges(&self) -> &[(usize, usize)] {
+        &self.edges
+    }
+
+    /// Neighbours of `v`, ascending.
+    pub fn neighbors(&self, v: usize) -> &[usize] {
+        &self.adj[v]
+    }
+
+    /// Degree of `v`.
+    pub fn degree(&self, v: usize) -> usize {
+        self.adj[v].len()
+    }
+
+    /// Largest degree (0 for an empty graph).
+    pub fn max_degree(&self) -> usize {
+        self.adj.iter().map(Vec::len).max().unwrap_or(0)
+    }
+
+    /// `Some(d)` when every node has degree d.
+    pub fn regular_degree(&self) -> Option<usize> {
+        let d = self.adj.first()?.len();
+        self.adj.iter().all(|a| a.len() == d).then_some(d)
+    }
+
+    /// Whether `i` and `j` are adjacent.
+    pub fn has_edge(&self, i: usize, j: usize) -> bool {
+        i < self.n && self.adj[i].binary_search(&j).is_ok()
+    }
+
+    /// Checks that every node is reachable from node 0 (breadth-first search).
+    /// A graph with one node is connected; with none it is an error.
+    pub fn check_connected(&self) -> Result<()> {
+        if self.n == 0 {
+            return Err(Error::TooFewNodes {
+                n: 0,
+                min: 1,
+                what: "a connected graph",
+            });
+        }
+        let mut seen = vec![false; self.n];
+        let mut queue = std::collections::VecDeque::from([0usize]);
+        seen[0] = true;
+        while let Some(v) = queue.pop_front() {
+            for &w in &self.adj[v] {
+                if !seen[w] {
+                    seen[w] = true;
+                    queue.push_back(w);
+                }
+            }
+        }
+        match seen.iter().position(|s| !s) {
+            Some(unreached) => Err(Error::Disconnected { unreached }),
+            None => Ok(()),
+        }
+    }
+
+    /// The complement graph (every non-edge becomes an edge).
+    pub fn complement(&self) -> Graph {
+        let mut edges = Vec::new();
+        for i in 0..self.n {
+            for j in i + 1..self.n {
+                if !self.has_edge(i, j) {
+                    edges.push((i, j));
+                }
+            }
+        }
+        // Complement of a simple graph is simple: construction cannot fail.
+        let adj = adjacency(self.n, &edges);
+        Graph {
+            n: self.n,
+            edges,
+            adj,
+        }
+    }
+}
+
+fn adjacency(n: usize, edges: &[(usize, usize)]) -> Vec<Vec<usize>> {
+    let mut adj = vec![Vec::new(); n];
+    for &(i, j) in edges {
+        adj[i].push(j);
+        adj[j].push(i);
+    }
+    for a in &mut adj {
+        a.sort_unstable();
+    }
+    adj
+}
+
+/// A validated grounded node set: distinct ids below n, sorted, not all nodes.
+#[derive(Debug, Clone, PartialEq, Eq, Default, Serialize)]
+pub struct GroundSet(Vec<usize>);
+
+impl GroundSet {
+    /// Validates `nodes` against a graph of `n` nodes.
+    pub fn new(n: usize, nodes: &[usize]) -> Result<Self> {
+        let mut v = nodes.to_vec();
+        v.sort_unstable();
+        if let Some(&bad) = v.iter().find(|&&x| x >= n) {
+            return Err(Error::InvalidGroundSet(format!(
+                "node {bad} does not exist (n = {n})"
+            )));
+        }
+        if let Some(w) = v.windows(2).find(|w| w[0] == w[1]) {
+            return Err(Error::InvalidGroundSet(format!(
+                "node {} is listed twice",
+                w[0]
+            )));
+        }
+        if v.len() >= n {
+            return Err(Error::InvalidGroundSet(format!(
+                "grounding all {n} nodes leaves no follower"
+            )));
+        }
+        Ok(GroundSet(v))
+    }
+
+    /// Parses `"6,10"` (empty string: the empty set).
+    pub fn parse(n: usize, text: &str) -> Result<Self> {
+        let mut nodes = Vec::new();
+        for part in text.split(',').map(str::trim).filter(|p| !p.is_empty()) {
+            let v = part
+                .parse::<usize>()
+                .map_err(|_| Error::InvalidGroundSet(format!("{part:?} is not a node id")))?;
+            nodes.push(v);
+        }
+        GroundSet::new(n, &nodes)
+    }
+
+    /// The nodes, ascending.
+    pub fn nodes(&self) -> &[usize] {
+        &self.0
+    }
+
+    /// Whether `v` is grounded.
+    pub fn contains(&self, v: usize) -> bool {
+        self.0.binary_search(&v).is_ok()
+    }
+
+    /// Number of grounded nodes.
+    pub fn len(&self) -> usize {
+        self.0.len()
+    }
+
+    /// Whether no node is grounded.
+    pub fn is_empty(&self) -> bool {
+        self.0.is_empty()
+    }
+
+    /// This set with `v` added (caller guarantees `v` is new and a follower remains).
+    pub fn with(&self, v: usize) -> GroundSet {
+        let mut s = self.0.clone();
+        let pos = s.partition_point(|&x| x < v);
+        s.insert(pos, v);
+        GroundSet(s)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rejects_bad_edges_naming_them() {
+        assert_eq!(
+            Graph::from_edges(3, &[(0, 1), (1, 1)]),
+            Err(Error::SelfLoop(1))
+        );
+        assert_eq!(
+            Graph::from_edges(3, &[(0, 1), (1, 0)]),
+            Err(Error::DuplicateEdge(0, 1))
+        );
+        assert_eq!(
+            Graph::from_edges(3, &[(0, 3)]),
+            Err(Error::NodeOutOfRange { i: 0, j: 3, n: 3 })
+        );
+        let e = Graph::from_json(r#"{"n": 3, "edges": [[0, 1], [2, 7]]}"#).unwrap_err();
+        assert!(e.to_string().contains("[2, 7]"), "{e}");
+    }
+
+    #[test]
+    fn json_round_trip() {
+        let g = Graph::from_edges(4, &[(2, 1), (0, 1), (3, 0)]).unwrap();
+        let back = Graph::from_json(&g.to_json()).unwrap();
+        assert_eq!(g, back);
+        assert_eq!(back.edges(), &[(0, 1), (0, 3), (1, 2)]);
+        assert_eq!(back.neighbors(0), &[1, 3]);
+    }
+
+    #[test]
+    fn malformed_json_is_an_error() {
+        for bad in [
+            "",
+            "{}",
+            r#"{"n": 2}"#,
+            r#"{"n": 2, "edges": [[0]]}"#,
+            r#"{"n": -1, "edges": []}"#,
+            r#"{"n": 2, "edges": [], "extra": 1}"#,
+        ] {
+            assert!(
+                matches!(Graph::from_json(bad), Err(Error::GraphFormat(_))),
+                "{bad}"
+            );
+        }
+    }
+
+    #[test]
+    fn connectivity() {
+        let g = Graph::from_edges(4, &[(0, 1), (2, 3)]).unwrap();
+        assert_eq!(
+            g.check_connected(),
+            Err(Error::Disconnected { unreached: 2 })
+        );
+        let e = g.check_connected().unwrap_err().to_string();
+        assert!(e.starts_with("graph is disconnected: λ2 = 0"), "{e}");
+        let g = Graph::from_edges(4, &[(0, 1), (1, 2), (2, 3)]).unwrap();
+        assert!(g.check_connected().is_ok());
+    }
+
+    #[test]
+    fn ground_set_validation() {
+        assert!(GroundSet::parse(5, "1,3").is_ok());
+        assert_eq!(GroundSet::parse(5, " 3, 1 ").unwrap().nodes(), &[1, 3]);
+        assert!(GroundSet::parse(5, "1,1").is_err());
+        assert!(GroundSet::parse(5, "5").is_err());
+        assert!(GroundSet::parse(2, "0,1").is_err());
+        assert!(GroundSet::parse(5, "x").is_err());
+        assert!(GroundSet::parse(5, "").unwrap().is_empty());
+        assert_eq!(GroundSet::parse(5, "3").unwrap().with(1).nodes(), &[1, 3]);
+    }
+
+    #[test]
+    fn complement_of_cycle() {
+        let g = Graph::from_edges(5, &[(0, 1), (1, 2), (2, 3), (3, 4), (0, 4)]).unwrap();
+        let c = g.complement();
+        assert_eq!(c.edges().len(), 5);
+        assert_eq!(c.regular_degree(), Some(2));
+        assert!(!c.has_edge(0, 1) && c.has_edge(0, 2));
+    }
+}

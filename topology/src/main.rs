@@ -1,0 +1,394 @@
+//! `topology`: the analysis command line. Glue only: parse flags, read files, call
+//! the library, print; errors become one line on stderr and exit code 2 (bad input)
+//! or 1 (a valid question with no answer, e.g. no stabilising gain).
+
+use anyhow::{Context, Result};
+use clap::{Args, Parser, Subcommand, ValueEnum};
+use std::io::Write;
+use std::process::ExitCode;
+use topology::analysis::{self, AnalyzeOptions};
+use topology::generate::{self, RegularMethod};
+use topology::{Dynamics, Error, Graph, GroundSet, Method, cheeger, countermeasure, synthesis};
+
+#[derive(Parser)]
+#[command(
+    name = "topology",
+    version,
+    about = "Grounding analysis of consensus networks"
+)]
+struct Cli {
+    #[command(subcommand)]
+    cmd: Cmd,
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// Generate a graph and write it in the JSON file format.
+    Generate(GenerateArgs),
+    /// Spectra, eigenratios, consensusability, gain radii and the countermeasure.
+    Analyze(AnalyzeArgs),
+    /// Design a gain K (leaderless, grounded or robust).
+    Design(DesignArgs),
+    /// Choose extra nodes to ground until the network is consensusable again.
+    Countermeasure(CountermeasureArgs),
+    /// The exact Cheeger constant (n ≤ 24) and the paper's bounds.
+    Cheeger(CheegerArgs),
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum Kind {
+    Regular,
+    Cycle,
+    Complete,
+    Circulant,
+    Petersen,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum GenMethod {
+    Auto,
+    Pairing,
+    StegerWormald,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum SpecMethod {
+    Auto,
+    Dense,
+    Sparse,
+}
+
+impl From<SpecMethod> for Method {
+    fn from(m: SpecMethod) -> Method {
+        match m {
+            SpecMethod::Auto => Method::Auto,
+            SpecMethod::Dense => Method::Dense,
+            SpecMethod::Sparse => Method::Sparse,
+        }
+    }
+}
+
+#[derive(Args)]
+struct GenerateArgs {
+    /// Graph family.
+    #[arg(long, value_enum, default_value = "regular")]
+    kind: Kind,
+    /// Number of nodes (not for petersen).
+    #[arg(long)]
+    n: Option<usize>,
+    /// Degree of a random regular graph.
+    #[arg(long)]
+    d: Option<usize>,
+    /// Seed of a random regular graph.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Circulant offsets, e.g. "1,2,3".
+    #[arg(long)]
+    offsets: Option<String>,
+    /// Random regular algorithm (auto: pairing for d ≤ 4, Steger–Wormald above).
+    #[arg(long, value_enum, default_value = "auto")]
+    method: GenMethod,
+    /// Output file (stdout when absent).
+    #[arg(short, long)]
+    output: Option<std::path::PathBuf>,
+}
+
+#[derive(Args)]
+struct GraphArg {
+    /// Graph file in the JSON format ("-" reads stdin).
+    #[arg(long)]
+    graph: String,
+    /// Spectrum method (auto: dense up to 500 nodes, Lanczos above).
+    #[arg(long, value_enum, default_value = "auto")]
+    method: SpecMethod,
+    /// Print one JSON object instead of a table.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Args)]
+struct DynArgs {
+    /// A, rows separated by ';', entries by ',' (e.g. "1.07,1;0,1").
+    #[arg(long, allow_hyphen_values = true)]
+    a: Option<String>,
+    /// B, an n×1 column (e.g. "0;1").
+    #[arg(long, allow_hyphen_values = true)]
+    b: Option<String>,
+}
+
+#[derive(Args)]
+struct AnalyzeArgs {
+    #[command(flatten)]
+    graph: GraphArg,
+    #[command(flatten)]
+    dynamics: DynArgs,
+    /// Grounded nodes, e.g. "6,10".
+    #[arg(long)]
+    ground: Option<String>,
+    /// A given gain K, e.g. "0.0157,0.1826" (designed when absent).
+    #[arg(long, allow_hyphen_values = true)]
+    k: Option<String>,
+    /// The bound δ̄ must exceed, instead of M(A).
+    #[arg(long)]
+    target: Option<f64>,
+    /// ζ for a designed gain.
+    #[arg(long)]
+    zeta: Option<f64>,
+    /// List every eigenvalue even above 500 nodes.
+    #[arg(long)]
+    all_eigenvalues: bool,
+}
+
+#[derive(Args)]
+struct DesignArgs {
+    #[command(flatten)]
+    graph: GraphArg,
+    #[command(flatten)]
+    dynamics: DynArgs,
+    /// Design for the network grounded at these nodes.
+    #[arg(long, conflicts_with = "robust")]
+    ground: Option<String>,
+    /// One K for the leaderless network and every single grounding.
+    #[arg(long)]
+    robust: bool,
+    /// ζ (default: the midpoint of the admissible interval).
+    #[arg(long)]
+    zeta: Option<f64>,
+}
+
+#[derive(Args)]
+struct CountermeasureArgs {
+    #[command(flatten)]
+    graph: GraphArg,
+    #[command(flatten)]
+    dynamics: DynArgs,
+    /// Nodes already grounded.
+    #[arg(long)]
+    ground: String,
+    /// The gain in use (designed leaderless when absent).
+    #[arg(long, allow_hyphen_values = true)]
+    k: Option<String>,
+    /// The bound δ̄ must exceed, instead of M(A).
+    #[arg(long)]
+    target: Option<f64>,
+}
+
+#[derive(Args)]
+struct CheegerArgs {
+    /// Graph file in the JSON format ("-" reads stdin).
+    #[arg(long)]
+    graph: String,
+    /// Print JSON.
+    #[arg(long)]
+    json: bool,
+}
+
+fn read_graph(path: &str) -> Result<Graph> {
+    let text = if path == "-" {
+        std::io::read_to_string(std::io::stdin()).context("reading the graph from stdin")?
+    } else {
+        std::fs::read_to_string(path).with_context(|| format!("reading graph file {path}"))?
+    };
+    Graph::from_json(&text).with_context(|| format!("in {path}"))
+}
+
+fn dynamics(d: &DynArgs) -> Result<Option<Dynamics>> {
+    match (&d.a, &d.b) {
+        (Some(a), Some(b)) => Ok(Some(Dynamics::parse(a, b)?)),
+        (None, None) => Ok(None),
+        _ => Err(Error::Dimension("--a and --b go together".into()).into()),
+    }
+}
+
+fn required_dynamics(d: &DynArgs) -> Result<Dynamics> {
+    dynamics(d)?.ok_or_else(|| Error::Dimension("this command needs --a and --b".into()).into())
+}
+
+fn finite(name: &str, v: Option<f64>) -> Result<Option<f64>> {
+    match v {
+        Some(x) if !x.is_finite() => Err(Error::NotFinite(name.into()).into()),
+        _ => Ok(v),
+    }
+}
+
+fn emit<T: serde::Serialize>(
+    json: bool,
+    value: &T,
+    text: impl FnOnce() -> String,
+) -> Result<String> {
+    Ok(if json {
+        serde_json::to_string_pretty(value)? + "\n"
+    } else {
+        text()
+    })
+}
+
+fn run(cli: Cli) -> Result<String> {
+    match cli.cmd {
+        Cmd::Generate(a) => {
+            let need = |v: Option<usize>, name: &str| {
+                v.ok_or_else(|| anyhow::anyhow!("--kind needs --{name}"))
+            };
+            let g = match a.kind {
+                Kind::Regular => {
+                    let method = match a.method {
+                        GenMethod::Auto => RegularMethod::Auto,
+                        GenMethod::Pairing => RegularMethod::Pairing,
+                        GenMethod::StegerWormald => RegularMethod::StegerWormald,
+                    };
+                    generate::random_regular(need(a.n, "n")?, need(a.d, "d")?, a.seed, method)?
+                }
+                Kind::Cycle => generate::cycle(need(a.n, "n")?)?,
+                Kind::Complete => generate::complete(need(a.n, "n")?)?,
+                Kind::Circulant => {
+                    let text = a
+                        .offsets
+                        .ok_or_else(|| anyhow::anyhow!("--kind circulant needs --offsets"))?;
+                    let offs = text
+                        .split(',')
+                        .map(|s| s.trim().parse::<usize>())
+                        .collect::<std::result::Result<Vec<_>, _>>()
+                        .with_context(|| format!("--offsets {text:?} is not a list of integers"))?;
+                    generate::circulant(need(a.n, "n")?, &offs)?
+                }
+                Kind::Petersen => generate::petersen(),
+            };
+            match a.output {
+                Some(path) => {
+                    std::fs::write(&path, g.to_json())
+                        .with_context(|| format!("writing {}", path.display()))?;
+                    Ok(format!(
+                        "wrote {}: n = {}, {} edges\n",
+                        path.display(),
+                        g.n(),
+                        g.edges().len()
+                    ))
+                }
+                None => Ok(g.to_json()),
+            }
+        }
+        Cmd::Analyze(a) => {
+            let g = read_graph(&a.graph.graph)?;
+            let d = dynamics(&a.dynamics)?;
+            let k = match (&a.k, &d) {
+                (Some(k), Some(d)) => Some(d.parse_gain(k)?),
+                (Some(_), None) => {
+                    return Err(Error::Dimension("--k needs --a and --b".into()).into());
+                }
+                _ => None,
+            };
+            let opts = AnalyzeOptions {
+                ground: a
+                    .ground
+                    .as_deref()
+                    .map(|s| GroundSet::parse(g.n(), s))
+                    .transpose()?,
+                dynamics: d,
+                k,
+                target: finite("--target", a.target)?,
+                zeta: finite("--zeta", a.zeta)?,
+                method: a.graph.method.into(),
+                all_eigenvalues: a.all_eigenvalues,
+            };
+            let report = analysis::analyze(&g, &opts)?;
+            emit(a.graph.json, &report, || analysis::render(&report))
+        }
+        Cmd::Design(a) => {
+            let g = read_graph(&a.graph.graph)?;
+            let d = required_dynamics(&a.dynamics)?;
+            let zeta = finite("--zeta", a.zeta)?;
+            let method = a.graph.method.into();
+            let design = if a.robust {
+                synthesis::robust(&g, &d, zeta, method)?
+            } else if let Some(s) = &a.ground {
+                synthesis::grounded(&g, &GroundSet::parse(g.n(), s)?, &d, zeta, method)?
+            } else {
+                synthesis::leaderless(&g, &d, zeta, method)?
+            };
+            emit(a.graph.json, &design, || analysis::render_design(&design))
+        }
+        Cmd::Countermeasure(a) => {
+            let g = read_graph(&a.graph.graph)?;
+            let d = required_dynamics(&a.dynamics)?;
+            let set = GroundSet::parse(g.n(), &a.ground)?;
+            let method: Method = a.graph.method.into();
+            let k = match &a.k {
+                Some(k) => Some(d.parse_gain(k)?),
+                None => {
+                    let s = topology::spectrum::laplacian_spectrum(&g, method, false)?;
+                    match synthesis::leaderless_for(&s, &d, None) {
+                        Ok(des) => Some(d.gain(&des.k)?),
+                        Err(Error::NotConsensusable { .. }) => None,
+                        Err(e) => return Err(e.into()),
+                    }
+                }
+            };
+            let target = finite("--target", a.target)?.unwrap_or_else(|| d.unstable_product());
+            let cm = countermeasure::ground_more(&g, &set, target, Some((&d, k.as_ref())), method)?;
+            emit(a.graph.json, &cm, || analysis::render_countermeasure(&cm))
+        }
+        Cmd::Cheeger(a) => {
+            let g = read_graph(&a.graph)?;
+            let c = cheeger::cheeger(&g)?;
+            let d = g.max_degree();
+            let value = serde_json::json!({
+                "h": c.h,
+                "boundary": c.boundary,
+                "set": c.set,
+                "max_degree": d,
+                "lambda2_lower_bound": cheeger::lambda2_lower_bound(c.h, d),
+                "lambda2_upper_bound": cheeger::lambda2_upper_bound(c.h),
+                "eigenratio_lower_bound": cheeger::eigenratio_lower_bound(c.h, d),
+            });
+            emit(a.json, &value, || {
+                format!(
+                    "h(G) = {:.6} (|∂X| = {}, X = {:?})\nλ2 ∈ [{:.6}, {:.6}] (eq. 12), λ2/λN ≥ {:.6} (eq. 13)\n",
+                    c.h,
+                    c.boundary,
+                    c.set,
+                    cheeger::lambda2_lower_bound(c.h, d),
+                    cheeger::lambda2_upper_bound(c.h),
+                    cheeger::eigenratio_lower_bound(c.h, d)
+                )
+            })
+        }
+    }
+}
+
+/// Exit 1 for questions that are valid but have no answer; 2 for bad input.
+fn exit_code(e: &anyhow::Error) -> u8 {
+    match e.downcast_ref::<Error>() {
+        Some(
+            Error::NotConsensusable { .. }
+            | Error::MariFailed { .. }
+            | Error::VerificationFailed { .. }
+            | Error::NoConvergence { .. }
+            | Error::GenerationFailed { .. },
+        ) => 1,
+        _ => 2,
+    }
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match run(cli) {
+        Ok(out) => {
+            let mut stdout = std::io::stdout().lock();
+            match stdout
+                .write_all(out.as_bytes())
+                .and_then(|()| stdout.flush())
+            {
+                // A closed pipe (`| head`) is a normal end, not an error.
+                Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => {
+                    eprintln!("topology: error: writing output: {e}");
+                    ExitCode::from(2)
+                }
+                _ => ExitCode::SUCCESS,
+            }
+        }
+        Err(e) => {
+            eprintln!("topology: error: {e:#}");
+            ExitCode::from(exit_code(&e))
+        }
+    }
+}
