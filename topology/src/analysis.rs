@@ -35,7 +35,7 @@ pub fn ser_vec_inf<S: Serializer>(v: &[f64], s: S) -> std::result::Result<S::Ok,
 }
 
 /// What `analyze` is asked.
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone)]
 pub struct AnalyzeOptions {
     /// Grounded set, if any.
     pub ground: Option<GroundSet>,
@@ -51,6 +51,23 @@ pub struct AnalyzeOptions {
     pub method: Method,
     /// List every eigenvalue even above [`DENSE_MAX_N`] nodes.
     pub all_eigenvalues: bool,
+    /// Bound on the nodes the countermeasure may add.
+    pub max_added: usize,
+}
+
+impl Default for AnalyzeOptions {
+    fn default() -> Self {
+        AnalyzeOptions {
+            ground: None,
+            dynamics: None,
+            k: None,
+            target: None,
+            zeta: None,
+            method: Method::Auto,
+            all_eigenvalues: false,
+            max_added: countermeasure::DEFAULT_MAX_ADDED,
+        }
+    }
 }
 
 /// Graph facts.
@@ -267,6 +284,7 @@ pub fn analyze(g: &Graph, opts: &AnalyzeOptions) -> Result<Analysis> {
                 target,
                 dynamics,
                 opts.method,
+                opts.max_added,
             )?);
         }
     }
@@ -400,6 +418,13 @@ pub fn render_countermeasure(cm: &Countermeasure) -> String {
         cm.initial,
         fmt_delta(cm.initial_delta)
     );
+    if !cm.achieved {
+        out.push_str(&format!(
+            "{:<16}target NOT reached within {} added nodes (raise --max-added)\n",
+            "",
+            cm.added.len()
+        ));
+    }
     if cm.added.is_empty() {
         out.push_str(&format!(
             "{:<16}nothing to add: δ̄ already exceeds the target\n",
@@ -576,7 +601,15 @@ mod tests {
             grounded.push(gs.delta());
             if gs.delta() < 1.07 && 1.07 < full.delta() {
                 between += 1;
-                let cm = countermeasure::ground_more(&g, &set, 1.07, None, Method::Dense).unwrap();
+                let cm = countermeasure::ground_more(
+                    &g,
+                    &set,
+                    1.07,
+                    None,
+                    Method::Dense,
+                    countermeasure::DEFAULT_MAX_ADDED,
+                )
+                .unwrap();
                 if cm.added.len() == 1 {
                     one_more += 1;
                 }

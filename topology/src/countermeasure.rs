@@ -17,6 +17,11 @@ use serde::Serialize;
 /// Eigenratios closer than this count as tied.
 pub const TIE_TOL: f64 = 1e-12;
 
+/// Default bound on the nodes the greedy rule may add. Each addition evaluates every
+/// remaining node (one grounded spectrum each), so an unbounded search on a large
+/// graph far from its target would run for hours; the paper needed fewer than 5.
+pub const DEFAULT_MAX_ADDED: usize = 8;
+
 /// The greedy choice and what it leads to.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Countermeasure {
@@ -27,6 +32,9 @@ pub struct Countermeasure {
     /// δ̄ of the initial set.
     #[serde(serialize_with = "crate::analysis::ser_f64_inf")]
     pub initial_delta: f64,
+    /// Whether δ̄ exceeds the target after the additions (false only when the
+    /// `max_added` budget ran out first).
+    pub achieved: bool,
     /// Nodes added, in the order chosen.
     pub added: Vec<usize>,
     /// δ̄ after each addition (same length as `added`).
@@ -50,14 +58,16 @@ pub struct Countermeasure {
     pub redesigned: Option<Design>,
 }
 
-/// Grows `initial` greedily until `target` < δ̄(S). With dynamics, also checks the
-/// current gain `k` on the result and redesigns when it fails.
+/// Grows `initial` greedily until `target` < δ̄(S), adding at most `max_added`
+/// nodes. With dynamics, also checks the current gain `k` on the result and
+/// redesigns when it fails (and the target was reached).
 pub fn ground_more(
     g: &Graph,
     initial: &GroundSet,
     target: f64,
     dynamics: Option<(&Dynamics, Option<&DMatrix<f64>>)>,
     method: Method,
+    max_added: usize,
 ) -> Result<Countermeasure> {
     if !target.is_finite() {
         return Err(Error::NotFinite("the countermeasure target".into()));
@@ -71,7 +81,7 @@ pub fn ground_more(
     let mut spec = spectrum::grounded_spectrum(g, &set, method, false)?;
     let initial_delta = spec.delta();
     let (mut added, mut delta_history, mut lambda_min_history) = (vec![], vec![], vec![]);
-    while !consensus::consensusable(target, spec.delta()) {
+    while !consensus::consensusable(target, spec.delta()) && added.len() < max_added {
         let (v, s) = best_addition(g, &set, method)?;
         set = set.with(v);
         added.push(v);
@@ -79,10 +89,12 @@ pub fn ground_more(
         lambda_min_history.push(s.lo);
         spec = s;
     }
+    let achieved = consensus::consensusable(target, spec.delta());
     let mut cm = Countermeasure {
         target,
         initial: initial.nodes().to_vec(),
         initial_delta,
+        achieved,
         added,
         delta_history,
         lambda_min_history,
@@ -107,7 +119,7 @@ pub fn ground_more(
             }
             None => true,
         };
-        if needs_design {
+        if needs_design && achieved {
             cm.redesigned = Some(synthesis::grounded_for(&spec, &set, dynamics, None)?);
         }
     }
@@ -124,17 +136,46 @@ fn full_modes(g: &Graph, set: &GroundSet, spec: &Spectrum, method: Method) -> Re
 }
 
 /// The node whose grounding (added to `set`) maximises the grounded eigenratio.
+/// Candidates are evaluated on all cores; the choice is made afterwards in
+/// ascending id order, so it does not depend on the thread count.
 pub fn best_addition(g: &Graph, set: &GroundSet, method: Method) -> Result<(usize, Spectrum)> {
+    if set.len() + 1 >= g.n() {
+        return Err(Error::InvalidGroundSet(
+            "no node left to ground while keeping a follower".into(),
+        ));
+    }
+    let candidates: Vec<usize> = (0..g.n()).filter(|&v| !set.contains(v)).collect();
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let chunk = candidates.len().div_ceil(threads).max(1);
+    let results: Vec<Result<Vec<(usize, Spectrum)>>> = std::thread::scope(|scope| {
+        let handles: Vec<_> = candidates
+            .chunks(chunk)
+            .map(|part| {
+                scope.spawn(move || {
+                    part.iter()
+                        .map(|&v| {
+                            Ok((
+                                v,
+                                spectrum::grounded_spectrum(g, &set.with(v), method, false)?,
+                            ))
+                        })
+                        .collect::<Result<Vec<_>>>()
+                })
+            })
+            .collect();
+        handles
+            .into_iter()
+            .map(|h| h.join().unwrap_or_else(|p| std::panic::resume_unwind(p)))
+            .collect()
+    });
     let mut best: Option<(usize, f64, Spectrum)> = None;
-    for v in (0..g.n()).filter(|&v| !set.contains(v)) {
-        if set.len() + 1 >= g.n() {
-            break;
-        }
-        let s = spectrum::grounded_spectrum(g, &set.with(v), method, false)?;
-        let r = s.eigenratio();
-        // Ascending ids: a later node must beat the best by more than the tie tolerance.
-        if best.as_ref().is_none_or(|(_, br, _)| r > br + TIE_TOL) {
-            best = Some((v, r, s));
+    for part in results {
+        for (v, s) in part? {
+            let r = s.eigenratio();
+            // Ascending ids: a later node must beat the best by more than the tie tolerance.
+            if best.as_ref().is_none_or(|(_, br, _)| r > br + TIE_TOL) {
+                best = Some((v, r, s));
+            }
         }
     }
     best.map(|(v, _, s)| (v, s)).ok_or_else(|| {
@@ -175,7 +216,7 @@ mod tests {
     fn greedy_picks_the_best_and_stops_at_the_target() {
         let g = generate::random_regular(20, 6, 1051, RegularMethod::Auto).unwrap();
         let s0 = GroundSet::new(20, &[0]).unwrap();
-        let cm = ground_more(&g, &s0, 1.07, None, Method::Dense).unwrap();
+        let cm = ground_more(&g, &s0, 1.07, None, Method::Dense, DEFAULT_MAX_ADDED).unwrap();
         assert!(*cm.delta_history.last().unwrap() > 1.07);
         assert_eq!(cm.added.len(), cm.delta_history.len());
         // Each step is the best single addition, checked by brute force.
@@ -195,8 +236,12 @@ mod tests {
             assert!(got >= best - TIE_TOL);
             set = set.with(v);
         }
+        assert!(cm.achieved);
+        // A budget too small leaves the target unreached, and says so.
+        let short = ground_more(&g, &s0, 1.3, None, Method::Dense, 1).unwrap();
+        assert!(!short.achieved && short.added.len() == 1);
         // Already above the target: nothing added.
-        let none = ground_more(&g, &s0, 1.0, None, Method::Dense).unwrap();
+        let none = ground_more(&g, &s0, 1.0, None, Method::Dense, DEFAULT_MAX_ADDED).unwrap();
         assert!(none.added.is_empty());
     }
 

@@ -137,6 +137,9 @@ struct AnalyzeArgs {
     /// List every eigenvalue even above 500 nodes.
     #[arg(long)]
     all_eigenvalues: bool,
+    /// Most nodes the countermeasure may add.
+    #[arg(long, default_value_t = countermeasure::DEFAULT_MAX_ADDED)]
+    max_added: usize,
 }
 
 #[derive(Args)]
@@ -171,6 +174,9 @@ struct CountermeasureArgs {
     /// The bound δ̄ must exceed, instead of M(A).
     #[arg(long)]
     target: Option<f64>,
+    /// Most nodes the countermeasure may add.
+    #[arg(long, default_value_t = countermeasure::DEFAULT_MAX_ADDED)]
+    max_added: usize,
 }
 
 #[derive(Args)]
@@ -289,6 +295,7 @@ fn run(cli: Cli) -> Result<String> {
                 zeta: finite("--zeta", a.zeta)?,
                 method: a.graph.method.into(),
                 all_eigenvalues: a.all_eigenvalues,
+                max_added: a.max_added,
             };
             let report = analysis::analyze(&g, &opts)?;
             emit(a.graph.json, &report, || analysis::render(&report))
@@ -324,7 +331,14 @@ fn run(cli: Cli) -> Result<String> {
                 }
             };
             let target = finite("--target", a.target)?.unwrap_or_else(|| d.unstable_product());
-            let cm = countermeasure::ground_more(&g, &set, target, Some((&d, k.as_ref())), method)?;
+            let cm = countermeasure::ground_more(
+                &g,
+                &set,
+                target,
+                Some((&d, k.as_ref())),
+                method,
+                a.max_added,
+            )?;
             emit(a.graph.json, &cm, || analysis::render_countermeasure(&cm))
         }
         Cmd::Cheeger(a) => {
