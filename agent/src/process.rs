@@ -1,0 +1,408 @@
+//! The agent process: join a swarm by id, read its plan, then step in lockstep with
+//! the coordinator's clock until told to stop — or until the coordinator is gone.
+//!
+//! Waiting: an agent spins on the control entry for at most the plan's `spin_us`
+//! (the next tick usually arrives within that while the swarm runs), then blocks on
+//! the `go` event in bounded slices. It never waits without a timeout, and exits by
+//! itself when the coordinator's heartbeat stops.
+
+use crate::dynamics::{self, Law, State};
+use crate::protocol::{self, AgentPlan, Command, StateSample, SwarmInfo, Tick, slot};
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::reader::EntryHandle;
+use iceoryx2::port::writer::EntryHandleMut;
+use iceoryx2::prelude::*;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+use thiserror::Error;
+
+/// How an agent run can fail.
+#[derive(Debug, Error)]
+#[non_exhaustive]
+pub enum AgentError {
+    /// Occurs when the swarm name or a derived name is invalid.
+    #[error(transparent)]
+    Protocol(#[from] protocol::ProtocolError),
+    /// Occurs when no coordinator has set up the swarm within the join timeout.
+    #[error("swarm {swarm:?} does not exist (waited {waited:.1} s for its coordinator)")]
+    SwarmNotFound {
+        /// The swarm.
+        swarm: String,
+        /// Seconds waited.
+        waited: f64,
+    },
+    /// Occurs when the id is not below the swarm's N.
+    #[error("agent id {id} is out of range: swarm {swarm:?} has {n} agents (ids 0..{n})")]
+    IdOutOfRange {
+        /// Requested id.
+        id: usize,
+        /// Swarm.
+        swarm: String,
+        /// N.
+        n: usize,
+    },
+    /// Occurs when another process already writes this id's state.
+    #[error("agent id {id} of swarm {swarm:?} is already running")]
+    IdTaken {
+        /// The id.
+        id: usize,
+        /// Swarm.
+        swarm: String,
+    },
+    /// Occurs when an iceoryx2 operation fails.
+    #[error("{what}: {detail}")]
+    Ipc {
+        /// What was attempted.
+        what: String,
+        /// iceoryx2's error.
+        detail: String,
+    },
+    /// Occurs when a neighbour's state is not of the step being computed.
+    #[error("agent {id}: neighbour {neighbor} holds step {found} where step {expected} was due")]
+    StaleNeighbor {
+        /// This agent.
+        id: usize,
+        /// The neighbour.
+        neighbor: usize,
+        /// The step found.
+        found: u64,
+        /// The step expected.
+        expected: u64,
+    },
+    /// Occurs when the coordinator's heartbeat stopped.
+    #[error(
+        "agent {id}: the coordinator is gone (no heartbeat for {silence_ms} ms) at step {step}"
+    )]
+    CoordinatorGone {
+        /// This agent.
+        id: usize,
+        /// Last step computed.
+        step: u64,
+        /// Silence observed.
+        silence_ms: u64,
+    },
+    /// Occurs when SIGINT or SIGTERM asked the agent to stop.
+    #[error("agent {id}: terminated by signal at step {step}")]
+    Terminated {
+        /// This agent.
+        id: usize,
+        /// Last step computed.
+        step: u64,
+    },
+}
+
+fn ipc<E: std::fmt::Debug>(what: impl Into<String>) -> impl FnOnce(E) -> AgentError {
+    let what = what.into();
+    move |e| AgentError::Ipc {
+        what,
+        detail: format!("{e:?}"),
+    }
+}
+
+/// How to run an agent.
+#[derive(Debug, Clone)]
+pub struct AgentOptions {
+    /// Swarm name.
+    pub swarm: String,
+    /// Agent id.
+    pub id: usize,
+    /// How long to wait for the swarm's coordinator to appear.
+    pub join_timeout: Duration,
+}
+
+/// How a run ended well.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Outcome {
+    /// Steps computed.
+    pub steps: u64,
+}
+
+/// Slice of a blocking wait: short enough to check the heartbeat and signals.
+const WAIT_SLICE: Duration = Duration::from_millis(100);
+/// Poll period while waiting for a swarm to appear.
+const JOIN_POLL: Duration = Duration::from_millis(20);
+
+type Ipc = ipc::Service;
+
+struct Ports {
+    info: EntryHandle<Ipc, u64, SwarmInfo>,
+    own: [EntryHandleMut<Ipc, u64, StateSample>; 2],
+    neighbors: Vec<[EntryHandle<Ipc, u64, StateSample>; 2]>,
+    tick: EntryHandle<Ipc, u64, Tick>,
+    go: Listener<Ipc>,
+    done: Notifier<Ipc>,
+}
+
+fn wait_for_swarm(
+    opts: &AgentOptions,
+    cfg: &iceoryx2::config::Config,
+    stop: &AtomicBool,
+) -> Result<(), AgentError> {
+    let start = Instant::now();
+    let root = protocol::swarm_root(&opts.swarm);
+    let plan = protocol::plan_service(&opts.swarm)?;
+    loop {
+        // Look before creating a node, so a missing swarm leaves no files behind.
+        if std::path::Path::new(&root).is_dir()
+            && Ipc::does_exist(&plan, cfg, MessagingPattern::Blackboard).unwrap_or(false)
+        {
+            return Ok(());
+        }
+        if stop.load(Ordering::Relaxed) {
+            return Err(AgentError::Terminated {
+                id: opts.id,
+                step: 0,
+            });
+        }
+        if start.elapsed() >= opts.join_timeout {
+            return Err(AgentError::SwarmNotFound {
+                swarm: opts.swarm.clone(),
+                waited: start.elapsed().as_secs_f64(),
+            });
+        }
+        std::thread::sleep(JOIN_POLL);
+    }
+}
+
+fn open_ports(
+    node: &Node<Ipc>,
+    opts: &AgentOptions,
+    stop: &AtomicBool,
+    start: Instant,
+) -> Result<(Ports, AgentPlan), AgentError> {
+    let swarm = &opts.swarm;
+    let plan_svc = node
+        .service_builder(&protocol::plan_service(swarm)?)
+        .blackboard_opener::<u64>()
+        .max_readers(1)
+        .max_nodes(1)
+        .open()
+        .map_err(ipc("opening the plan"))?;
+    let plan_reader = plan_svc
+        .reader_builder()
+        .create()
+        .map_err(ipc("plan reader"))?;
+    let info = plan_reader
+        .entry::<SwarmInfo>(&protocol::INFO_KEY)
+        .map_err(ipc("plan info entry"))?;
+    // The coordinator writes the plan entries, then marks them ready.
+    while info.get().ready == 0 {
+        if stop.load(Ordering::Relaxed) {
+            return Err(AgentError::Terminated {
+                id: opts.id,
+                step: 0,
+            });
+        }
+        if start.elapsed() >= opts.join_timeout {
+            return Err(AgentError::SwarmNotFound {
+                swarm: swarm.clone(),
+                waited: start.elapsed().as_secs_f64(),
+            });
+        }
+        std::thread::sleep(JOIN_POLL);
+    }
+    let n = info.get().n_agents as usize;
+    if opts.id >= n {
+        return Err(AgentError::IdOutOfRange {
+            id: opts.id,
+            swarm: swarm.clone(),
+            n,
+        });
+    }
+    let plan = *plan_reader
+        .entry::<AgentPlan>(&(opts.id as u64))
+        .map_err(ipc("own plan entry"))?
+        .get();
+
+    let own_svc = node
+        .service_builder(&protocol::state_service(swarm, opts.id)?)
+        .blackboard_opener::<u64>()
+        .max_readers(1)
+        .max_nodes(1)
+        .open()
+        .map_err(ipc("opening own state"))?;
+    let writer = own_svc
+        .writer_builder()
+        .create()
+        .map_err(|_| AgentError::IdTaken {
+            id: opts.id,
+            swarm: swarm.clone(),
+        })?;
+    let own = [
+        writer
+            .entry::<StateSample>(&0)
+            .map_err(ipc("own state slot 0"))?,
+        writer
+            .entry::<StateSample>(&1)
+            .map_err(ipc("own state slot 1"))?,
+    ];
+    let mut neighbors = Vec::with_capacity(plan.degree as usize);
+    for &j in &plan.neighbors[..plan.degree as usize] {
+        let svc = node
+            .service_builder(&protocol::state_service(swarm, j as usize)?)
+            .blackboard_opener::<u64>()
+            .max_readers(1)
+            .max_nodes(1)
+            .open()
+            .map_err(ipc(format!("opening neighbour {j}'s state")))?;
+        let r = svc
+            .reader_builder()
+            .create()
+            .map_err(ipc(format!("neighbour {j} reader")))?;
+        neighbors.push([
+            r.entry::<StateSample>(&0)
+                .map_err(ipc("neighbour slot 0"))?,
+            r.entry::<StateSample>(&1)
+                .map_err(ipc("neighbour slot 1"))?,
+        ]);
+    }
+    let control = node
+        .service_builder(&protocol::control_service(swarm)?)
+        .blackboard_opener::<u64>()
+        .max_readers(1)
+        .max_nodes(1)
+        .open()
+        .map_err(ipc("opening the control board"))?;
+    let tick = control
+        .reader_builder()
+        .create()
+        .map_err(ipc("control reader"))?
+        .entry::<Tick>(&protocol::TICK_KEY)
+        .map_err(ipc("tick entry"))?;
+    let go = node
+        .service_builder(&protocol::go_service(swarm)?)
+        .event()
+        .max_listeners(1)
+        .max_notifiers(1)
+        .max_nodes(1)
+        .open()
+        .map_err(ipc("opening the go event"))?
+        .listener_builder()
+        .create()
+        .map_err(ipc("go listener"))?;
+    let done = node
+        .service_builder(&protocol::done_service(swarm)?)
+        .event()
+        .max_listeners(1)
+        .max_notifiers(1)
+        .max_nodes(1)
+        .open()
+        .map_err(ipc("opening the done event"))?
+        .notifier_builder()
+        .create()
+        .map_err(ipc("done notifier"))?;
+    Ok((
+        Ports {
+            info,
+            own,
+            neighbors,
+            tick,
+            go,
+            done,
+        },
+        plan,
+    ))
+}
+
+/// Joins the swarm and runs until the coordinator says stop. `stop` is set by the
+/// binary's signal handler.
+pub fn run(opts: &AgentOptions, stop: &AtomicBool) -> Result<Outcome, AgentError> {
+    let start = Instant::now();
+    let cfg = protocol::swarm_config(&opts.swarm)?;
+    wait_for_swarm(opts, &cfg, stop)?;
+    let name = NodeName::new(&protocol::agent_node_name(opts.id)).map_err(ipc("node name"))?;
+    let node = NodeBuilder::new()
+        .name(&name)
+        .config(&cfg)
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<Ipc>()
+        .map_err(ipc("creating the agent's node"))?;
+    let (ports, plan) = open_ports(&node, opts, stop, start)?;
+    let _ = ports.info.get();
+    tracing::debug!(id = opts.id, degree = plan.degree, "joined");
+    let law = Law::of_plan(&plan);
+    let degree = plan.degree as usize;
+    let neighbor_h: Vec<State> = (0..degree)
+        .map(|j| {
+            let mut h = [0.0; protocol::MAX_DIM];
+            h.copy_from_slice(&plan.neighbor_h[j * protocol::MAX_DIM..(j + 1) * protocol::MAX_DIM]);
+            h
+        })
+        .collect();
+    let spin = Duration::from_micros(plan.spin_us);
+
+    // Joining is publishing x(0): the coordinator's barrier counts states.
+    let mut x: State = plan.x0;
+    let mut k: u64 = 0;
+    ports.own[0].update_with_copy(StateSample { step: 0, x });
+    notify(&ports.done)?;
+
+    let mut last_heartbeat = u64::MAX;
+    let mut heard = Instant::now();
+    let mut xs: Vec<State> = vec![[0.0; protocol::MAX_DIM]; degree];
+    loop {
+        // Wait for the tick of step k (or STOP).
+        let waiting = Instant::now();
+        let tick = loop {
+            let t = *ports.tick.get();
+            if t.command == Command::STOP {
+                return Ok(Outcome { steps: k });
+            }
+            if t.command == Command::RUN && t.step == k {
+                break t;
+            }
+            if t.heartbeat != last_heartbeat {
+                last_heartbeat = t.heartbeat;
+                heard = Instant::now();
+            } else if heard.elapsed() >= Duration::from_millis(protocol::COORDINATOR_SILENCE_MS) {
+                return Err(AgentError::CoordinatorGone {
+                    id: opts.id,
+                    step: k,
+                    silence_ms: heard.elapsed().as_millis() as u64,
+                });
+            }
+            if stop.load(Ordering::Relaxed) {
+                return Err(AgentError::Terminated {
+                    id: opts.id,
+                    step: k,
+                });
+            }
+            if waiting.elapsed() < spin {
+                // Yield, not a bare spin: N processes share 2 cores, and the one
+                // a spinner waits for must get to run.
+                std::thread::yield_now();
+                continue;
+            }
+            ports
+                .go
+                .timed_wait(|_| {}, WAIT_SLICE)
+                .map_err(ipc("waiting for the go event"))?;
+        };
+        last_heartbeat = tick.heartbeat;
+        heard = Instant::now();
+
+        // Read the neighbours' step-k states, checking every step number.
+        let s = slot(k) as usize;
+        for (j, entry) in ports.neighbors.iter().enumerate() {
+            let sample = *entry[s].get();
+            if sample.step != k {
+                return Err(AgentError::StaleNeighbor {
+                    id: opts.id,
+                    neighbor: plan.neighbors[j] as usize,
+                    found: sample.step,
+                    expected: k,
+                });
+            }
+            xs[j] = sample.x;
+        }
+        x = dynamics::step(&law, &x, &plan.h, xs.iter().zip(neighbor_h.iter()));
+        k += 1;
+        ports.own[slot(k) as usize].update_with_copy(StateSample { step: k, x });
+        notify(&ports.done)?;
+    }
+}
+
+fn notify(done: &Notifier<Ipc>) -> Result<(), AgentError> {
+    done.notify().map(|_| ()).map_err(ipc("notifying done"))
+}

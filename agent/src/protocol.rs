@@ -1,0 +1,331 @@
+//! The wire protocol: every message type, every service name and every limit of a
+//! swarm, in one place. Nothing else in the project names an iceoryx2 service.
+//!
+//! Services of swarm `S` (all created by the coordinator, sized from N and d; agents
+//! and attackers only open them):
+//!
+//! | service | pattern | writer → readers | value |
+//! |---|---|---|---|
+//! | `S/plan` | blackboard, keys 0..N and [`INFO_KEY`] | coordinator → agents | [`AgentPlan`] per id, [`SwarmInfo`] |
+//! | `S/agent/<i>/state` | blackboard, keys 0, 1 (step parity) | agent i (or a bridge) → neighbours, coordinator | [`StateSample`] |
+//! | `S/control` | blackboard, key 0 | coordinator → agents | [`Tick`] |
+//! | `S/go` | event | coordinator → agents | "a new tick is written" |
+//! | `S/done` | event | agents → coordinator | "a new state is written" |
+//!
+//! Each swarm has its own iceoryx2 root directory and file prefix ([`swarm_config`]),
+//! so two swarms never meet and a swarm's files can be removed without touching
+//! anybody else's.
+
+use iceoryx2::config::Config;
+use iceoryx2::prelude::*;
+use thiserror::Error;
+
+/// Largest state dimension n (messages are fixed-size).
+pub const MAX_DIM: usize = 6;
+/// Largest node degree d.
+pub const MAX_DEGREE: usize = 32;
+/// Largest swarm.
+pub const MAX_AGENTS: usize = 1024;
+/// Key of the [`SwarmInfo`] entry in the plan blackboard.
+pub const INFO_KEY: u64 = u64::MAX;
+/// Key of the [`Tick`] entry in the control blackboard.
+pub const TICK_KEY: u64 = 0;
+/// `StateSample::step` of a slot nobody has written yet.
+pub const NO_STEP: u64 = u64::MAX;
+/// Largest event id used: a small value keeps every wait from scanning 256 slots.
+pub const EVENT_ID_MAX: usize = 7;
+/// Readers of one agent's state beyond its neighbours: the coordinator and one
+/// observer (an attacker or a recorder).
+pub const EXTRA_STATE_READERS: usize = 2;
+/// Where swarm roots live: tmpfs, so that node files cost no disk syncs.
+pub const SHM_BASE: &str = "/dev/shm";
+/// Directory under [`SHM_BASE`] that holds one root per swarm.
+pub const ROOT_DIR: &str = "grounding-swarm";
+/// Environment variable that overrides [`SHM_BASE`] (tests, unusual hosts).
+pub const SHM_BASE_ENV: &str = "GROUNDING_SWARM_SHM";
+/// Longest swarm name.
+pub const MAX_NAME_LEN: usize = 40;
+
+/// What the coordinator tells every agent at a step.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("grounding_swarm::Command")]
+pub struct Command(pub u32);
+
+impl Command {
+    /// Wait: the swarm is being set up (no step issued yet).
+    pub const WAIT: Command = Command(0);
+    /// Compute the next state from the states of `Tick::step`.
+    pub const RUN: Command = Command(1);
+    /// Exit now.
+    pub const STOP: Command = Command(2);
+}
+
+/// The clock: written by the coordinator only.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("grounding_swarm::Tick")]
+pub struct Tick {
+    /// With `RUN`: every agent computes x(step + 1) from the states of `step`.
+    pub step: u64,
+    /// What to do.
+    pub command: Command,
+    /// Padding kept explicit for a stable layout.
+    pub _pad: u32,
+    /// Changes at least every [`HEARTBEAT_PERIOD_MS`] while the coordinator lives;
+    /// agents exit when it stops changing for [`COORDINATOR_SILENCE_MS`].
+    pub heartbeat: u64,
+}
+
+/// How often the coordinator refreshes the heartbeat while it waits.
+pub const HEARTBEAT_PERIOD_MS: u64 = 100;
+/// Silence after which an agent considers the coordinator dead.
+pub const COORDINATOR_SILENCE_MS: u64 = 2_000;
+
+impl Tick {
+    /// The tick before any step.
+    pub const INITIAL: Tick = Tick {
+        step: 0,
+        command: Command::WAIT,
+        _pad: 0,
+        heartbeat: 0,
+    };
+}
+
+/// One agent's state at one step. Two slots per agent, keyed by step parity: a fast
+/// neighbour writing step k+1 never overwrites the step-k state a slow one still reads.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("grounding_swarm::StateSample")]
+pub struct StateSample {
+    /// The step this state belongs to ([`NO_STEP`] before the first write).
+    pub step: u64,
+    /// x_i(step); entries past the state dimension are zero.
+    pub x: [f64; MAX_DIM],
+}
+
+impl StateSample {
+    /// An unwritten slot.
+    pub const EMPTY: StateSample = StateSample {
+        step: NO_STEP,
+        x: [0.0; MAX_DIM],
+    };
+}
+
+/// The blackboard key of a step's slot.
+pub fn slot(step: u64) -> u64 {
+    step % 2
+}
+
+/// Facts about the whole swarm, for agents to check their id against.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("grounding_swarm::SwarmInfo")]
+pub struct SwarmInfo {
+    /// Number of agents N.
+    pub n_agents: u64,
+    /// Whether the plan entries are written (0 until the coordinator is ready).
+    pub ready: u64,
+}
+
+/// Everything agent `id` needs to run: its neighbours, the dynamics, its x0.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("grounding_swarm::AgentPlan")]
+pub struct AgentPlan {
+    /// This agent's id.
+    pub id: u64,
+    /// State dimension n.
+    pub dim: u64,
+    /// Number of neighbours.
+    pub degree: u64,
+    /// Spin budget before blocking, in µs (0: purely blocking waits).
+    pub spin_us: u64,
+    /// A, row-major n×n in the top-left of a MAX_DIM×MAX_DIM block.
+    pub a: [f64; MAX_DIM * MAX_DIM],
+    /// B (n×1).
+    pub b: [f64; MAX_DIM],
+    /// K (1×n).
+    pub k: [f64; MAX_DIM],
+    /// x_i(0).
+    pub x0: [f64; MAX_DIM],
+    /// Formation offset h_i: consensus is on x_i − h_i.
+    pub h: [f64; MAX_DIM],
+    /// Neighbour ids, ascending (the order the consensus law sums them in).
+    pub neighbors: [u64; MAX_DEGREE],
+    /// Neighbour j's offset at `neighbor_h[j*MAX_DIM..]`.
+    pub neighbor_h: [f64; MAX_DEGREE * MAX_DIM],
+}
+
+impl AgentPlan {
+    /// An empty plan (dimension 0).
+    pub const EMPTY: AgentPlan = AgentPlan {
+        id: 0,
+        dim: 0,
+        degree: 0,
+        spin_us: 0,
+        a: [0.0; MAX_DIM * MAX_DIM],
+        b: [0.0; MAX_DIM],
+        k: [0.0; MAX_DIM],
+        x0: [0.0; MAX_DIM],
+        h: [0.0; MAX_DIM],
+        neighbors: [0; MAX_DEGREE],
+        neighbor_h: [0.0; MAX_DEGREE * MAX_DIM],
+    };
+}
+
+/// Protocol-level errors: names and configuration.
+#[derive(Debug, Error, Clone, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum ProtocolError {
+    /// Occurs when a swarm name is empty, too long or has characters outside
+    /// `[A-Za-z0-9_-]` (it becomes part of file names).
+    #[error("invalid swarm name {0:?}: use 1 to 40 characters from A-Z a-z 0-9 _ -")]
+    InvalidSwarmName(String),
+    /// Occurs when iceoryx2 rejects a derived name (should not happen for valid swarm names).
+    #[error("iceoryx2 rejected the name {0:?}")]
+    InvalidIceoryxName(String),
+}
+
+/// Checks a swarm name.
+pub fn check_swarm_name(name: &str) -> Result<(), ProtocolError> {
+    let ok = !name.is_empty()
+        && name.len() <= MAX_NAME_LEN
+        && name
+            .bytes()
+            .all(|c| c.is_ascii_alphanumeric() || c == b'_' || c == b'-');
+    if ok {
+        Ok(())
+    } else {
+        Err(ProtocolError::InvalidSwarmName(name.to_string()))
+    }
+}
+
+/// The base directory for swarm roots ([`SHM_BASE`] unless overridden).
+pub fn shm_base() -> String {
+    std::env::var(SHM_BASE_ENV).unwrap_or_else(|_| SHM_BASE.to_string())
+}
+
+/// The swarm's private iceoryx2 root directory.
+pub fn swarm_root(swarm: &str) -> String {
+    format!("{}/{ROOT_DIR}/{swarm}", shm_base())
+}
+
+/// The prefix of the swarm's shared-memory files (they live directly in /dev/shm).
+pub fn swarm_prefix(swarm: &str) -> String {
+    // `.` cannot occur in a swarm name, so no prefix is a prefix of another swarm's.
+    format!("gs.{swarm}.")
+}
+
+/// The iceoryx2 configuration of a swarm: its own root and prefix, and the per-open
+/// dead-node scans switched off (they made bring-up O(N²); the coordinator cleans
+/// dead nodes explicitly at start and after a crash).
+pub fn swarm_config(swarm: &str) -> Result<Config, ProtocolError> {
+    check_swarm_name(swarm)?;
+    let mut cfg = Config::default();
+    let prefix = swarm_prefix(swarm);
+    cfg.global.prefix = FileName::new(prefix.as_bytes())
+        .map_err(|_| ProtocolError::InvalidIceoryxName(prefix.clone()))?;
+    let root = format!("{}/", swarm_root(swarm));
+    let path =
+        Path::new(root.as_bytes()).map_err(|_| ProtocolError::InvalidIceoryxName(root.clone()))?;
+    cfg.global.set_root_path(&path);
+    cfg.global.node.cleanup_dead_nodes_on_creation = false;
+    cfg.global.node.cleanup_dead_nodes_on_destruction = false;
+    cfg.global.service.cleanup_dead_nodes_on_open = false;
+    Ok(cfg)
+}
+
+fn service(swarm: &str, rest: &str) -> Result<ServiceName, ProtocolError> {
+    let s = format!("{swarm}/{rest}");
+    ServiceName::new(&s).map_err(|_| ProtocolError::InvalidIceoryxName(s))
+}
+
+/// `S/plan`.
+pub fn plan_service(swarm: &str) -> Result<ServiceName, ProtocolError> {
+    service(swarm, "plan")
+}
+
+/// `S/agent/<i>/state`.
+pub fn state_service(swarm: &str, id: usize) -> Result<ServiceName, ProtocolError> {
+    service(swarm, &format!("agent/{id}/state"))
+}
+
+/// `S/control`.
+pub fn control_service(swarm: &str) -> Result<ServiceName, ProtocolError> {
+    service(swarm, "control")
+}
+
+/// `S/go`.
+pub fn go_service(swarm: &str) -> Result<ServiceName, ProtocolError> {
+    service(swarm, "go")
+}
+
+/// `S/done`.
+pub fn done_service(swarm: &str) -> Result<ServiceName, ProtocolError> {
+    service(swarm, "done")
+}
+
+/// Node name of the coordinator.
+pub const COORDINATOR_NODE: &str = "coordinator";
+
+/// Node name of agent `id`.
+pub fn agent_node_name(id: usize) -> String {
+    format!("agent-{id}")
+}
+
+/// Parses an agent node name back into its id.
+pub fn agent_id_of_node(name: &str) -> Option<usize> {
+    name.strip_prefix("agent-")?.parse().ok()
+}
+
+/// Service limits derived from the swarm's size.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Limits {
+    /// Agents N.
+    pub n: usize,
+    /// Largest degree d.
+    pub d: usize,
+}
+
+impl Limits {
+    /// Readers of one state blackboard.
+    pub fn state_readers(&self) -> usize {
+        self.d + EXTRA_STATE_READERS
+    }
+    /// Nodes on one state blackboard: the writer, readers, the creator.
+    pub fn state_nodes(&self) -> usize {
+        self.d + EXTRA_STATE_READERS + 2
+    }
+    /// Readers (and nodes) of the swarm-wide services: every agent, the coordinator,
+    /// and a few observers (attackers).
+    pub fn swarm_wide(&self) -> usize {
+        self.n + 8
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn names() {
+        assert!(check_swarm_name("demo-1_x").is_ok());
+        assert!(check_swarm_name("").is_err());
+        assert!(check_swarm_name("a/b").is_err());
+        assert!(check_swarm_name("../x").is_err());
+        assert!(check_swarm_name(&"x".repeat(41)).is_err());
+        assert_eq!(agent_id_of_node(&agent_node_name(17)), Some(17));
+        assert_eq!(agent_id_of_node("coordinator"), None);
+        assert!(state_service("demo", 3).is_ok());
+        assert_eq!(slot(7), 1);
+    }
+
+    #[test]
+    fn config_is_private_to_the_swarm() {
+        let c = swarm_config("t1").unwrap();
+        assert_eq!(c.global.prefix.as_bytes(), b"gs.t1.");
+        assert!(swarm_root("t1").ends_with("/grounding-swarm/t1"));
+        assert!(!c.global.service.cleanup_dead_nodes_on_open);
+    }
+}

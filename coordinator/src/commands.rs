@@ -1,0 +1,304 @@
+//! The coordinator's commands as library functions: `run` (the real swarm),
+//! `simulate` (the in-process reference) and `bench`. The binary only parses flags
+//! and maps outcomes to exit codes.
+
+use crate::plan::Plan;
+use crate::record::Recorder;
+use crate::reference;
+use crate::scenario::{self, LoadedScenario, ScenarioError};
+use crate::swarm::{RunError, RunOptions, RunStats, Swarm};
+use serde::Serialize;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::AtomicUsize;
+use std::time::{Duration, Instant};
+use thiserror::Error;
+
+/// Why a command failed.
+#[derive(Debug, Error)]
+#[non_exhaustive]
+pub enum CommandError {
+    /// Occurs for a bad scenario: nothing was spawned or created.
+    #[error(transparent)]
+    Scenario(#[from] ScenarioError),
+    /// Occurs when the run directory cannot be written.
+    #[error("run directory {dir}: {err}")]
+    Output {
+        /// The directory.
+        dir: String,
+        /// The error.
+        err: std::io::Error,
+    },
+    /// Occurs when the swarm failed or was interrupted (the summary says so too).
+    #[error(transparent)]
+    Run(#[from] RunError),
+}
+
+/// `summary.json`.
+#[derive(Debug, Clone, Serialize)]
+pub struct Summary {
+    /// Swarm name.
+    pub name: String,
+    /// "swarm" (processes) or "reference" (in-process).
+    pub mode: &'static str,
+    /// N.
+    pub n_agents: usize,
+    /// State dimension.
+    pub dim: usize,
+    /// Steps asked for.
+    pub steps_requested: u64,
+    /// Steps completed.
+    pub steps_completed: u64,
+    /// D at the last recorded step.
+    pub final_disagreement: f64,
+    /// Whether D fell below the relative floor.
+    pub converged: bool,
+    /// Seconds from start to end.
+    pub wall_time_s: f64,
+    /// Steps per second of the stepping loop.
+    pub steps_per_s: f64,
+    /// Seconds until all agents had joined (swarm mode).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub join_time_s: Option<f64>,
+    /// The gain used.
+    pub k: Vec<f64>,
+    /// "completed", "interrupted" or "failed".
+    pub outcome: &'static str,
+    /// The error, when not completed.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub error: Option<String>,
+    /// The run directory.
+    pub run_dir: String,
+}
+
+/// Loads and validates a scenario file (or the embedded default when `path` is None).
+pub fn load_plan(path: Option<&Path>) -> Result<(LoadedScenario, Plan), CommandError> {
+    let ls = match path {
+        Some(p) => scenario::load(p)?,
+        None => scenario::parse(
+            Path::new("<default scenario>"),
+            scenario::DEFAULT_SCENARIO.to_string(),
+        )?,
+    };
+    let plan = Plan::build(&ls)?;
+    Ok((ls, plan))
+}
+
+fn recorder(dir: &Path, plan: &Plan, ls: &LoadedScenario) -> Result<Recorder, CommandError> {
+    Recorder::create(dir, plan, &ls.text).map_err(|err| CommandError::Output {
+        dir: dir.display().to_string(),
+        err,
+    })
+}
+
+fn summary(
+    plan: &Plan,
+    rec: &Recorder,
+    mode: &'static str,
+    wall: Duration,
+    loop_time: Duration,
+    steps: u64,
+) -> Summary {
+    Summary {
+        name: plan.name.clone(),
+        mode,
+        n_agents: plan.n(),
+        dim: plan.dim(),
+        steps_requested: plan.steps,
+        steps_completed: steps,
+        final_disagreement: rec.last_disagreement,
+        converged: rec.converged(),
+        wall_time_s: wall.as_secs_f64(),
+        steps_per_s: if loop_time.is_zero() {
+            0.0
+        } else {
+            steps as f64 / loop_time.as_secs_f64()
+        },
+        join_time_s: None,
+        k: plan.k(),
+        outcome: "completed",
+        error: None,
+        run_dir: rec.dir().display().to_string(),
+    }
+}
+
+/// `coordinator simulate`: the in-process reference.
+pub fn simulate(ls: &LoadedScenario, plan: &Plan, out: &Path) -> Result<Summary, CommandError> {
+    let t = Instant::now();
+    let mut rec = recorder(out, plan, ls)?;
+    let io = |err| CommandError::Output {
+        dir: out.display().to_string(),
+        err,
+    };
+    reference::simulate_into(plan, &mut rec).map_err(io)?;
+    let wall = t.elapsed();
+    let s = summary(plan, &rec, "reference", wall, wall, plan.steps);
+    rec.write_summary(&s).map_err(io)?;
+    Ok(s)
+}
+
+/// `coordinator run`: the real swarm. The summary is written whatever happens; on
+/// failure or interruption the error is returned after it.
+pub fn run(
+    ls: &LoadedScenario,
+    plan: &Plan,
+    out: &Path,
+    opts: RunOptions,
+    signal: &AtomicUsize,
+) -> Result<(Summary, RunStats), Box<(Summary, CommandError)>> {
+    let t = Instant::now();
+    let mut rec =
+        recorder(out, plan, ls).map_err(|e| Box::new((summary_without_recording(plan, out), e)))?;
+    let result = match Swarm::create(plan, opts, signal) {
+        Ok(mut swarm) => {
+            let r = swarm.run(&mut rec);
+            swarm.shutdown();
+            r
+        }
+        Err(e) => Err(e),
+    };
+    let wall = t.elapsed();
+    let (stats, err) = match result {
+        Ok(stats) => (stats, None),
+        Err(e) => (RunStats::default(), Some(e)),
+    };
+    let steps = rec.last_step.unwrap_or(0);
+    let loop_time = if stats.loop_time.is_zero() {
+        wall
+    } else {
+        stats.loop_time
+    };
+    let mut s = summary(plan, &rec, "swarm", wall, loop_time, steps);
+    if err.is_none() {
+        s.join_time_s = Some(stats.join_time.as_secs_f64());
+    }
+    if let Some(e) = &err {
+        s.outcome = if matches!(e, RunError::Interrupted { .. }) {
+            "interrupted"
+        } else {
+            "failed"
+        };
+        s.error = Some(e.to_string());
+    }
+    let written = rec.write_summary(&s);
+    match (err, written) {
+        (Some(e), _) => Err(Box::new((s, e.into()))),
+        (None, Err(err)) => Err(Box::new((
+            s,
+            CommandError::Output {
+                dir: out.display().to_string(),
+                err,
+            },
+        ))),
+        (None, Ok(())) => Ok((s, stats)),
+    }
+}
+
+fn summary_without_recording(plan: &Plan, out: &Path) -> Summary {
+    Summary {
+        name: plan.name.clone(),
+        mode: "swarm",
+        n_agents: plan.n(),
+        dim: plan.dim(),
+        steps_requested: plan.steps,
+        steps_completed: 0,
+        final_disagreement: f64::NAN,
+        converged: false,
+        wall_time_s: 0.0,
+        steps_per_s: 0.0,
+        join_time_s: None,
+        k: plan.k(),
+        outcome: "failed",
+        error: None,
+        run_dir: out.display().to_string(),
+    }
+}
+
+/// One line of the benchmark table.
+#[derive(Debug, Clone, Serialize)]
+pub struct BenchRow {
+    /// N.
+    pub n: usize,
+    /// Steps run.
+    pub steps: u64,
+    /// Steps per second.
+    pub steps_per_s: f64,
+    /// Median step latency (µs).
+    pub p50_us: f64,
+    /// 99th percentile step latency (µs).
+    pub p99_us: f64,
+    /// CPU µs per agent-step, all processes.
+    pub cpu_us_per_agent_step: f64,
+    /// Share of that CPU taken by the coordinator.
+    pub coordinator_cpu_share: f64,
+    /// Seconds until all agents joined.
+    pub join_s: f64,
+    /// The in-process reference's steps per second (recording included).
+    pub reference_steps_per_s: f64,
+}
+
+/// The benchmark scenario for N agents: the section 6.1 platoon (stable, so long
+/// runs stay finite) on a random d-regular graph.
+pub fn bench_scenario(name: &str, n: usize, d: usize, steps: u64) -> String {
+    format!(
+        "name = \"{name}\"\nsteps = {steps}\n[graph]\nn = {n}\nd = {d}\nseed = 1\n\
+         [dynamics]\na = [[1.0, 1.0], [0.0, 1.0]]\nb = [0.0, 1.0]\nk = [0.0157, 0.1826]\n\
+         [initial]\nseed = 7\nscale = 5.0\n"
+    )
+}
+
+fn percentile(sorted: &[u64], p: f64) -> f64 {
+    if sorted.is_empty() {
+        return f64::NAN;
+    }
+    sorted[((sorted.len() - 1) as f64 * p).round() as usize] as f64 / 1e3
+}
+
+/// `coordinator bench`: runs real swarms of each size and the reference.
+pub fn bench(
+    ns: &[usize],
+    d: usize,
+    steps: u64,
+    base: &RunOptions,
+    scratch: &Path,
+    signal: &AtomicUsize,
+) -> Result<Vec<BenchRow>, CommandError> {
+    let mut rows = Vec::new();
+    for &n in ns {
+        let name = format!("bench{n}-{}", std::process::id());
+        let text = bench_scenario(&name, n, d, steps);
+        let ls = scenario::parse(Path::new("<bench>"), text)?;
+        let plan = Plan::build(&ls)?;
+        let dir: PathBuf = scratch.join(&name);
+        let opts = RunOptions {
+            keep_latencies: true,
+            join: false,
+            ..base.clone()
+        };
+        let (_s, stats) = run(&ls, &plan, &dir, opts, signal).map_err(|b| b.1)?;
+        let t = Instant::now();
+        simulate(&ls, &plan, &scratch.join(format!("{name}-ref")))?;
+        let ref_time = t.elapsed().as_secs_f64();
+        let mut lat = stats.latencies_ns.clone();
+        lat.sort_unstable();
+        let agent_steps = (n as u64 * stats.steps) as f64;
+        let total_cpu = stats.coordinator_cpu + stats.agents_cpu.unwrap_or(0.0);
+        rows.push(BenchRow {
+            n,
+            steps: stats.steps,
+            steps_per_s: stats.steps as f64 / stats.loop_time.as_secs_f64(),
+            p50_us: percentile(&lat, 0.5),
+            p99_us: percentile(&lat, 0.99),
+            cpu_us_per_agent_step: total_cpu * 1e6 / agent_steps,
+            coordinator_cpu_share: if total_cpu > 0.0 {
+                stats.coordinator_cpu / total_cpu
+            } else {
+                0.0
+            },
+            join_s: stats.join_time.as_secs_f64(),
+            reference_steps_per_s: plan.steps as f64 / ref_time,
+        });
+        let _ = std::fs::remove_dir_all(&dir);
+        let _ = std::fs::remove_dir_all(scratch.join(format!("{name}-ref")));
+    }
+    Ok(rows)
+}

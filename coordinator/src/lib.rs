@@ -1,0 +1,12 @@
+//! # coordinator
+//!
+//! The defender's side of a swarm run: scenario files ([`scenario`]) become a plan
+//! ([`plan`]); the plan runs either as real processes over iceoryx2 ([`swarm`]) or
+//! in-process ([`reference`]), and either way leaves a run directory ([`record`]).
+
+pub mod commands;
+pub mod plan;
+pub mod record;
+pub mod reference;
+pub mod scenario;
+pub mod swarm;

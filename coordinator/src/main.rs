@@ -1,0 +1,355 @@
+//! `coordinator`: runs a scenario as a swarm of agent processes (`run`), in-process
+//! (`simulate`), or measures the runtime (`bench`). Glue only: flags, logging,
+//! signals, exit codes (0 done, 1 failed, 2 bad input, 130/143 interrupted).
+
+use clap::{Args, Parser, Subcommand};
+use coordinator::commands::{self, CommandError};
+use coordinator::swarm::{DEFAULT_SPIN_US, RunError, RunOptions};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::sync::Arc;
+use std::sync::atomic::AtomicUsize;
+use std::time::Duration;
+use tracing_subscriber::layer::SubscriberExt;
+use tracing_subscriber::util::SubscriberInitExt;
+
+#[derive(Parser)]
+#[command(
+    name = "coordinator",
+    version,
+    about = "Drive a grounding-swarm consensus network"
+)]
+struct Cli {
+    #[command(subcommand)]
+    cmd: Cmd,
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// Run a scenario as real processes (one per agent) over iceoryx2.
+    Run(RunArgs),
+    /// Run a scenario in one process (the reference simulator).
+    Simulate(SimArgs),
+    /// Measure the runtime: steps/s, latency, CPU per agent-step, join time.
+    Bench(BenchArgs),
+}
+
+#[derive(Args)]
+struct Common {
+    /// Scenario file (TOML); the embedded default scenario when absent.
+    scenario: Option<PathBuf>,
+    /// Run directory (default: runs/<name>).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Print the summary as JSON.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Args, Clone)]
+struct Runtime {
+    /// Purely blocking waits (no spinning): no CPU burnt while waiting.
+    #[arg(long, conflicts_with = "spin_us")]
+    blocking: bool,
+    /// Spin budget of every wait before blocking, µs.
+    #[arg(long)]
+    spin_us: Option<u64>,
+    /// Seconds to wait for all agents to join.
+    #[arg(long)]
+    join_timeout: Option<f64>,
+    /// Seconds a step may take before the silent agents are named.
+    #[arg(long, default_value_t = 5.0)]
+    step_timeout: f64,
+    /// The agent binary (default: `agent` beside this binary).
+    #[arg(long, env = "GROUNDING_SWARM_AGENT")]
+    agent_bin: Option<PathBuf>,
+}
+
+#[derive(Args)]
+struct RunArgs {
+    #[command(flatten)]
+    common: Common,
+    #[command(flatten)]
+    runtime: Runtime,
+    /// Wait for agents started by someone else (`agent --swarm NAME --id I`).
+    #[arg(long)]
+    join: bool,
+    /// Pace the clock to this many steps per second.
+    #[arg(long)]
+    rate: Option<f64>,
+    /// Seconds to hold between "all joined" and step 0.
+    #[arg(long, default_value_t = 0.0)]
+    hold: f64,
+}
+
+#[derive(Args)]
+struct SimArgs {
+    #[command(flatten)]
+    common: Common,
+}
+
+#[derive(Args)]
+struct BenchArgs {
+    /// Swarm sizes, e.g. "20,100,200".
+    #[arg(long, default_value = "20,100,200")]
+    n: String,
+    /// Degree of the random regular graphs.
+    #[arg(long, default_value_t = 6)]
+    d: usize,
+    /// Steps per run.
+    #[arg(long, default_value_t = 2000)]
+    steps: u64,
+    #[command(flatten)]
+    runtime: Runtime,
+    /// Print JSON.
+    #[arg(long)]
+    json: bool,
+}
+
+fn seconds(name: &str, v: f64) -> Result<Duration, String> {
+    if v.is_finite() && v >= 0.0 {
+        Ok(Duration::from_secs_f64(v))
+    } else {
+        Err(format!(
+            "{name} must be a non-negative number of seconds, not {v}"
+        ))
+    }
+}
+
+fn options(rt: &Runtime, join: bool, rate: Option<f64>, hold: f64) -> Result<RunOptions, String> {
+    if let Some(r) = rate
+        && !(r.is_finite() && r > 0.0)
+    {
+        return Err(format!(
+            "--rate must be a positive number of steps per second, not {r}"
+        ));
+    }
+    let agent_bin = match &rt.agent_bin {
+        Some(p) => p.clone(),
+        None => std::env::current_exe()
+            .map_err(|e| format!("cannot locate this binary: {e}"))?
+            .with_file_name(format!("agent{}", std::env::consts::EXE_SUFFIX)),
+    };
+    if !join && !agent_bin.is_file() {
+        return Err(format!(
+            "agent binary {} not found (build it, or give --agent-bin)",
+            agent_bin.display()
+        ));
+    }
+    Ok(RunOptions {
+        join,
+        rate_hz: rate,
+        spin_us: if rt.blocking {
+            0
+        } else {
+            rt.spin_us.unwrap_or(DEFAULT_SPIN_US)
+        },
+        agent_bin,
+        join_timeout: seconds(
+            "--join-timeout",
+            rt.join_timeout.unwrap_or(if join { 60.0 } else { 10.0 }),
+        )?,
+        step_timeout: seconds("--step-timeout", rt.step_timeout)?,
+        hold: seconds("--hold", hold)?,
+        keep_latencies: false,
+    })
+}
+
+/// Writes to stdout; a closed pipe (`| head`) is not an error.
+fn out(text: &str) {
+    let mut o = std::io::stdout().lock();
+    let _ = o.write_all(text.as_bytes()).and_then(|()| o.flush());
+}
+
+fn init_logging(log_file: Option<&Path>) {
+    let filter = || {
+        tracing_subscriber::EnvFilter::try_from_default_env()
+            .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info,iceoryx2=warn"))
+    };
+    let stderr = tracing_subscriber::fmt::layer()
+        .with_writer(std::io::stderr)
+        .with_filter(filter());
+    let file = log_file
+        .and_then(|p| std::fs::File::create(p).ok())
+        .map(|f| {
+            tracing_subscriber::fmt::layer()
+                .with_ansi(false)
+                .with_writer(std::sync::Mutex::new(f))
+                .with_filter(filter())
+        });
+    let _ = tracing_subscriber::registry()
+        .with(stderr)
+        .with(file)
+        .try_init();
+}
+
+use tracing_subscriber::Layer;
+
+fn summary_text(s: &commands::Summary) -> String {
+    format!(
+        "{} {}: {} agents, {}/{} steps, D = {:.3e} ({}), {:.0} steps/s, {:.2} s\nrun directory: {}\n",
+        s.name,
+        s.outcome,
+        s.n_agents,
+        s.steps_completed,
+        s.steps_requested,
+        s.final_disagreement,
+        if s.converged {
+            "consensus"
+        } else {
+            "no consensus"
+        },
+        s.steps_per_s,
+        s.wall_time_s,
+        s.run_dir
+    )
+}
+
+fn fail(e: &CommandError) -> ExitCode {
+    eprintln!("coordinator: error: {e}");
+    ExitCode::from(match e {
+        CommandError::Scenario(_) => 2,
+        CommandError::Run(RunError::Interrupted { signal, .. }) => (128 + signal) as u8,
+        _ => 1,
+    })
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let signal = Arc::new(AtomicUsize::new(0));
+    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        if let Err(e) = signal_hook::flag::register_usize(sig, Arc::clone(&signal), sig as usize) {
+            eprintln!("coordinator: error: installing the signal handler: {e}");
+            return ExitCode::from(1);
+        }
+    }
+    let _ = rlimit::increase_nofile_limit(u64::MAX);
+    match cli.cmd {
+        Cmd::Simulate(a) => {
+            let (ls, plan) = match commands::load_plan(a.common.scenario.as_deref()) {
+                Ok(x) => x,
+                Err(e) => return fail(&e),
+            };
+            let dir = a
+                .common
+                .out
+                .unwrap_or_else(|| PathBuf::from("runs").join(&plan.name));
+            init_logging(None);
+            match commands::simulate(&ls, &plan, &dir) {
+                Ok(s) => {
+                    out(&if a.common.json {
+                        json(&s)
+                    } else {
+                        summary_text(&s)
+                    });
+                    ExitCode::SUCCESS
+                }
+                Err(e) => fail(&e),
+            }
+        }
+        Cmd::Run(a) => {
+            let opts = match options(&a.runtime, a.join, a.rate, a.hold) {
+                Ok(o) => o,
+                Err(e) => {
+                    eprintln!("coordinator: error: {e}");
+                    return ExitCode::from(2);
+                }
+            };
+            let (ls, plan) = match commands::load_plan(a.common.scenario.as_deref()) {
+                Ok(x) => x,
+                Err(e) => return fail(&e),
+            };
+            let dir = a
+                .common
+                .out
+                .unwrap_or_else(|| PathBuf::from("runs").join(&plan.name));
+            if let Err(e) = std::fs::create_dir_all(&dir) {
+                eprintln!("coordinator: error: run directory {}: {e}", dir.display());
+                return ExitCode::from(2);
+            }
+            init_logging(Some(&dir.join("run.log")));
+            match commands::run(&ls, &plan, &dir, opts, &signal) {
+                Ok((s, _)) => {
+                    out(&if a.common.json {
+                        json(&s)
+                    } else {
+                        summary_text(&s)
+                    });
+                    ExitCode::SUCCESS
+                }
+                Err(b) => {
+                    let (s, e) = *b;
+                    out(&if a.common.json {
+                        json(&s)
+                    } else {
+                        summary_text(&s)
+                    });
+                    fail(&e)
+                }
+            }
+        }
+        Cmd::Bench(a) => {
+            let ns: Result<Vec<usize>, _> =
+                a.n.split(',').map(|s| s.trim().parse::<usize>()).collect();
+            let Ok(ns) = ns else {
+                eprintln!("coordinator: error: --n {:?} is not a list of sizes", a.n);
+                return ExitCode::from(2);
+            };
+            let opts = match options(&a.runtime, false, None, 0.0) {
+                Ok(o) => o,
+                Err(e) => {
+                    eprintln!("coordinator: error: {e}");
+                    return ExitCode::from(2);
+                }
+            };
+            init_logging(None);
+            let scratch = std::env::temp_dir().join(format!("gs-bench-{}", std::process::id()));
+            let rows = commands::bench(&ns, a.d, a.steps, &opts, &scratch, &signal);
+            let _ = std::fs::remove_dir_all(&scratch);
+            match rows {
+                Ok(rows) => {
+                    if a.json {
+                        out(&json(&rows));
+                    } else {
+                        out(&format!(
+                            "mode: {}\n{:>6} {:>10} {:>9} {:>9} {:>14} {:>8} {:>8} {:>12}\n",
+                            if opts.spin_us == 0 {
+                                "blocking".to_string()
+                            } else {
+                                format!("spin {} µs then block", opts.spin_us)
+                            },
+                            "N",
+                            "steps/s",
+                            "p50 µs",
+                            "p99 µs",
+                            "CPU µs/ag-st",
+                            "coord %",
+                            "join s",
+                            "ref steps/s"
+                        ));
+                        for r in rows {
+                            out(&format!(
+                                "{:>6} {:>10.0} {:>9.1} {:>9.1} {:>14.2} {:>8.1} {:>8.3} {:>12.0}\n",
+                                r.n,
+                                r.steps_per_s,
+                                r.p50_us,
+                                r.p99_us,
+                                r.cpu_us_per_agent_step,
+                                100.0 * r.coordinator_cpu_share,
+                                r.join_s,
+                                r.reference_steps_per_s
+                            ));
+                        }
+                    }
+                    ExitCode::SUCCESS
+                }
+                Err(e) => fail(&e),
+            }
+        }
+    }
+}
+
+fn json<T: serde::Serialize>(v: &T) -> String {
+    serde_json::to_string_pretty(v).unwrap_or_else(|e| format!("{{\"error\": \"{e}\"}}")) + "\n"
+}

@@ -1,0 +1,339 @@
+//! The plan: a validated scenario turned into exactly what the swarm runs — the
+//! graph's edge list, A, B, K, x(0), offsets — and each agent's share of it.
+
+use crate::scenario::{LoadedScenario, ScenarioError};
+use agent::dynamics::{Law, State};
+use agent::protocol::{self, AgentPlan, MAX_AGENTS, MAX_DEGREE, MAX_DIM};
+use serde::Serialize;
+use topology::generate::{self, RegularMethod};
+use topology::{Dynamics, Graph, Method, synthesis};
+
+/// Where the gain came from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum GainSource {
+    /// Written in the scenario.
+    Given,
+    /// Designed by `topology` (leaderless, eqs. 5, 6).
+    Designed,
+}
+
+/// What the swarm runs.
+#[derive(Debug, Clone)]
+pub struct Plan {
+    /// Swarm name.
+    pub name: String,
+    /// Steps to run.
+    pub steps: u64,
+    /// The graph (its edge list is recorded with every run).
+    pub graph: Graph,
+    /// The step law (A, B, K).
+    pub law: Law,
+    /// Where K came from.
+    pub gain_source: GainSource,
+    /// x_i(0).
+    pub x0: Vec<State>,
+    /// h_i.
+    pub offsets: Vec<State>,
+}
+
+fn finite(ls: &LoadedScenario, field: &str, v: &[f64]) -> Result<(), ScenarioError> {
+    match v.iter().position(|x| !x.is_finite()) {
+        Some(i) => Err(ls.error(field, format!("entry {i} is {} (NaN or infinite)", v[i]))),
+        None => Ok(()),
+    }
+}
+
+fn rows(
+    ls: &LoadedScenario,
+    field: &str,
+    m: &[Vec<f64>],
+    n_rows: usize,
+    n_cols: usize,
+) -> Result<Vec<State>, ScenarioError> {
+    if m.len() != n_rows {
+        return Err(ls.error(field, format!("has {} rows, expected {n_rows}", m.len())));
+    }
+    let mut out = Vec::with_capacity(n_rows);
+    for (i, r) in m.iter().enumerate() {
+        if r.len() != n_cols {
+            return Err(ls.error(
+                field,
+                format!("row {i} has {} entries, expected {n_cols}", r.len()),
+            ));
+        }
+        finite(ls, &format!("{field}[{i}]"), r)?;
+        let mut x = [0.0; MAX_DIM];
+        x[..n_cols].copy_from_slice(r);
+        out.push(x);
+    }
+    Ok(out)
+}
+
+fn build_graph(ls: &LoadedScenario) -> Result<Graph, ScenarioError> {
+    let g = &ls.scenario.graph;
+    let graph = match (&g.file, g.n, g.d) {
+        (Some(file), None, None) => {
+            if g.seed.is_some() {
+                return Err(ls.error("graph.seed", "a seed makes no sense with graph.file"));
+            }
+            let path = ls.resolve(file);
+            let text = std::fs::read_to_string(&path)
+                .map_err(|e| ls.error("graph.file", format!("{}: {e}", path.display())))?;
+            Graph::from_json(&text).map_err(|e| ls.error("graph.file", e.to_string()))?
+        }
+        (None, Some(n), Some(d)) => {
+            generate::random_regular(n, d, g.seed.unwrap_or(1), RegularMethod::Auto)
+                .map_err(|e| ls.error("graph.d", e.to_string()))?
+        }
+        (Some(_), _, _) => return Err(ls.error("graph", "give either file or n and d, not both")),
+        _ => return Err(ls.error("graph", "needs n and d (a random d-regular graph) or file")),
+    };
+    if graph.n() < 2 || graph.n() > MAX_AGENTS {
+        return Err(ls.error(
+            "graph",
+            format!(
+                "has {} nodes; the runtime takes 2..={MAX_AGENTS}",
+                graph.n()
+            ),
+        ));
+    }
+    if graph.max_degree() > MAX_DEGREE {
+        return Err(ls.error(
+            "graph",
+            format!(
+                "has degree {}; messages hold at most {MAX_DEGREE} neighbours",
+                graph.max_degree()
+            ),
+        ));
+    }
+    graph
+        .check_connected()
+        .map_err(|e| ls.error("graph", e.to_string()))?;
+    Ok(graph)
+}
+
+impl Plan {
+    /// Validates a scenario and builds its plan. Nothing is created or spawned here.
+    pub fn build(ls: &LoadedScenario) -> Result<Plan, ScenarioError> {
+        let s = &ls.scenario;
+        protocol::check_swarm_name(&s.name).map_err(|e| ls.error("name", e.to_string()))?;
+        if s.steps == 0 {
+            return Err(ls.error("steps", "must be at least 1"));
+        }
+        let graph = build_graph(ls)?;
+        let n_agents = graph.n();
+
+        let dim = s.dynamics.a.len();
+        if dim == 0 || dim > MAX_DIM {
+            return Err(ls.error(
+                "dynamics.a",
+                format!("has {dim} rows; the state dimension must be 1..={MAX_DIM}"),
+            ));
+        }
+        let a_rows = rows(ls, "dynamics.a", &s.dynamics.a, dim, dim)?;
+        if s.dynamics.b.len() != dim {
+            return Err(ls.error(
+                "dynamics.b",
+                format!(
+                    "has {} entries; B must be {dim}×1 for a {dim}×{dim} A",
+                    s.dynamics.b.len()
+                ),
+            ));
+        }
+        finite(ls, "dynamics.b", &s.dynamics.b)?;
+        let a_mat = nalgebra::DMatrix::from_fn(dim, dim, |i, j| a_rows[i][j]);
+        let b_mat = nalgebra::DMatrix::from_column_slice(dim, 1, &s.dynamics.b);
+        let dynamics =
+            Dynamics::new(a_mat, b_mat).map_err(|e| ls.error("dynamics", e.to_string()))?;
+        let (k, gain_source) = match &s.dynamics.k {
+            Some(k) => {
+                if k.len() != dim {
+                    return Err(ls.error(
+                        "dynamics.k",
+                        format!("has {} entries; K must be 1×{dim}", k.len()),
+                    ));
+                }
+                finite(ls, "dynamics.k", k)?;
+                if s.dynamics.zeta.is_some() {
+                    return Err(
+                        ls.error("dynamics.zeta", "only applies when k is designed (omit k)")
+                    );
+                }
+                (k.clone(), GainSource::Given)
+            }
+            None => {
+                if let Some(z) = s.dynamics.zeta {
+                    finite(ls, "dynamics.zeta", &[z])?;
+                }
+                let design =
+                    synthesis::leaderless(&graph, &dynamics, s.dynamics.zeta, Method::Auto)
+                        .map_err(|e| {
+                            ls.error(
+                                "dynamics.k",
+                                format!("omitted, and no gain can be designed: {e}"),
+                            )
+                        })?;
+                (design.k, GainSource::Designed)
+            }
+        };
+
+        let x0 = match (&s.initial.states, s.initial.seed, s.initial.scale) {
+            (Some(states), None, None) => rows(ls, "initial.states", states, n_agents, dim)?,
+            (None, seed, scale) => {
+                let scale = scale.unwrap_or(1.0);
+                if !(scale.is_finite() && scale >= 0.0) {
+                    return Err(ls.error(
+                        "initial.scale",
+                        format!("{scale} is not a finite non-negative number"),
+                    ));
+                }
+                let mut rng = topology::rng::Rng::new(seed.unwrap_or(1));
+                (0..n_agents)
+                    .map(|_| {
+                        let mut x = [0.0; MAX_DIM];
+                        for v in x.iter_mut().take(dim) {
+                            *v = scale * (2.0 * rng.unit() - 1.0);
+                        }
+                        x
+                    })
+                    .collect()
+            }
+            (Some(_), _, _) => {
+                return Err(ls.error("initial", "give either states or seed/scale, not both"));
+            }
+        };
+        let offsets = match &s.formation {
+            Some(f) => rows(ls, "formation.offsets", &f.offsets, n_agents, dim)?,
+            None => vec![[0.0; MAX_DIM]; n_agents],
+        };
+
+        let mut a = [0.0; MAX_DIM * MAX_DIM];
+        for r in 0..dim {
+            for c in 0..dim {
+                a[r * MAX_DIM + c] = a_rows[r][c];
+            }
+        }
+        let mut b = [0.0; MAX_DIM];
+        b[..dim].copy_from_slice(&s.dynamics.b);
+        let mut kk = [0.0; MAX_DIM];
+        kk[..dim].copy_from_slice(&k);
+        Ok(Plan {
+            name: s.name.clone(),
+            steps: s.steps,
+            graph,
+            law: Law { dim, a, b, k: kk },
+            gain_source,
+            x0,
+            offsets,
+        })
+    }
+
+    /// Number of agents N.
+    pub fn n(&self) -> usize {
+        self.graph.n()
+    }
+
+    /// State dimension n.
+    pub fn dim(&self) -> usize {
+        self.law.dim
+    }
+
+    /// K as a vector of the state dimension.
+    pub fn k(&self) -> Vec<f64> {
+        self.law.k[..self.dim()].to_vec()
+    }
+
+    /// Agent `id`'s share of the plan.
+    pub fn agent_plan(&self, id: usize, spin_us: u64) -> AgentPlan {
+        let mut p = AgentPlan::EMPTY;
+        p.id = id as u64;
+        p.dim = self.dim() as u64;
+        let nb = self.graph.neighbors(id);
+        p.degree = nb.len() as u64;
+        p.spin_us = spin_us;
+        p.a = self.law.a;
+        p.b = self.law.b;
+        p.k = self.law.k;
+        p.x0 = self.x0[id];
+        p.h = self.offsets[id];
+        for (slot, &j) in nb.iter().enumerate() {
+            p.neighbors[slot] = j as u64;
+            p.neighbor_h[slot * MAX_DIM..(slot + 1) * MAX_DIM].copy_from_slice(&self.offsets[j]);
+        }
+        p
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scenario::{DEFAULT_SCENARIO, parse};
+    use std::path::Path;
+
+    fn plan(text: &str) -> Result<Plan, ScenarioError> {
+        Plan::build(&parse(Path::new("t.toml"), text.to_string()).unwrap())
+    }
+
+    #[test]
+    fn default_plan() {
+        let p = plan(DEFAULT_SCENARIO).unwrap();
+        assert_eq!(p.n(), 20);
+        assert_eq!(p.gain_source, GainSource::Designed);
+        let ap = p.agent_plan(3, 200);
+        assert_eq!(ap.degree, 6);
+        assert_eq!(
+            &ap.neighbors[..6],
+            &p.graph
+                .neighbors(3)
+                .iter()
+                .map(|&j| j as u64)
+                .collect::<Vec<_>>()[..]
+        );
+    }
+
+    #[test]
+    fn bad_values_name_their_field() {
+        let cases = [
+            ("n = 20\nd = 6", "n = 21\nd = 5", "graph.d", "odd"),
+            ("d = 6", "d = 20", "graph.d", "below n"),
+            ("steps = 300", "steps = 0", "steps", "at least 1"),
+            ("b = [0.0, 1.0]", "b = [0.0, 1.0, 2.0]", "dynamics.b", "2×1"),
+            (
+                "a = [[1.07, 1.0], [0.0, 1.0]]",
+                "a = [[1.07, nan], [0.0, 1.0]]",
+                "dynamics.a[0]",
+                "NaN",
+            ),
+            (
+                "a = [[1.07, 1.0], [0.0, 1.0]]",
+                "a = [[1.07, 1.0], [0.0]]",
+                "dynamics.a",
+                "row 1",
+            ),
+            (
+                "scale = 5.0",
+                "scale = inf",
+                "initial.scale",
+                "not a finite",
+            ),
+            (
+                "name = \"demo\"",
+                "name = \"de mo\"",
+                "name",
+                "invalid swarm name",
+            ),
+            (
+                "a = [[1.07, 1.0], [0.0, 1.0]]",
+                "a = [[1.9, 1.0], [0.0, 1.0]]",
+                "dynamics.k",
+                "no gain",
+            ),
+        ];
+        for (from, to, field, why) in cases {
+            let e = plan(&DEFAULT_SCENARIO.replace(from, to)).unwrap_err();
+            assert_eq!(e.field, field, "{to}: {e}");
+            assert!(e.why.contains(why), "{to}: {e}");
+        }
+    }
+}

@@ -1,0 +1,171 @@
+//! Scenario files (TOML): what a user writes to describe a run, validated field by
+//! field so that a mistake is reported with the field's name before anything is
+//! spawned or created.
+
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+use thiserror::Error;
+
+/// A scenario error: which file, which field, what is wrong.
+#[derive(Debug, Error)]
+#[error("scenario {file}: {field}: {why}")]
+pub struct ScenarioError {
+    /// The scenario file.
+    pub file: String,
+    /// The offending field ("graph.d", "dynamics.a", …; "toml" for syntax).
+    pub field: String,
+    /// What is wrong.
+    pub why: String,
+}
+
+/// The scenario as written.
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Scenario {
+    /// Swarm name: every service name starts with it.
+    pub name: String,
+    /// Steps to run.
+    pub steps: u64,
+    /// The communication graph.
+    pub graph: GraphSpec,
+    /// Agent dynamics and gain.
+    pub dynamics: DynamicsSpec,
+    /// Initial states.
+    pub initial: InitialSpec,
+    /// Formation offsets (consensus on x_i − h_i).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub formation: Option<FormationSpec>,
+}
+
+/// `[graph]`: a random d-regular graph (n, d, seed) or a graph file.
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq, Default)]
+#[serde(deny_unknown_fields)]
+pub struct GraphSpec {
+    /// Nodes.
+    pub n: Option<usize>,
+    /// Degree.
+    pub d: Option<usize>,
+    /// Seed.
+    pub seed: Option<u64>,
+    /// A graph file in the topology JSON format, relative to the scenario file.
+    pub file: Option<String>,
+}
+
+/// `[dynamics]`.
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct DynamicsSpec {
+    /// A, row by row.
+    pub a: Vec<Vec<f64>>,
+    /// B (single input): one entry per state.
+    pub b: Vec<f64>,
+    /// K; designed by topology (leaderless) when absent.
+    pub k: Option<Vec<f64>>,
+    /// ζ for the designed gain.
+    pub zeta: Option<f64>,
+}
+
+/// `[initial]`: uniform in [−scale, scale] from a seed, or explicit states.
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq, Default)]
+#[serde(deny_unknown_fields)]
+pub struct InitialSpec {
+    /// Seed of the uniform draw.
+    pub seed: Option<u64>,
+    /// Half-width of the uniform draw.
+    pub scale: Option<f64>,
+    /// Explicit x_i(0), one row per agent.
+    pub states: Option<Vec<Vec<f64>>>,
+}
+
+/// `[formation]`.
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct FormationSpec {
+    /// h_i, one row per agent.
+    pub offsets: Vec<Vec<f64>>,
+}
+
+/// A parsed scenario with the file it came from (for relative paths and messages).
+#[derive(Debug, Clone)]
+pub struct LoadedScenario {
+    /// The scenario.
+    pub scenario: Scenario,
+    /// The file's path as given.
+    pub path: PathBuf,
+    /// The file's text, recorded with the run.
+    pub text: String,
+}
+
+impl LoadedScenario {
+    /// An error about `field` of this scenario.
+    pub fn error(&self, field: &str, why: impl Into<String>) -> ScenarioError {
+        ScenarioError {
+            file: self.path.display().to_string(),
+            field: field.to_string(),
+            why: why.into(),
+        }
+    }
+
+    /// Resolves a path written in the scenario relative to the scenario's directory.
+    pub fn resolve(&self, p: &str) -> PathBuf {
+        let p = Path::new(p);
+        if p.is_absolute() {
+            p.to_path_buf()
+        } else {
+            self.path.parent().unwrap_or(Path::new(".")).join(p)
+        }
+    }
+}
+
+/// Reads and parses a scenario file (syntax and unknown keys; values are checked
+/// when the plan is built).
+pub fn load(path: &Path) -> Result<LoadedScenario, ScenarioError> {
+    let text = std::fs::read_to_string(path).map_err(|e| ScenarioError {
+        file: path.display().to_string(),
+        field: "file".into(),
+        why: e.to_string(),
+    })?;
+    parse(path, text)
+}
+
+/// Parses scenario text.
+pub fn parse(path: &Path, text: String) -> Result<LoadedScenario, ScenarioError> {
+    let scenario: Scenario = toml::from_str(&text).map_err(|e| ScenarioError {
+        file: path.display().to_string(),
+        field: e
+            .span()
+            .map(|s| format!("toml (byte {})", s.start))
+            .unwrap_or_else(|| "toml".into()),
+        why: e.message().to_string(),
+    })?;
+    Ok(LoadedScenario {
+        scenario,
+        path: path.to_path_buf(),
+        text,
+    })
+}
+
+/// The default scenario: the paper's section 6.2 network (N = 20, d = 6,
+/// A = [[1.07, 1], [0, 1]], B = [0; 1]) with a designed gain.
+pub const DEFAULT_SCENARIO: &str = include_str!("../../scenarios/demo.toml");
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn default_scenario_parses() {
+        let s = parse(Path::new("demo.toml"), DEFAULT_SCENARIO.to_string()).unwrap();
+        assert_eq!(s.scenario.graph.n, Some(20));
+    }
+
+    #[test]
+    fn unknown_keys_are_named() {
+        let text = DEFAULT_SCENARIO.replace("steps =", "stepz = 3\nsteps =");
+        let e = parse(Path::new("x.toml"), text).unwrap_err().to_string();
+        assert!(e.contains("stepz"), "{e}");
+        let text = DEFAULT_SCENARIO.replace("[graph]", "[graph]\ndegree = 3");
+        let e = parse(Path::new("x.toml"), text).unwrap_err().to_string();
+        assert!(e.contains("degree"), "{e}");
+    }
+}

@@ -1,0 +1,747 @@
+//! The multi-process runtime: create the swarm's services, start (or wait for) the
+//! agents, drive the lockstep clock, supervise, and leave nothing behind.
+//!
+//! **Lockstep.** At step k the coordinator holds all N states of step k. It writes
+//! `Tick { step: k, RUN }` and fires `go`; each agent reads its neighbours' step-k
+//! states (slot k mod 2, step number checked), writes x(k+1) into slot (k+1) mod 2
+//! and fires `done`; the coordinator issues k+1 only once every state entry holds
+//! step k+1. The barrier counts *states*, not processes: whoever writes agent i's
+//! entry (the agent, or later a bridge for a remote host) satisfies it.
+//!
+//! **Waiting.** Spin for at most `spin_us` (the states of a running swarm usually
+//! arrive within that), then block on `done` in short slices; every 100 ms of
+//! waiting refreshes the heartbeat and checks the agents' health. With `spin_us = 0`
+//! every wait blocks.
+//!
+//! **Cleanup.** Stop the agents (STOP tick), reap the children (kill after a grace
+//! period), remove dead nodes' resources, drop every service, then remove the
+//! swarm's root directory and its prefixed shared-memory files.
+
+use crate::plan::Plan;
+use crate::record::Recorder;
+use agent::dynamics::State;
+use agent::protocol::{self, Command, Limits, StateSample, SwarmInfo, Tick, slot};
+use iceoryx2::node::NodeView;
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::reader::EntryHandle;
+use iceoryx2::port::writer::EntryHandleMut;
+use iceoryx2::prelude::*;
+use iceoryx2::service::port_factory::{blackboard, event};
+use std::os::unix::process::CommandExt;
+use std::path::PathBuf;
+use std::process::{Child, Stdio};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::time::{Duration, Instant};
+use thiserror::Error;
+
+type Ipc = ipc::Service;
+
+/// How a run is driven.
+#[derive(Debug, Clone)]
+pub struct RunOptions {
+    /// Wait for agents started by someone else instead of spawning them.
+    pub join: bool,
+    /// Pace the clock to this many steps per second.
+    pub rate_hz: Option<f64>,
+    /// Spin budget of every wait, µs (0: purely blocking).
+    pub spin_us: u64,
+    /// The agent binary (spawn mode).
+    pub agent_bin: PathBuf,
+    /// How long to wait for all agents to join.
+    pub join_timeout: Duration,
+    /// How long a step may take before the silent agents are named.
+    pub step_timeout: Duration,
+    /// Pause between "all joined" and step 0.
+    pub hold: Duration,
+    /// Keep per-step latencies (benchmarks).
+    pub keep_latencies: bool,
+}
+
+/// Default spin budget (µs): long enough to catch a running swarm's next state.
+pub const DEFAULT_SPIN_US: u64 = 200;
+/// Grace period for agents to exit after STOP before they are killed.
+pub const STOP_GRACE: Duration = Duration::from_secs(3);
+const WAIT_SLICE: Duration = Duration::from_millis(10);
+const HEALTH_PERIOD: Duration = Duration::from_millis(protocol::HEARTBEAT_PERIOD_MS);
+const NODE_SCAN_PERIOD: Duration = Duration::from_millis(500);
+
+/// Why a run did not complete.
+#[derive(Debug, Error)]
+#[non_exhaustive]
+pub enum RunError {
+    /// Occurs when an iceoryx2 operation fails.
+    #[error("{what}: {detail}")]
+    Ipc {
+        /// What was attempted.
+        what: String,
+        /// iceoryx2's error.
+        detail: String,
+    },
+    /// Occurs when a coordinator of the same swarm is alive.
+    #[error("swarm {swarm:?} is already running (coordinator pid {pid})")]
+    AlreadyRunning {
+        /// Swarm.
+        swarm: String,
+        /// Its coordinator's pid.
+        pid: u32,
+    },
+    /// Occurs when an agent process cannot be started.
+    #[error("cannot start agent {id} ({bin}): {err}")]
+    Spawn {
+        /// Agent id.
+        id: usize,
+        /// Binary.
+        bin: String,
+        /// The OS error.
+        err: std::io::Error,
+    },
+    /// Occurs when not every agent joined in time.
+    #[error("agents {missing} did not join within {waited:.1} s")]
+    JoinTimeout {
+        /// The missing ids, abbreviated.
+        missing: String,
+        /// Seconds waited.
+        waited: f64,
+    },
+    /// Occurs when an agent process exits or dies during the run.
+    #[error("agent {id} died at step {step} ({status})")]
+    AgentDied {
+        /// Agent id.
+        id: usize,
+        /// The step being computed.
+        step: u64,
+        /// Exit status or "node dead".
+        status: String,
+    },
+    /// Occurs when agents are alive but did not deliver a step in time.
+    #[error("agents {ids} did not deliver step {step} within {waited:.1} s")]
+    StepTimeout {
+        /// The silent ids, abbreviated.
+        ids: String,
+        /// The step due.
+        step: u64,
+        /// Seconds waited.
+        waited: f64,
+    },
+    /// Occurs when a state carries the wrong step number (a protocol violation).
+    #[error("agent {id} delivered step {found} where step {expected} was due")]
+    WrongStep {
+        /// Agent id.
+        id: usize,
+        /// Found.
+        found: u64,
+        /// Expected.
+        expected: u64,
+    },
+    /// Occurs when SIGINT or SIGTERM stopped the run.
+    #[error("interrupted by signal {signal} at step {step}")]
+    Interrupted {
+        /// The signal.
+        signal: i32,
+        /// Last step recorded.
+        step: u64,
+    },
+    /// Occurs when the recording cannot be written.
+    #[error("recording: {0}")]
+    Io(#[from] std::io::Error),
+}
+
+fn ipc<E: std::fmt::Debug>(what: impl Into<String>) -> impl FnOnce(E) -> RunError {
+    let what = what.into();
+    move |e| RunError::Ipc {
+        what,
+        detail: format!("{e:?}"),
+    }
+}
+
+fn abbreviate(ids: &[usize]) -> String {
+    let shown: Vec<String> = ids.iter().take(8).map(usize::to_string).collect();
+    if ids.len() > 8 {
+        format!("{} … ({} in all)", shown.join(", "), ids.len())
+    } else {
+        shown.join(", ")
+    }
+}
+
+/// Measurements of a run.
+#[derive(Debug, Clone, Default)]
+pub struct RunStats {
+    /// From the first agent start (or service creation, in join mode) to all joined.
+    pub join_time: Duration,
+    /// Steps completed.
+    pub steps: u64,
+    /// Wall time of the stepping loop.
+    pub loop_time: Duration,
+    /// Per-step latency, tick to last state (with `keep_latencies`).
+    pub latencies_ns: Vec<u64>,
+    /// CPU seconds of the coordinator during the loop.
+    pub coordinator_cpu: f64,
+    /// CPU seconds of all spawned agents during the loop (spawn mode only).
+    pub agents_cpu: Option<f64>,
+}
+
+struct Services {
+    _plan: blackboard::PortFactory<Ipc, u64>,
+    info: EntryHandleMut<Ipc, u64, SwarmInfo>,
+    _states: Vec<blackboard::PortFactory<Ipc, u64>>,
+    states: Vec<[EntryHandle<Ipc, u64, StateSample>; 2]>,
+    _control: blackboard::PortFactory<Ipc, u64>,
+    tick: EntryHandleMut<Ipc, u64, Tick>,
+    _go: event::PortFactory<Ipc>,
+    go: Notifier<Ipc>,
+    _done: event::PortFactory<Ipc>,
+    done: Listener<Ipc>,
+}
+
+/// One running swarm, owned by the coordinator.
+pub struct Swarm<'a> {
+    plan: &'a Plan,
+    opts: RunOptions,
+    cfg: iceoryx2::config::Config,
+    services: Option<Services>,
+    node: Option<Node<Ipc>>,
+    children: Vec<Option<Child>>,
+    signal: &'a AtomicUsize,
+    heartbeat: u64,
+    current: Tick,
+    last_scan: Instant,
+    xs: Vec<State>,
+}
+
+fn create_services(node: &Node<Ipc>, plan: &Plan, spin_us: u64) -> Result<Services, RunError> {
+    let swarm = &plan.name;
+    let n = plan.n();
+    let limits = Limits {
+        n,
+        d: plan.graph.max_degree(),
+    };
+    let wide = limits.swarm_wide();
+    let mut builder = node
+        .service_builder(&protocol::plan_service(swarm).map_err(ipc("plan name"))?)
+        .blackboard_creator::<u64>()
+        .max_readers(wide)
+        .max_nodes(wide)
+        .add::<SwarmInfo>(
+            protocol::INFO_KEY,
+            SwarmInfo {
+                n_agents: n as u64,
+                ready: 0,
+            },
+        );
+    for i in 0..n {
+        builder = builder.add::<protocol::AgentPlan>(i as u64, plan.agent_plan(i, spin_us));
+    }
+    let plan_svc = builder.create().map_err(ipc("creating the plan board"))?;
+    let info = plan_svc
+        .writer_builder()
+        .create()
+        .map_err(ipc("plan writer"))?
+        .entry::<SwarmInfo>(&protocol::INFO_KEY)
+        .map_err(ipc("plan info entry"))?;
+    let mut state_svcs = Vec::with_capacity(n);
+    let mut states = Vec::with_capacity(n);
+    for i in 0..n {
+        let d = plan.graph.degree(i);
+        let l = Limits { n, d };
+        let svc = node
+            .service_builder(&protocol::state_service(swarm, i).map_err(ipc("state name"))?)
+            .blackboard_creator::<u64>()
+            .max_readers(l.state_readers())
+            .max_nodes(l.state_nodes())
+            .add::<StateSample>(0, StateSample::EMPTY)
+            .add::<StateSample>(1, StateSample::EMPTY)
+            .create()
+            .map_err(ipc(format!("creating agent {i}'s state board")))?;
+        let r = svc.reader_builder().create().map_err(ipc("state reader"))?;
+        states.push([
+            r.entry::<StateSample>(&0).map_err(ipc("state slot 0"))?,
+            r.entry::<StateSample>(&1).map_err(ipc("state slot 1"))?,
+        ]);
+        state_svcs.push(svc);
+    }
+    let control = node
+        .service_builder(&protocol::control_service(swarm).map_err(ipc("control name"))?)
+        .blackboard_creator::<u64>()
+        .max_readers(wide)
+        .max_nodes(wide)
+        .add::<Tick>(protocol::TICK_KEY, Tick::INITIAL)
+        .create()
+        .map_err(ipc("creating the control board"))?;
+    let tick = control
+        .writer_builder()
+        .create()
+        .map_err(ipc("control writer"))?
+        .entry::<Tick>(&protocol::TICK_KEY)
+        .map_err(ipc("tick entry"))?;
+    let go_svc = node
+        .service_builder(&protocol::go_service(swarm).map_err(ipc("go name"))?)
+        .event()
+        .max_listeners(wide)
+        .max_notifiers(2)
+        .max_nodes(wide)
+        .event_id_max_value(protocol::EVENT_ID_MAX)
+        .create()
+        .map_err(ipc("creating the go event"))?;
+    let go = go_svc
+        .notifier_builder()
+        .create()
+        .map_err(ipc("go notifier"))?;
+    let done_svc = node
+        .service_builder(&protocol::done_service(swarm).map_err(ipc("done name"))?)
+        .event()
+        .max_listeners(2)
+        .max_notifiers(wide)
+        .max_nodes(wide)
+        .event_id_max_value(protocol::EVENT_ID_MAX)
+        .create()
+        .map_err(ipc("creating the done event"))?;
+    let done = done_svc
+        .listener_builder()
+        .create()
+        .map_err(ipc("done listener"))?;
+    Ok(Services {
+        _plan: plan_svc,
+        info,
+        _states: state_svcs,
+        states,
+        _control: control,
+        tick,
+        _go: go_svc,
+        go,
+        _done: done_svc,
+        done,
+    })
+}
+
+/// Removes what a dead run of this swarm left behind. Refuses when a coordinator of
+/// the swarm is alive; waits briefly for orphaned agents (they exit by themselves
+/// once the heartbeat stops).
+pub fn clean_stale(swarm: &str) -> Result<(), RunError> {
+    let cfg = protocol::swarm_config(swarm).map_err(ipc("swarm config"))?;
+    let root = protocol::swarm_root(swarm);
+    if !std::path::Path::new(&root).exists() {
+        remove_prefixed_shm(swarm);
+        return Ok(());
+    }
+    let deadline = Instant::now() + Duration::from_millis(protocol::COORDINATOR_SILENCE_MS + 1_500);
+    loop {
+        let mut alive_agents = 0usize;
+        let mut coordinator: Option<u32> = None;
+        let mut dead = Vec::new();
+        let listed = Node::<Ipc>::list(&cfg, |state| {
+            match state {
+                NodeState::Alive(view) => {
+                    let name = view
+                        .details()
+                        .as_ref()
+                        .map(|d| d.name().to_string())
+                        .unwrap_or_default();
+                    if name == protocol::COORDINATOR_NODE {
+                        coordinator = Some(
+                            view.id()
+                                .pid::<Ipc>()
+                                .map(|p| p.value() as u32)
+                                .unwrap_or(0),
+                        );
+                    } else {
+                        alive_agents += 1;
+                    }
+                }
+                NodeState::Dead(view) => dead.push(view),
+                _ => {}
+            }
+            CallbackProgression::Continue
+        });
+        if listed.is_err() {
+            break;
+        }
+        for view in dead {
+            let _ = view.try_remove_stale_resources();
+        }
+        if let Some(pid) = coordinator {
+            return Err(RunError::AlreadyRunning {
+                swarm: swarm.to_string(),
+                pid,
+            });
+        }
+        if alive_agents == 0 || Instant::now() >= deadline {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    // Nothing of this swarm is alive: whatever remains is stale.
+    let _ = std::fs::remove_dir_all(&root);
+    remove_prefixed_shm(swarm);
+    Ok(())
+}
+
+/// Removes the swarm's files directly in the shm base (its prefix is unique to it).
+fn remove_prefixed_shm(swarm: &str) {
+    let prefix = protocol::swarm_prefix(swarm);
+    if let Ok(entries) = std::fs::read_dir(protocol::shm_base()) {
+        for e in entries.flatten() {
+            if e.file_name().to_string_lossy().starts_with(&prefix) {
+                let _ = std::fs::remove_file(e.path());
+            }
+        }
+    }
+}
+
+fn cpu_seconds(pid: u32) -> Option<f64> {
+    let text = std::fs::read_to_string(format!("/proc/{pid}/schedstat")).ok()?;
+    let ns: f64 = text.split_whitespace().next()?.parse().ok()?;
+    Some(ns * 1e-9)
+}
+
+impl<'a> Swarm<'a> {
+    /// Cleans stale resources of the same swarm, creates every service (sized from N
+    /// and d) and publishes the plan. Nothing is spawned yet.
+    pub fn create(
+        plan: &'a Plan,
+        opts: RunOptions,
+        signal: &'a AtomicUsize,
+    ) -> Result<Swarm<'a>, RunError> {
+        let cfg = protocol::swarm_config(&plan.name).map_err(ipc("swarm config"))?;
+        clean_stale(&plan.name)?;
+        let name = NodeName::new(protocol::COORDINATOR_NODE).map_err(ipc("node name"))?;
+        let node = NodeBuilder::new()
+            .name(&name)
+            .config(&cfg)
+            .signal_handling_mode(SignalHandlingMode::Disabled)
+            .create::<Ipc>()
+            .map_err(ipc("creating the coordinator's node"))?;
+        let mut swarm = Swarm {
+            plan,
+            opts,
+            cfg,
+            services: None,
+            node: None,
+            children: (0..plan.n()).map(|_| None).collect(),
+            signal,
+            heartbeat: 0,
+            current: Tick::INITIAL,
+            last_scan: Instant::now(),
+            xs: vec![[0.0; protocol::MAX_DIM]; plan.n()],
+        };
+        let services = create_services(&node, plan, swarm.opts.spin_us);
+        swarm.node = Some(node);
+        let services = services?;
+        services.info.update_with_copy(SwarmInfo {
+            n_agents: plan.n() as u64,
+            ready: 1,
+        });
+        swarm.services = Some(services);
+        Ok(swarm)
+    }
+
+    fn svc(&self) -> &Services {
+        // Present from `create` until `shutdown`, which consumes the swarm.
+        self.services
+            .as_ref()
+            .expect("services exist while the swarm runs")
+    }
+
+    fn publish_tick(&mut self, tick: Tick) {
+        self.heartbeat += 1;
+        self.current = Tick {
+            heartbeat: self.heartbeat,
+            ..tick
+        };
+        self.svc().tick.update_with_copy(self.current);
+    }
+
+    fn fire_go(&self) -> Result<(), RunError> {
+        self.svc()
+            .go
+            .notify()
+            .map(|_| ())
+            .map_err(ipc("notifying go"))
+    }
+
+    /// Spawns the N agent processes (spawn mode).
+    pub fn spawn_agents(&mut self) -> Result<(), RunError> {
+        let join_timeout = self.opts.join_timeout.as_secs_f64().to_string();
+        for id in 0..self.plan.n() {
+            let child = std::process::Command::new(&self.opts.agent_bin)
+                .args([
+                    "--swarm",
+                    &self.plan.name,
+                    "--id",
+                    &id.to_string(),
+                    "--join-timeout",
+                    &join_timeout,
+                ])
+                .stdin(Stdio::null())
+                .stdout(Stdio::null())
+                .stderr(Stdio::inherit())
+                // Own process group: a terminal's Ctrl-C reaches the coordinator,
+                // which stops the agents in order.
+                .process_group(0)
+                .spawn()
+                .map_err(|err| RunError::Spawn {
+                    id,
+                    bin: self.opts.agent_bin.display().to_string(),
+                    err,
+                })?;
+            self.children[id] = Some(child);
+        }
+        Ok(())
+    }
+
+    fn check_signal(&self, step: u64) -> Result<(), RunError> {
+        match self.signal.load(Ordering::Relaxed) {
+            0 => Ok(()),
+            s => Err(RunError::Interrupted {
+                signal: s as i32,
+                step,
+            }),
+        }
+    }
+
+    /// Heartbeat, signals, and whether any agent died.
+    fn health(&mut self, step: u64) -> Result<(), RunError> {
+        let t = self.current;
+        self.publish_tick(t);
+        self.check_signal(step)?;
+        for (id, c) in self.children.iter_mut().enumerate() {
+            if let Some(child) = c
+                && let Ok(Some(status)) = child.try_wait()
+            {
+                *c = None;
+                return Err(RunError::AgentDied {
+                    id,
+                    step,
+                    status: status.to_string(),
+                });
+            }
+        }
+        if self.opts.join && self.last_scan.elapsed() >= NODE_SCAN_PERIOD {
+            self.last_scan = Instant::now();
+            let mut dead = None;
+            let _ = Node::<Ipc>::list(&self.cfg, |state| {
+                if let NodeState::Dead(view) = &state
+                    && let Some(id) = view
+                        .details()
+                        .as_ref()
+                        .and_then(|d| protocol::agent_id_of_node(d.name().as_str()))
+                {
+                    dead = Some(id);
+                    return CallbackProgression::Stop;
+                }
+                CallbackProgression::Continue
+            });
+            if let Some(id) = dead {
+                return Err(RunError::AgentDied {
+                    id,
+                    step,
+                    status: "its node is dead".into(),
+                });
+            }
+        }
+        Ok(())
+    }
+
+    /// Waits until every state entry holds step `target`; fills `self.xs`.
+    fn collect(&mut self, target: u64, timeout: Duration, joining: bool) -> Result<(), RunError> {
+        let s = slot(target) as usize;
+        let spin = Duration::from_micros(self.opts.spin_us);
+        let mut pending: Vec<usize> = (0..self.plan.n()).collect();
+        let t0 = Instant::now();
+        let mut last_health = t0;
+        loop {
+            {
+                // Field-wise borrows: the state handles are read, `xs` is written.
+                let states = &self
+                    .services
+                    .as_ref()
+                    .expect("services exist while the swarm runs")
+                    .states;
+                let xs = &mut self.xs;
+                pending.retain(|&i| {
+                    let sample = *states[i][s].get();
+                    if sample.step == target {
+                        xs[i] = sample.x;
+                        false
+                    } else {
+                        true
+                    }
+                });
+            }
+            if pending.is_empty() {
+                return Ok(());
+            }
+            if t0.elapsed() < spin {
+                // Yield, not a bare spin: N processes share 2 cores, and the one
+                // a spinner waits for must get to run.
+                std::thread::yield_now();
+                continue;
+            }
+            self.svc()
+                .done
+                .timed_wait(|_| {}, WAIT_SLICE)
+                .map_err(ipc("waiting for done"))?;
+            if last_health.elapsed() >= HEALTH_PERIOD {
+                last_health = Instant::now();
+                self.health(target.saturating_sub(1))?;
+            }
+            if t0.elapsed() >= timeout {
+                let waited = t0.elapsed().as_secs_f64();
+                return Err(if joining {
+                    RunError::JoinTimeout {
+                        missing: abbreviate(&pending),
+                        waited,
+                    }
+                } else {
+                    RunError::StepTimeout {
+                        ids: abbreviate(&pending),
+                        step: target,
+                        waited,
+                    }
+                });
+            }
+        }
+    }
+
+    /// Sleeps until `until`, keeping the heartbeat and supervision going.
+    fn idle_until(&mut self, until: Instant, step: u64) -> Result<(), RunError> {
+        loop {
+            let now = Instant::now();
+            if now >= until {
+                return Ok(());
+            }
+            std::thread::sleep((until - now).min(HEALTH_PERIOD));
+            self.health(step)?;
+        }
+    }
+
+    /// Joins, runs every step, records. Returns the run's measurements; on error the
+    /// recording so far is flushed by the caller.
+    pub fn run(&mut self, rec: &mut Recorder) -> Result<RunStats, RunError> {
+        let mut stats = RunStats::default();
+        let t_join = Instant::now();
+        if !self.opts.join {
+            self.spawn_agents()?;
+        }
+        self.publish_tick(Tick::INITIAL);
+        self.collect(0, self.opts.join_timeout, true)?;
+        stats.join_time = t_join.elapsed();
+        tracing::info!(
+            agents = self.plan.n(),
+            join_ms = stats.join_time.as_millis() as u64,
+            "all agents joined"
+        );
+        rec.record(0, &self.xs)?;
+        if !self.opts.hold.is_zero() {
+            self.idle_until(Instant::now() + self.opts.hold, 0)?;
+        }
+
+        let agent_pids: Vec<u32> = self.children.iter().flatten().map(Child::id).collect();
+        let cpu0_self = cpu_seconds(std::process::id());
+        let cpu0_agents: Option<f64> = (!self.opts.join)
+            .then(|| {
+                agent_pids
+                    .iter()
+                    .map(|&p| cpu_seconds(p))
+                    .sum::<Option<f64>>()
+            })
+            .flatten();
+        let period = self.opts.rate_hz.map(|r| Duration::from_secs_f64(1.0 / r));
+        let t_loop = Instant::now();
+        for k in 0..self.plan.steps {
+            self.check_signal(k)?;
+            if let Some(p) = period {
+                self.idle_until(t_loop + p.mul_f64(k as f64), k)?;
+            }
+            let t_step = Instant::now();
+            self.publish_tick(Tick {
+                step: k,
+                command: Command::RUN,
+                _pad: 0,
+                heartbeat: 0,
+            });
+            self.fire_go()?;
+            self.collect(k + 1, self.opts.step_timeout, false)?;
+            if self.opts.keep_latencies {
+                stats.latencies_ns.push(t_step.elapsed().as_nanos() as u64);
+            }
+            rec.record(k + 1, &self.xs)?;
+            stats.steps = k + 1;
+        }
+        stats.loop_time = t_loop.elapsed();
+        if let (Some(a), Some(b)) = (cpu0_self, cpu_seconds(std::process::id())) {
+            stats.coordinator_cpu = b - a;
+        }
+        if let Some(a0) = cpu0_agents {
+            stats.agents_cpu = agent_pids
+                .iter()
+                .map(|&p| cpu_seconds(p))
+                .sum::<Option<f64>>()
+                .map(|a1| a1 - a0);
+        }
+        Ok(stats)
+    }
+
+    /// Stops the agents, reaps and cleans up. Always called, also after errors.
+    pub fn shutdown(mut self) {
+        if self.services.is_some() {
+            self.publish_tick(Tick {
+                step: self.current.step,
+                command: Command::STOP,
+                _pad: 0,
+                heartbeat: 0,
+            });
+            let _ = self.fire_go();
+        }
+        let deadline = Instant::now() + STOP_GRACE;
+        for c in self.children.iter_mut() {
+            if let Some(child) = c {
+                loop {
+                    match child.try_wait() {
+                        Ok(Some(_)) | Err(_) => break,
+                        Ok(None) if Instant::now() >= deadline => {
+                            let _ = child.kill();
+                            let _ = child.wait();
+                            break;
+                        }
+                        Ok(None) => std::thread::sleep(Duration::from_millis(5)),
+                    }
+                }
+            }
+            *c = None;
+        }
+        if self.opts.join {
+            // External agents exit on STOP; give their nodes the same grace period.
+            while Instant::now() < deadline && self.alive_agent_nodes() > 0 {
+                std::thread::sleep(Duration::from_millis(20));
+            }
+        }
+        if let Some(node) = &self.node {
+            let _ = node.try_cleanup_dead_nodes();
+        }
+        self.services = None;
+        self.node = None;
+        if self.alive_agent_nodes() == 0 {
+            let _ = std::fs::remove_dir_all(protocol::swarm_root(&self.plan.name));
+            remove_prefixed_shm(&self.plan.name);
+            // The shared parent goes too once no swarm uses it.
+            let _ = std::fs::remove_dir(format!("{}/{}", protocol::shm_base(), protocol::ROOT_DIR));
+        }
+    }
+
+    fn alive_agent_nodes(&self) -> usize {
+        let mut alive = 0;
+        let _ = Node::<Ipc>::list(&self.cfg, |state| {
+            if let NodeState::Alive(view) = &state
+                && view
+                    .details()
+                    .as_ref()
+                    .is_some_and(|d| d.name().as_str() != protocol::COORDINATOR_NODE)
+            {
+                alive += 1;
+            }
+            CallbackProgression::Continue
+        });
+        alive
+    }
+}
