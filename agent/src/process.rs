@@ -8,7 +8,7 @@
 
 use crate::dynamics::{self, Law, State};
 use crate::protocol::{self, AgentPlan, Command, StateSample, SwarmInfo, Tick, slot};
-use iceoryx2::port::listener::Listener;
+use iceoryx2::port::listener::{Listener, ListenerWaitError};
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::reader::EntryHandle;
 use iceoryx2::port::writer::EntryHandleMut;
@@ -374,10 +374,11 @@ pub fn run(opts: &AgentOptions, stop: &AtomicBool) -> Result<Outcome, AgentError
                 std::thread::yield_now();
                 continue;
             }
-            ports
-                .go
-                .timed_wait(|_| {}, WAIT_SLICE)
-                .map_err(ipc("waiting for the go event"))?;
+            match ports.go.timed_wait(|_| {}, WAIT_SLICE) {
+                // A signal interrupted the wait: the stop flag decides, above.
+                Ok(_) | Err(ListenerWaitError::InterruptSignal) => {}
+                Err(e) => return Err(ipc("waiting for the go event")(e)),
+            }
         };
         last_heartbeat = tick.heartbeat;
         heard = Instant::now();

@@ -22,7 +22,7 @@ use crate::record::Recorder;
 use agent::dynamics::State;
 use agent::protocol::{self, Command, Limits, StateSample, SwarmInfo, Tick, slot};
 use iceoryx2::node::NodeView;
-use iceoryx2::port::listener::Listener;
+use iceoryx2::port::listener::{Listener, ListenerWaitError};
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::reader::EntryHandle;
 use iceoryx2::port::writer::EntryHandleMut;
@@ -577,10 +577,12 @@ impl<'a> Swarm<'a> {
                 std::thread::yield_now();
                 continue;
             }
-            self.svc()
-                .done
-                .timed_wait(|_| {}, WAIT_SLICE)
-                .map_err(ipc("waiting for done"))?;
+            match self.svc().done.timed_wait(|_| {}, WAIT_SLICE) {
+                // A signal interrupted the wait: the flag decides what happens next.
+                Ok(_) | Err(ListenerWaitError::InterruptSignal) => {}
+                Err(e) => return Err(ipc("waiting for done")(e)),
+            }
+            self.check_signal(target.saturating_sub(1))?;
             if last_health.elapsed() >= HEALTH_PERIOD {
                 last_health = Instant::now();
                 self.health(target.saturating_sub(1))?;

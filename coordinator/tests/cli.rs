@@ -1,0 +1,135 @@
+//! The `coordinator` binary's input handling: every bad scenario is one clear error
+//! naming the field, exit code 2, and nothing created.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+struct Scratch(PathBuf);
+impl Scratch {
+    fn new(tag: &str) -> Scratch {
+        let p = std::env::temp_dir().join(format!("coord-cli-{tag}-{}", std::process::id()));
+        std::fs::create_dir_all(&p).expect("mkdir");
+        Scratch(p)
+    }
+    fn file(&self, name: &str, text: &str) -> PathBuf {
+        let p = self.0.join(name);
+        std::fs::write(&p, text).expect("write");
+        p
+    }
+}
+impl Drop for Scratch {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+fn coordinator(args: &[&str]) -> (Option<i32>, String, String) {
+    let o = Command::new(env!("CARGO_BIN_EXE_coordinator"))
+        .args(args)
+        .output()
+        .expect("spawn coordinator");
+    (
+        o.status.code(),
+        String::from_utf8_lossy(&o.stdout).into_owned(),
+        String::from_utf8_lossy(&o.stderr).into_owned(),
+    )
+}
+
+const GOOD: &str = coordinator::scenario::DEFAULT_SCENARIO;
+
+fn nothing_created(name: &str) -> bool {
+    let root = agent::protocol::swarm_root(name);
+    let prefix = agent::protocol::swarm_prefix(name);
+    !Path::new(&root).exists()
+        && std::fs::read_dir(agent::protocol::shm_base())
+            .map(|d| {
+                d.flatten()
+                    .all(|e| !e.file_name().to_string_lossy().starts_with(&prefix))
+            })
+            .unwrap_or(true)
+}
+
+#[test]
+fn bad_scenarios_name_the_field_and_create_nothing() {
+    let dir = Scratch::new("bad");
+    let name = format!("bad{}", std::process::id());
+    let good = GOOD.replace("name = \"demo\"", &format!("name = \"{name}\""));
+    dir.file(
+        "loop.json",
+        r#"{"n": 3, "edges": [[0, 1], [1, 2], [2, 2]]}"#,
+    );
+    let cases: Vec<(String, &str)> = vec![
+        (good.replace("steps = 300", "steps = 300\nsped = 3"), "sped"),
+        (good.replace("n = 20\nd = 6", "n = 21\nd = 5"), "graph.d"),
+        (good.replace("d = 6", "d = 20"), "below n"),
+        (
+            good.replace("b = [0.0, 1.0]", "b = [0.0, 1.0, 0.0]"),
+            "dynamics.b",
+        ),
+        (
+            good.replace(
+                "a = [[1.07, 1.0], [0.0, 1.0]]",
+                "a = [[1.07, nan], [0.0, 1.0]]",
+            ),
+            "NaN",
+        ),
+        (good.replace("scale = 5.0", "scale = inf"), "initial.scale"),
+        (good.replace("steps = 300", "steps = 0"), "steps"),
+        (
+            good.replace("n = 20\nd = 6\nseed = 1051", "file = \"loop.json\""),
+            "self-loop",
+        ),
+        (
+            good.replace("# k = [0.0476, 0.2036]", "k = [0.1, 0.2, 0.3]"),
+            "dynamics.k",
+        ),
+        (good.replace("steps = 300", "steps = \"many\""), "toml"),
+    ];
+    for (i, (text, want)) in cases.iter().enumerate() {
+        let path = dir.file(&format!("s{i}.toml"), text);
+        let out = dir.0.join(format!("out{i}"));
+        let (code, _, err) = coordinator(&[
+            "run",
+            path.to_str().expect("utf-8 path"),
+            "--out",
+            out.to_str().expect("utf-8 path"),
+        ]);
+        assert_eq!(code, Some(2), "case {i}: {err}");
+        assert!(err.contains(want), "case {i}: want {want:?} in {err}");
+        assert_eq!(err.trim_end().lines().count(), 1, "case {i}: {err}");
+        assert!(nothing_created(&name), "case {i} created shared memory");
+        assert!(!out.exists(), "case {i} created its run directory");
+    }
+    let (code, _, err) = coordinator(&["run", "/nonexistent/s.toml"]);
+    assert_eq!(code, Some(2), "{err}");
+}
+
+#[test]
+fn simulate_writes_a_complete_run_directory() {
+    let dir = Scratch::new("sim");
+    let out = dir.0.join("ref");
+    let (code, stdout, err) =
+        coordinator(&["simulate", "--out", out.to_str().expect("utf-8"), "--json"]);
+    assert_eq!(code, Some(0), "{err}");
+    let s: serde_json::Value = serde_json::from_str(&stdout).expect("summary json");
+    assert_eq!(s["n_agents"], 20);
+    assert_eq!(s["steps_completed"], 300);
+    for f in [
+        "scenario.toml",
+        "graph.json",
+        "plan.json",
+        "trajectories.csv",
+        "disagreement.csv",
+        "summary.json",
+    ] {
+        assert!(out.join(f).is_file(), "{f} missing");
+    }
+    let traj = std::fs::read_to_string(out.join("trajectories.csv")).expect("read");
+    let mut lines = traj.lines();
+    assert_eq!(lines.next(), Some("step,agent,x1,x2"));
+    assert_eq!(lines.count(), 301 * 20);
+    let g =
+        topology::Graph::from_json(&std::fs::read_to_string(out.join("graph.json")).expect("read"))
+            .expect("graph");
+    assert_eq!(g.regular_degree(), Some(6));
+}

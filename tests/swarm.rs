@@ -1,0 +1,547 @@
+//! The swarm runtime through its real binaries: lockstep bit-equality with the
+//! in-process reference, and every fault the issue lists. Every test uses its own
+//! swarm name, bounds every wait, and cleans up (processes and shared memory) even
+//! when it fails.
+
+use grounding_swarm::workspace_bin;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitStatus, Stdio};
+use std::time::{Duration, Instant};
+
+/// A test's swarm: a unique name, a scratch directory, and a guard that kills any
+/// process of the swarm and removes its files on drop.
+struct TestSwarm {
+    name: String,
+    dir: PathBuf,
+}
+
+impl TestSwarm {
+    fn new(tag: &str) -> TestSwarm {
+        let name = format!("t{}-{tag}", std::process::id());
+        let dir = std::env::temp_dir().join(format!("gs-test-{name}"));
+        std::fs::create_dir_all(&dir).expect("mkdir");
+        TestSwarm { name, dir }
+    }
+
+    /// Writes a scenario for this swarm and returns its path.
+    fn scenario(&self, n: usize, d: usize, steps: u64, extra: &str) -> PathBuf {
+        let text = format!(
+            "name = \"{}\"\nsteps = {steps}\n[graph]\nn = {n}\nd = {d}\nseed = 1051\n\
+             [dynamics]\na = [[1.07, 1.0], [0.0, 1.0]]\nb = [0.0, 1.0]\n{extra}\n\
+             [initial]\nseed = 7\nscale = 5.0\n",
+            self.name
+        );
+        let p = self.dir.join("scenario.toml");
+        std::fs::write(&p, text).expect("write scenario");
+        p
+    }
+
+    fn out(&self, sub: &str) -> PathBuf {
+        self.dir.join(sub)
+    }
+
+    fn coordinator(&self, args: &[&str]) -> Command {
+        let mut c = Command::new(workspace_bin("coordinator"));
+        c.args(args).env("RUST_LOG", "warn");
+        c
+    }
+
+    /// Pids of every live process of this swarm (agents carry `--swarm NAME`,
+    /// coordinators their scenario path inside our scratch directory).
+    fn processes(&self) -> Vec<u32> {
+        let marker_agent = format!("--swarm\0{}\0", self.name);
+        let marker_dir = self.dir.to_string_lossy().into_owned();
+        let mut pids = Vec::new();
+        for e in std::fs::read_dir("/proc").into_iter().flatten().flatten() {
+            let Ok(pid) = e.file_name().to_string_lossy().parse::<u32>() else {
+                continue;
+            };
+            let Ok(cmd) = std::fs::read(format!("/proc/{pid}/cmdline")) else {
+                continue;
+            };
+            let cmd = String::from_utf8_lossy(&cmd);
+            let zombie = std::fs::read_to_string(format!("/proc/{pid}/stat"))
+                .map(|s| {
+                    s.rsplit(')')
+                        .next()
+                        .is_some_and(|r| r.trim_start().starts_with('Z'))
+                })
+                .unwrap_or(true);
+            if !zombie
+                && (cmd.contains(&marker_agent) || cmd.contains(&marker_dir))
+                && pid != std::process::id()
+            {
+                pids.push(pid);
+            }
+        }
+        pids
+    }
+
+    /// Pid of agent `id`.
+    fn agent_pid(&self, id: usize) -> Option<u32> {
+        let marker = format!("--swarm\0{}\0--id\0{id}\0", self.name);
+        self.processes().into_iter().find(|pid| {
+            std::fs::read(format!("/proc/{pid}/cmdline"))
+                .map(|c| String::from_utf8_lossy(&c).contains(&marker))
+                .unwrap_or(false)
+        })
+    }
+
+    /// Files of this swarm left in shared memory.
+    fn shm_leftovers(&self) -> Vec<String> {
+        let mut left = Vec::new();
+        let root = agent::protocol::swarm_root(&self.name);
+        if Path::new(&root).exists() {
+            left.push(root);
+        }
+        let prefix = agent::protocol::swarm_prefix(&self.name);
+        for e in std::fs::read_dir(agent::protocol::shm_base())
+            .into_iter()
+            .flatten()
+            .flatten()
+        {
+            let f = e.file_name().to_string_lossy().into_owned();
+            if f.starts_with(&prefix) {
+                left.push(f);
+            }
+        }
+        left
+    }
+
+    /// Waits (bounded) until no process of the swarm is left.
+    fn wait_no_processes(&self, within: Duration) -> Vec<u32> {
+        let t = Instant::now();
+        loop {
+            let p = self.processes();
+            if p.is_empty() || t.elapsed() >= within {
+                return p;
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
+    }
+
+    fn assert_clean(&self) {
+        let p = self.wait_no_processes(Duration::from_secs(5));
+        assert!(p.is_empty(), "processes left: {p:?}");
+        let f = self.shm_leftovers();
+        assert!(f.is_empty(), "shared memory left: {f:?}");
+    }
+}
+
+impl Drop for TestSwarm {
+    fn drop(&mut self) {
+        for pid in self.processes() {
+            let _ = Command::new("kill")
+                .args(["-KILL", &pid.to_string()])
+                .status();
+        }
+        std::thread::sleep(Duration::from_millis(100));
+        let _ = std::fs::remove_dir_all(agent::protocol::swarm_root(&self.name));
+        let prefix = agent::protocol::swarm_prefix(&self.name);
+        for e in std::fs::read_dir(agent::protocol::shm_base())
+            .into_iter()
+            .flatten()
+            .flatten()
+        {
+            if e.file_name().to_string_lossy().starts_with(&prefix) {
+                let _ = std::fs::remove_file(e.path());
+            }
+        }
+        let _ = std::fs::remove_dir_all(&self.dir);
+    }
+}
+
+/// Waits for a child with a watchdog: a hang fails the test instead of blocking it.
+fn wait_bounded(child: &mut Child, within: Duration) -> ExitStatus {
+    let t = Instant::now();
+    loop {
+        if let Some(s) = child.try_wait().expect("try_wait") {
+            return s;
+        }
+        if t.elapsed() >= within {
+            let _ = child.kill();
+            let _ = child.wait();
+            panic!("process did not finish within {within:?}");
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+fn run_to_end(ts: &TestSwarm, scenario: &Path, out: &Path, extra: &[&str]) -> (ExitStatus, String) {
+    let mut args = vec![
+        "run",
+        scenario.to_str().expect("utf-8"),
+        "--out",
+        out.to_str().expect("utf-8"),
+    ];
+    args.extend_from_slice(extra);
+    let mut child = ts
+        .coordinator(&args)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawn coordinator");
+    let status = wait_bounded(&mut child, Duration::from_secs(120));
+    let mut err = String::new();
+    if let Some(mut e) = child.stderr.take() {
+        use std::io::Read;
+        let _ = e.read_to_string(&mut err);
+    }
+    (status, err)
+}
+
+fn simulate(ts: &TestSwarm, scenario: &Path, out: &Path) {
+    let o = ts
+        .coordinator(&[
+            "simulate",
+            scenario.to_str().expect("utf-8"),
+            "--out",
+            out.to_str().expect("utf-8"),
+        ])
+        .output()
+        .expect("simulate");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}
+
+/// Compares two trajectories.csv: shortest round-trip decimals, so equal text ⇔ equal bits.
+fn assert_bit_equal(a: &Path, b: &Path) {
+    let ta = std::fs::read_to_string(a.join("trajectories.csv")).expect("read run");
+    let tb = std::fs::read_to_string(b.join("trajectories.csv")).expect("read reference");
+    assert!(!ta.is_empty());
+    if ta != tb {
+        let (la, lb): (Vec<_>, Vec<_>) = (ta.lines().collect(), tb.lines().collect());
+        let first = la.iter().zip(&lb).position(|(x, y)| x != y);
+        panic!(
+            "trajectories differ ({} vs {} lines); first difference at line {first:?}: {:?} vs {:?}",
+            la.len(),
+            lb.len(),
+            first.map(|i| la[i]),
+            first.map(|i| lb[i])
+        );
+    }
+    // Also by value: parse every field and compare the bits.
+    for (x, y) in ta.lines().skip(1).zip(tb.lines().skip(1)).take(500) {
+        for (u, v) in x.split(',').skip(2).zip(y.split(',').skip(2)) {
+            let (u, v): (f64, f64) = (u.parse().expect("float"), v.parse().expect("float"));
+            assert_eq!(u.to_bits(), v.to_bits());
+        }
+    }
+}
+
+fn summary(out: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).expect("summary.json"))
+        .expect("json")
+}
+
+fn bit_equal_case(tag: &str, n: usize, steps: u64) {
+    let ts = TestSwarm::new(tag);
+    let sc = ts.scenario(n, 6, steps, "");
+    let (run, reference) = (ts.out("run"), ts.out("ref"));
+    let (status, err) = run_to_end(&ts, &sc, &run, &[]);
+    assert!(status.success(), "{err}");
+    simulate(&ts, &sc, &reference);
+    assert_bit_equal(&run, &reference);
+    let s = summary(&run);
+    assert_eq!(s["outcome"], "completed");
+    assert_eq!(s["steps_completed"], steps);
+    assert_eq!(s["n_agents"], n);
+    ts.assert_clean();
+}
+
+#[test]
+fn bit_equal_to_the_reference_n20() {
+    bit_equal_case("be20", 20, 300);
+}
+
+#[test]
+fn bit_equal_to_the_reference_n50() {
+    bit_equal_case("be50", 50, 300);
+}
+
+#[test]
+fn bit_equal_to_the_reference_n200() {
+    bit_equal_case("be200", 200, 60);
+}
+
+#[test]
+fn blocking_and_paced_modes_are_bit_equal_too() {
+    let ts = TestSwarm::new("modes");
+    let sc = ts.scenario(20, 6, 40, "");
+    simulate(&ts, &sc, &ts.out("ref"));
+    let (status, err) = run_to_end(&ts, &sc, &ts.out("blocking"), &["--blocking"]);
+    assert!(status.success(), "{err}");
+    assert_bit_equal(&ts.out("blocking"), &ts.out("ref"));
+    let t = Instant::now();
+    let (status, err) = run_to_end(&ts, &sc, &ts.out("paced"), &["--rate", "100"]);
+    assert!(status.success(), "{err}");
+    assert!(
+        t.elapsed() >= Duration::from_millis(350),
+        "40 steps at 100 Hz took {:?}",
+        t.elapsed()
+    );
+    assert_bit_equal(&ts.out("paced"), &ts.out("ref"));
+    ts.assert_clean();
+}
+
+#[test]
+fn two_swarms_at_once_are_each_bit_equal() {
+    let a = TestSwarm::new("twoa");
+    let b = TestSwarm::new("twob");
+    let (sa, sb) = (a.scenario(20, 6, 200, ""), b.scenario(30, 4, 200, ""));
+    let spawn = |ts: &TestSwarm, sc: &Path| {
+        ts.coordinator(&[
+            "run",
+            sc.to_str().expect("utf-8"),
+            "--out",
+            ts.out("run").to_str().expect("utf-8"),
+        ])
+        .stdout(Stdio::null())
+        .spawn()
+        .expect("spawn")
+    };
+    let (mut ca, mut cb) = (spawn(&a, &sa), spawn(&b, &sb));
+    assert!(wait_bounded(&mut ca, Duration::from_secs(120)).success());
+    assert!(wait_bounded(&mut cb, Duration::from_secs(120)).success());
+    simulate(&a, &sa, &a.out("ref"));
+    simulate(&b, &sb, &b.out("ref"));
+    assert_bit_equal(&a.out("run"), &a.out("ref"));
+    assert_bit_equal(&b.out("run"), &b.out("ref"));
+    a.assert_clean();
+    b.assert_clean();
+}
+
+/// Starts a long, paced run and waits until all agents are up.
+fn start_long_run(ts: &TestSwarm, n: usize) -> Child {
+    let sc = ts.scenario(n, 6, 100_000, "k = [0.0476, 0.2036]");
+    let child = ts
+        .coordinator(&[
+            "run",
+            sc.to_str().expect("utf-8"),
+            "--out",
+            ts.out("run").to_str().expect("utf-8"),
+            "--rate",
+            "200",
+        ])
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawn coordinator");
+    let t = Instant::now();
+    while ts.agent_pid(n - 1).is_none() || !ts.out("run").join("disagreement.csv").exists() {
+        assert!(
+            t.elapsed() < Duration::from_secs(30),
+            "swarm did not come up"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    // Let it run some steps.
+    std::thread::sleep(Duration::from_millis(500));
+    child
+}
+
+fn stderr_of(child: &mut Child) -> String {
+    let mut err = String::new();
+    if let Some(mut e) = child.stderr.take() {
+        use std::io::Read;
+        let _ = e.read_to_string(&mut err);
+    }
+    err
+}
+
+#[test]
+fn killed_agent_is_named_and_everything_is_cleaned() {
+    let ts = TestSwarm::new("killagent");
+    let mut coord = start_long_run(&ts, 20);
+    let victim = 7;
+    let pid = ts.agent_pid(victim).expect("agent 7 running");
+    assert!(
+        Command::new("kill")
+            .args(["-KILL", &pid.to_string()])
+            .status()
+            .expect("kill")
+            .success()
+    );
+    let t = Instant::now();
+    let status = wait_bounded(&mut coord, Duration::from_secs(15));
+    let noticed = t.elapsed();
+    let err = stderr_of(&mut coord);
+    assert_eq!(status.code(), Some(1), "{err}");
+    assert!(
+        noticed < Duration::from_secs(5) + Duration::from_secs(3),
+        "took {noticed:?}"
+    );
+    assert!(err.contains("agent 7") && err.contains("step"), "{err}");
+    let s = summary(&ts.out("run"));
+    assert_eq!(s["outcome"], "failed");
+    ts.assert_clean();
+}
+
+#[test]
+fn killed_coordinator_agents_exit_and_the_next_run_cleans_up() {
+    let ts = TestSwarm::new("killcoord");
+    let mut coord = start_long_run(&ts, 20);
+    assert!(
+        Command::new("kill")
+            .args(["-KILL", &coord.id().to_string()])
+            .status()
+            .expect("kill")
+            .success()
+    );
+    let _ = wait_bounded(&mut coord, Duration::from_secs(5));
+    let left = ts.wait_no_processes(Duration::from_secs(5));
+    assert!(
+        left.is_empty(),
+        "agents still alive 5 s after the coordinator died: {left:?}"
+    );
+    // The crash left stale resources; the next run with the same name cleans them.
+    let sc = ts.scenario(20, 6, 50, "");
+    let (status, err) = run_to_end(&ts, &sc, &ts.out("again"), &[]);
+    assert!(status.success(), "{err}");
+    simulate(&ts, &sc, &ts.out("ref"));
+    assert_bit_equal(&ts.out("again"), &ts.out("ref"));
+    ts.assert_clean();
+}
+
+fn signal_case(tag: &str, signal: &str, code: i32) {
+    let ts = TestSwarm::new(tag);
+    let mut coord = start_long_run(&ts, 10);
+    assert!(
+        Command::new("kill")
+            .args([signal, &coord.id().to_string()])
+            .status()
+            .expect("kill")
+            .success()
+    );
+    let status = wait_bounded(&mut coord, Duration::from_secs(10));
+    let err = stderr_of(&mut coord);
+    assert_eq!(status.code(), Some(code), "{err}");
+    let s = summary(&ts.out("run"));
+    assert_eq!(s["outcome"], "interrupted");
+    let done = s["steps_completed"].as_u64().expect("steps");
+    assert!(done > 0);
+    // The recording so far is complete and valid: every step 0..=done, every agent.
+    let traj = std::fs::read_to_string(ts.out("run").join("trajectories.csv")).expect("read");
+    let rows: Vec<&str> = traj.lines().skip(1).collect();
+    assert_eq!(rows.len() as u64, (done + 1) * 10);
+    let last = rows.last().expect("rows");
+    assert!(last.starts_with(&format!("{done},9,")), "{last}");
+    ts.assert_clean();
+}
+
+#[test]
+fn sigterm_stops_in_order() {
+    signal_case("term", "-TERM", 143);
+}
+
+#[test]
+fn sigint_stops_in_order() {
+    signal_case("int", "-INT", 130);
+}
+
+#[test]
+fn join_mode_with_agents_started_separately() {
+    let ts = TestSwarm::new("join");
+    let sc = ts.scenario(8, 3, 100, "");
+    let mut coord = ts
+        .coordinator(&[
+            "run",
+            sc.to_str().expect("utf-8"),
+            "--out",
+            ts.out("run").to_str().expect("utf-8"),
+            "--join",
+            "--join-timeout",
+            "30",
+        ])
+        .stdout(Stdio::null())
+        .spawn()
+        .expect("spawn coordinator");
+    let mut agents: Vec<Child> = (0..8)
+        .rev()
+        .map(|id| {
+            Command::new(workspace_bin("agent"))
+                .args([
+                    "--swarm",
+                    &ts.name,
+                    "--id",
+                    &id.to_string(),
+                    "--join-timeout",
+                    "20",
+                ])
+                .spawn()
+                .expect("spawn agent")
+        })
+        .collect();
+    assert!(wait_bounded(&mut coord, Duration::from_secs(60)).success());
+    for a in &mut agents {
+        assert!(wait_bounded(a, Duration::from_secs(10)).success());
+    }
+    simulate(&ts, &sc, &ts.out("ref"));
+    assert_bit_equal(&ts.out("run"), &ts.out("ref"));
+    // An id out of range is refused by name.
+    let o = Command::new(workspace_bin("agent"))
+        .args(["--swarm", &ts.name, "--id", "8", "--join-timeout", "0.2"])
+        .output()
+        .expect("agent");
+    assert_ne!(o.status.code(), Some(0));
+    ts.assert_clean();
+}
+
+#[test]
+fn join_mode_rejects_an_out_of_range_id() {
+    let ts = TestSwarm::new("joinid");
+    let sc = ts.scenario(4, 3, 10, "");
+    let mut coord = ts
+        .coordinator(&[
+            "run",
+            sc.to_str().expect("utf-8"),
+            "--out",
+            ts.out("run").to_str().expect("utf-8"),
+            "--join",
+            "--join-timeout",
+            "5",
+        ])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("spawn coordinator");
+    let t = Instant::now();
+    let o = loop {
+        let o = Command::new(workspace_bin("agent"))
+            .args(["--swarm", &ts.name, "--id", "9", "--join-timeout", "5"])
+            .output()
+            .expect("agent");
+        let err = String::from_utf8_lossy(&o.stderr).into_owned();
+        if err.contains("out of range") || t.elapsed() > Duration::from_secs(10) {
+            break (o.status.code(), err);
+        }
+    };
+    assert_eq!(o.0, Some(2), "{}", o.1);
+    assert!(
+        o.1.contains("agent id 9 is out of range") && o.1.contains("4 agents"),
+        "{}",
+        o.1
+    );
+    // Nobody joined: the coordinator gives up by itself, naming the missing ids.
+    let status = wait_bounded(&mut coord, Duration::from_secs(20));
+    assert_eq!(status.code(), Some(1));
+    ts.assert_clean();
+}
+
+#[test]
+fn output_piped_into_head_leaves_no_orphans() {
+    let ts = TestSwarm::new("head");
+    let sc = ts.scenario(10, 3, 200, "");
+    let cmd = format!(
+        "'{}' run '{}' --out '{}' | head -c 1",
+        workspace_bin("coordinator").display(),
+        sc.display(),
+        ts.out("run").display()
+    );
+    let mut sh = Command::new("sh")
+        .args(["-c", &cmd])
+        .stdout(Stdio::null())
+        .spawn()
+        .expect("sh");
+    assert!(wait_bounded(&mut sh, Duration::from_secs(60)).success());
+    ts.assert_clean();
+}
