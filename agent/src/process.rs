@@ -131,7 +131,7 @@ struct Ports {
     neighbors: Vec<[EntryHandle<Ipc, u64, StateSample>; 2]>,
     tick: EntryHandle<Ipc, u64, Tick>,
     go: Listener<Ipc>,
-    done: Notifier<Ipc>,
+    relay: Option<Notifier<Ipc>>,
 }
 
 fn wait_for_swarm(
@@ -270,8 +270,14 @@ fn open_ports(
         .map_err(ipc("control reader"))?
         .entry::<Tick>(&protocol::TICK_KEY)
         .map_err(ipc("tick entry"))?;
+    let leader = plan.leader != 0;
+    let listen = if leader {
+        protocol::go_service(swarm)?
+    } else {
+        protocol::go_group_service(swarm, plan.group as usize)?
+    };
     let go = node
-        .service_builder(&protocol::go_service(swarm)?)
+        .service_builder(&listen)
         .event()
         .max_listeners(1)
         .max_notifiers(1)
@@ -281,17 +287,22 @@ fn open_ports(
         .listener_builder()
         .create()
         .map_err(ipc("go listener"))?;
-    let done = node
-        .service_builder(&protocol::done_service(swarm)?)
-        .event()
-        .max_listeners(1)
-        .max_notifiers(1)
-        .max_nodes(1)
-        .open()
-        .map_err(ipc("opening the done event"))?
-        .notifier_builder()
-        .create()
-        .map_err(ipc("done notifier"))?;
+    let relay = if leader {
+        Some(
+            node.service_builder(&protocol::go_group_service(swarm, plan.group as usize)?)
+                .event()
+                .max_listeners(1)
+                .max_notifiers(1)
+                .max_nodes(1)
+                .open()
+                .map_err(ipc("opening the group's go event"))?
+                .notifier_builder()
+                .create()
+                .map_err(ipc("group go notifier"))?,
+        )
+    } else {
+        None
+    };
     Ok((
         Ports {
             info,
@@ -299,7 +310,7 @@ fn open_ports(
             neighbors,
             tick,
             go,
-            done,
+            relay,
         },
         plan,
     ))
@@ -336,8 +347,8 @@ pub fn run(opts: &AgentOptions, stop: &AtomicBool) -> Result<Outcome, AgentError
     let mut x: State = plan.x0;
     let mut k: u64 = 0;
     ports.own[0].update_with_copy(StateSample { step: 0, x });
-    notify(&ports.done)?;
 
+    let mut relayed = (u64::MAX, Command::WAIT);
     let mut last_heartbeat = u64::MAX;
     let mut heard = Instant::now();
     let mut xs: Vec<State> = vec![[0.0; protocol::MAX_DIM]; degree];
@@ -346,6 +357,14 @@ pub fn run(opts: &AgentOptions, stop: &AtomicBool) -> Result<Outcome, AgentError
         let waiting = Instant::now();
         let tick = loop {
             let t = *ports.tick.get();
+            // A leader passes every new tick on to its group before doing its own work.
+            if let Some(relay) = &ports.relay
+                && (t.step, t.command) != relayed
+                && t.command != Command::WAIT
+            {
+                relayed = (t.step, t.command);
+                relay.notify().map_err(ipc("relaying go"))?;
+            }
             if t.command == Command::STOP {
                 return Ok(Outcome { steps: k });
             }
@@ -400,10 +419,5 @@ pub fn run(opts: &AgentOptions, stop: &AtomicBool) -> Result<Outcome, AgentError
         x = dynamics::step(&law, &x, &plan.h, xs.iter().zip(neighbor_h.iter()));
         k += 1;
         ports.own[slot(k) as usize].update_with_copy(StateSample { step: k, x });
-        notify(&ports.done)?;
     }
-}
-
-fn notify(done: &Notifier<Ipc>) -> Result<(), AgentError> {
-    done.notify().map(|_| ()).map_err(ipc("notifying done"))
 }

@@ -9,8 +9,16 @@
 //! | `S/plan` | blackboard, keys 0..N and [`INFO_KEY`] | coordinator → agents | [`AgentPlan`] per id, [`SwarmInfo`] |
 //! | `S/agent/<i>/state` | blackboard, keys 0, 1 (step parity) | agent i (or a bridge) → neighbours, coordinator | [`StateSample`] |
 //! | `S/control` | blackboard, key 0 | coordinator → agents | [`Tick`] |
-//! | `S/go` | event | coordinator → agents | "a new tick is written" |
-//! | `S/done` | event | agents → coordinator | "a new state is written" |
+//! | `S/go` | event | coordinator → group leaders | "a new tick is written" |
+//! | `S/go/<g>` | event | leader of group g → the group's other members | the same, relayed |
+//!
+//! The wake-up is a two-level tree ([`wake_groups`]): one notification costs the
+//! sender a `sendto` per listener, and waking a blocked process is the expensive
+//! part, so the coordinator wakes √N leaders and each leader wakes its √N members,
+//! spreading the wake-ups over both cores instead of serialising N on one.
+//!
+//! There is no "done" event: the coordinator watches the state entries themselves
+//! (see the coordinator's `swarm` module for how it waits without spinning).
 //!
 //! Each swarm has its own iceoryx2 root directory and file prefix ([`swarm_config`]),
 //! so two swarms never meet and a swarm's files can be removed without touching
@@ -141,6 +149,10 @@ pub struct AgentPlan {
     pub degree: u64,
     /// Spin budget before blocking, in µs (0: purely blocking waits).
     pub spin_us: u64,
+    /// The wake group this agent belongs to.
+    pub group: u64,
+    /// Whether this agent leads its group (listens on `S/go`, relays to `S/go/<g>`).
+    pub leader: u64,
     /// A, row-major n×n in the top-left of a MAX_DIM×MAX_DIM block.
     pub a: [f64; MAX_DIM * MAX_DIM],
     /// B (n×1).
@@ -164,6 +176,8 @@ impl AgentPlan {
         dim: 0,
         degree: 0,
         spin_us: 0,
+        group: 0,
+        leader: 0,
         a: [0.0; MAX_DIM * MAX_DIM],
         b: [0.0; MAX_DIM],
         k: [0.0; MAX_DIM],
@@ -261,9 +275,19 @@ pub fn go_service(swarm: &str) -> Result<ServiceName, ProtocolError> {
     service(swarm, "go")
 }
 
-/// `S/done`.
-pub fn done_service(swarm: &str) -> Result<ServiceName, ProtocolError> {
-    service(swarm, "done")
+/// `S/go/<g>`: the relay event of wake group `g`.
+pub fn go_group_service(swarm: &str, g: usize) -> Result<ServiceName, ProtocolError> {
+    service(swarm, &format!("go/{g}"))
+}
+
+/// `AgentPlan::relay_group` of an agent that relays nothing.
+pub const NO_GROUP: u64 = u64::MAX;
+
+/// The wake groups of N agents: contiguous id ranges of ⌈√N⌉; the first id of each
+/// is its leader.
+pub fn wake_groups(n: usize) -> Vec<std::ops::Range<usize>> {
+    let size = (n as f64).sqrt().ceil().max(1.0) as usize;
+    (0..n).step_by(size).map(|s| s..(s + size).min(n)).collect()
 }
 
 /// Node name of the coordinator.
@@ -319,6 +343,12 @@ mod tests {
         assert_eq!(agent_id_of_node("coordinator"), None);
         assert!(state_service("demo", 3).is_ok());
         assert_eq!(slot(7), 1);
+        let g = wake_groups(20);
+        assert_eq!(g.len(), 4);
+        assert_eq!(g[3], 15..20);
+        assert_eq!(g.iter().map(|r| r.len()).sum::<usize>(), 20);
+        assert_eq!(wake_groups(2), vec![0..2]);
+        assert_eq!(wake_groups(1), vec![0..1]);
     }
 
     #[test]

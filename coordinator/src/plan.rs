@@ -252,6 +252,10 @@ impl Plan {
         let nb = self.graph.neighbors(id);
         p.degree = nb.len() as u64;
         p.spin_us = spin_us;
+        let groups = protocol::wake_groups(self.n());
+        let g = groups.iter().position(|r| r.contains(&id)).unwrap_or(0);
+        p.group = g as u64;
+        p.leader = u64::from(groups.get(g).is_some_and(|r| r.start == id));
         p.a = self.law.a;
         p.b = self.law.b;
         p.k = self.law.k;

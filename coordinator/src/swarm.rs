@@ -3,15 +3,17 @@
 //!
 //! **Lockstep.** At step k the coordinator holds all N states of step k. It writes
 //! `Tick { step: k, RUN }` and fires `go`; each agent reads its neighbours' step-k
-//! states (slot k mod 2, step number checked), writes x(k+1) into slot (k+1) mod 2
-//! and fires `done`; the coordinator issues k+1 only once every state entry holds
+//! states (slot k mod 2, step number checked) and writes x(k+1) into slot
+//! (k+1) mod 2; the coordinator issues k+1 only once every state entry holds
 //! step k+1. The barrier counts *states*, not processes: whoever writes agent i's
 //! entry (the agent, or later a bridge for a remote host) satisfies it.
 //!
-//! **Waiting.** Spin for at most `spin_us` (the states of a running swarm usually
-//! arrive within that), then block on `done` in short slices; every 100 ms of
-//! waiting refreshes the heartbeat and checks the agents' health. With `spin_us = 0`
-//! every wait blocks.
+//! **Waiting.** The coordinator yields for at most `spin_us` (the states of a
+//! running swarm usually arrive within that), then sleeps in naps of 1/8 of the time
+//! already waited (20 µs to 5 ms), so a step's end is seen at most ~12 % late, a
+//! step costs O(log) wake-ups and no per-agent notification, and a stalled swarm
+//! costs next to nothing. Every 100 ms of waiting refreshes the heartbeat and
+//! checks the agents' health. With `spin_us = 0` nothing spins.
 //!
 //! **Cleanup.** Stop the agents (STOP tick), reap the children (kill after a grace
 //! period), remove dead nodes' resources, drop every service, then remove the
@@ -22,7 +24,6 @@ use crate::record::Recorder;
 use agent::dynamics::State;
 use agent::protocol::{self, Command, Limits, StateSample, SwarmInfo, Tick, slot};
 use iceoryx2::node::NodeView;
-use iceoryx2::port::listener::{Listener, ListenerWaitError};
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::reader::EntryHandle;
 use iceoryx2::port::writer::EntryHandleMut;
@@ -62,7 +63,9 @@ pub struct RunOptions {
 pub const DEFAULT_SPIN_US: u64 = 200;
 /// Grace period for agents to exit after STOP before they are killed.
 pub const STOP_GRACE: Duration = Duration::from_secs(3);
-const WAIT_SLICE: Duration = Duration::from_millis(10);
+const MIN_NAP: Duration = Duration::from_micros(20);
+const MAX_NAP: Duration = Duration::from_millis(5);
+const NAP_DIVISOR: u32 = 8;
 const HEALTH_PERIOD: Duration = Duration::from_millis(protocol::HEARTBEAT_PERIOD_MS);
 const NODE_SCAN_PERIOD: Duration = Duration::from_millis(500);
 
@@ -190,8 +193,7 @@ struct Services {
     tick: EntryHandleMut<Ipc, u64, Tick>,
     _go: event::PortFactory<Ipc>,
     go: Notifier<Ipc>,
-    _done: event::PortFactory<Ipc>,
-    done: Listener<Ipc>,
+    _go_groups: Vec<event::PortFactory<Ipc>>,
 }
 
 /// One running swarm, owned by the coordinator.
@@ -274,10 +276,11 @@ fn create_services(node: &Node<Ipc>, plan: &Plan, spin_us: u64) -> Result<Servic
         .map_err(ipc("control writer"))?
         .entry::<Tick>(&protocol::TICK_KEY)
         .map_err(ipc("tick entry"))?;
+    let groups = protocol::wake_groups(n);
     let go_svc = node
         .service_builder(&protocol::go_service(swarm).map_err(ipc("go name"))?)
         .event()
-        .max_listeners(wide)
+        .max_listeners(groups.len() + 2)
         .max_notifiers(2)
         .max_nodes(wide)
         .event_id_max_value(protocol::EVENT_ID_MAX)
@@ -287,19 +290,21 @@ fn create_services(node: &Node<Ipc>, plan: &Plan, spin_us: u64) -> Result<Servic
         .notifier_builder()
         .create()
         .map_err(ipc("go notifier"))?;
-    let done_svc = node
-        .service_builder(&protocol::done_service(swarm).map_err(ipc("done name"))?)
-        .event()
-        .max_listeners(2)
-        .max_notifiers(wide)
-        .max_nodes(wide)
-        .event_id_max_value(protocol::EVENT_ID_MAX)
-        .create()
-        .map_err(ipc("creating the done event"))?;
-    let done = done_svc
-        .listener_builder()
-        .create()
-        .map_err(ipc("done listener"))?;
+    let mut go_groups = Vec::with_capacity(groups.len());
+    for (g, members) in groups.iter().enumerate() {
+        go_groups.push(
+            node.service_builder(
+                &protocol::go_group_service(swarm, g).map_err(ipc("group go name"))?,
+            )
+            .event()
+            .max_listeners(members.len() + 1)
+            .max_notifiers(2)
+            .max_nodes(members.len() + 3)
+            .event_id_max_value(protocol::EVENT_ID_MAX)
+            .create()
+            .map_err(ipc(format!("creating wake group {g}'s go event")))?,
+        );
+    }
     Ok(Services {
         _plan: plan_svc,
         info,
@@ -309,8 +314,7 @@ fn create_services(node: &Node<Ipc>, plan: &Plan, spin_us: u64) -> Result<Servic
         tick,
         _go: go_svc,
         go,
-        _done: done_svc,
-        done,
+        _go_groups: go_groups,
     })
 }
 
@@ -546,7 +550,10 @@ impl<'a> Swarm<'a> {
     fn collect(&mut self, target: u64, timeout: Duration, joining: bool) -> Result<(), RunError> {
         let s = slot(target) as usize;
         let spin = Duration::from_micros(self.opts.spin_us);
-        let mut pending: Vec<usize> = (0..self.plan.n()).collect();
+        // A stack of ids still due, checked from the top until the first one that
+        // is not ready: each wake-up costs O(1) reads plus one per newly arrived
+        // state, instead of a rescan of every pending entry.
+        let mut pending: Vec<usize> = (0..self.plan.n()).rev().collect();
         let t0 = Instant::now();
         let mut last_health = t0;
         loop {
@@ -557,31 +564,29 @@ impl<'a> Swarm<'a> {
                     .as_ref()
                     .expect("services exist while the swarm runs")
                     .states;
-                let xs = &mut self.xs;
-                pending.retain(|&i| {
+                while let Some(&i) = pending.last() {
                     let sample = *states[i][s].get();
-                    if sample.step == target {
-                        xs[i] = sample.x;
-                        false
-                    } else {
-                        true
+                    if sample.step != target {
+                        break;
                     }
-                });
+                    self.xs[i] = sample.x;
+                    pending.pop();
+                }
             }
             if pending.is_empty() {
                 return Ok(());
             }
-            if t0.elapsed() < spin {
+            let waited = t0.elapsed();
+            if waited < spin {
                 // Yield, not a bare spin: N processes share 2 cores, and the one
                 // a spinner waits for must get to run.
                 std::thread::yield_now();
                 continue;
             }
-            match self.svc().done.timed_wait(|_| {}, WAIT_SLICE) {
-                // A signal interrupted the wait: the flag decides what happens next.
-                Ok(_) | Err(ListenerWaitError::InterruptSignal) => {}
-                Err(e) => return Err(ipc("waiting for done")(e)),
-            }
+            // Back off in naps proportional to the time already waited: the step's
+            // end is seen at most ~1/8 of its duration late, a step takes O(log)
+            // wake-ups, and a stalled swarm costs almost nothing while it is named.
+            std::thread::sleep((waited / NAP_DIVISOR).clamp(MIN_NAP, MAX_NAP));
             self.check_signal(target.saturating_sub(1))?;
             if last_health.elapsed() >= HEALTH_PERIOD {
                 last_health = Instant::now();
