@@ -1,40 +1,48 @@
 #!/usr/bin/env bash
-# The main job: the paper's section 6.2/6.3 story on its default network
-# (N = 20, d = 6, A = [[1.07, 1], [0, 1]], B = [0; 1]), as far as the project
-# builds it today — the analysis: the leaderless gain, grounding node 0 destroys
-# consensusability (δ̄ < M(A) < δ), and the greedy countermeasure grounds one more
-# node to restore it. Builds what it needs; writes its files under --out.
+# The main job, end to end on the default scenario (the paper's section 6.2
+# network: N = 20, d = 6, A = [[1.07, 1], [0, 1]], B = [0; 1]):
+#   1. the analysis — the designed leaderless gain; grounding node 0 destroys
+#      consensusability (δ̄ < M(A) < δ); the greedy countermeasure restores it;
+#   2. the swarm — 20 agent processes over iceoryx2, driven in lockstep by the
+#      coordinator, checked bit for bit against the in-process reference.
+# (Attacks and the live countermeasure come with the attacker, see ARCHITECTURE.md.)
+# Builds what it needs; writes its files under --out.
 #
-# Usage: scripts/demo.sh [--out DIR] [--seed S]
+# Usage: scripts/demo.sh [--out DIR]
 set -euo pipefail
 
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 out="runs/demo"
-seed=1051
 while [ $# -gt 0 ]; do
   case "$1" in
     --out) out="${2:?--out needs a directory}"; shift 2 ;;
-    --seed) seed="${2:?--seed needs a number}"; shift 2 ;;
-    -h|--help) sed -n '2,10p' "$0"; exit 0 ;;
+    -h|--help) sed -n '2,13p' "$0"; exit 0 ;;
     *) echo "demo.sh: unknown argument: $1 (see --help)" >&2; exit 2 ;;
   esac
 done
 
-cargo build --release --quiet -p topology --manifest-path "$root/Cargo.toml"
-topology="${CARGO_TARGET_DIR:-$root/target}/release/topology"
-
+cargo build --release --quiet -p topology -p agent -p coordinator --manifest-path "$root/Cargo.toml"
+bin="${CARGO_TARGET_DIR:-$root/target}/release"
 mkdir -p "$out"
-a="1.07,1;0,1"
-b="0;1"
-"$topology" generate --n 20 --d 6 --seed "$seed" -o "$out/graph.json" >/dev/null
-"$topology" analyze --graph "$out/graph.json" --ground 0 --a "$a" --b "$b" --json >"$out/analysis.json"
-"$topology" analyze --graph "$out/graph.json" --ground 0 --a "$a" --b "$b" | tee "$out/analysis.txt"
 
-# The story must hold, or the demo fails: grounding breaks consensusability and
-# the countermeasure restores it.
+echo "== analysis (topology)"
+"$bin/topology" generate --n 20 --d 6 --seed 1051 -o "$out/graph.json" >/dev/null
+"$bin/topology" analyze --graph "$out/graph.json" --ground 0 --a "1.07,1;0,1" --b "0;1" --json >"$out/analysis.json"
+"$bin/topology" analyze --graph "$out/graph.json" --ground 0 --a "1.07,1;0,1" --b "0;1" | tee "$out/analysis.txt"
 grep -q '"grounded_consensusable": false' "$out/analysis.json" ||
   { echo "demo.sh: expected grounding node 0 to destroy consensusability" >&2; exit 1; }
 grep -q '"added": \[\]' "$out/analysis.json" &&
   { echo "demo.sh: expected the countermeasure to ground more nodes" >&2; exit 1; }
+
 echo
-echo "files: $out/graph.json $out/analysis.json $out/analysis.txt"
+echo "== swarm (20 agent processes) and reference"
+"$bin/coordinator" run --out "$out/swarm"
+"$bin/coordinator" simulate --out "$out/reference" >/dev/null
+if cmp -s "$out/swarm/trajectories.csv" "$out/reference/trajectories.csv"; then
+  echo "multi-process trajectories equal the in-process reference bit for bit"
+else
+  echo "demo.sh: the swarm's trajectories differ from the reference" >&2
+  exit 1
+fi
+echo
+echo "files: $out/analysis.txt $out/swarm/ (trajectories.csv, disagreement.csv, summary.json, run.log)"

@@ -545,3 +545,37 @@ fn output_piped_into_head_leaves_no_orphans() {
     assert!(wait_bounded(&mut sh, Duration::from_secs(60)).success());
     ts.assert_clean();
 }
+
+#[test]
+fn swarm_sh_launches_a_join_mode_swarm() {
+    let ts = TestSwarm::new("script");
+    let sc = ts.scenario(12, 3, 80, "");
+    let bin_dir = workspace_bin("coordinator")
+        .parent()
+        .expect("bin dir")
+        .to_path_buf();
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("scripts/swarm.sh");
+    let mut sh = Command::new("bash")
+        .arg(&script)
+        .arg(&sc)
+        .args(["--out", ts.out("run").to_str().expect("utf-8")])
+        .env("GROUNDING_SWARM_BIN_DIR", &bin_dir)
+        .env("RUST_LOG", "warn")
+        .stdout(Stdio::null())
+        .spawn()
+        .expect("swarm.sh");
+    assert!(wait_bounded(&mut sh, Duration::from_secs(60)).success());
+    simulate(&ts, &sc, &ts.out("ref"));
+    assert_bit_equal(&ts.out("run"), &ts.out("ref"));
+    ts.assert_clean();
+    // A bad scenario starts nothing and exits 2.
+    let bad = ts.dir.join("bad.toml");
+    std::fs::write(&bad, "name = \"x\"\nsteps = 0\n").expect("write");
+    let o = Command::new("bash")
+        .arg(&script)
+        .arg(&bad)
+        .env("GROUNDING_SWARM_BIN_DIR", &bin_dir)
+        .output()
+        .expect("swarm.sh");
+    assert_eq!(o.status.code(), Some(2));
+}

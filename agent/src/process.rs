@@ -118,8 +118,11 @@ pub struct Outcome {
     pub steps: u64,
 }
 
-/// Slice of a blocking wait: short enough to check the heartbeat and signals.
-const WAIT_SLICE: Duration = Duration::from_millis(100);
+/// Slice of a blocking wait. Every slice costs a wake-up (≈ 7 syscalls), so an idle
+/// swarm of N agents pays N/slice wake-ups per second; 500 ms keeps 200 idle agents
+/// near 2 % of one core, and adds at most 0.5 s to noticing a dead coordinator
+/// (signals interrupt the wait at once).
+const WAIT_SLICE: Duration = Duration::from_millis(500);
 /// Poll period while waiting for a swarm to appear.
 const JOIN_POLL: Duration = Duration::from_millis(20);
 
@@ -172,13 +175,25 @@ fn open_ports(
     start: Instant,
 ) -> Result<(Ports, AgentPlan), AgentError> {
     let swarm = &opts.swarm;
-    let plan_svc = node
-        .service_builder(&protocol::plan_service(swarm)?)
-        .blackboard_opener::<u64>()
-        .max_readers(1)
-        .max_nodes(1)
-        .open()
-        .map_err(ipc("opening the plan"))?;
+    // The coordinator may still be creating the plan board (it exists, half-made):
+    // retry until the join timeout, then report the last reason.
+    let plan_name = protocol::plan_service(swarm)?;
+    let plan_svc = loop {
+        match node
+            .service_builder(&plan_name)
+            .blackboard_opener::<u64>()
+            .max_readers(1)
+            .max_nodes(1)
+            .open()
+        {
+            Ok(svc) => break svc,
+            Err(e) if start.elapsed() < opts.join_timeout && !stop.load(Ordering::Relaxed) => {
+                tracing::debug!(error = ?e, "plan not ready yet");
+                std::thread::sleep(JOIN_POLL);
+            }
+            Err(e) => return Err(ipc("opening the plan")(e)),
+        }
+    };
     let plan_reader = plan_svc
         .reader_builder()
         .create()

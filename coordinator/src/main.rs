@@ -33,6 +33,17 @@ enum Cmd {
     Simulate(SimArgs),
     /// Measure the runtime: steps/s, latency, CPU per agent-step, join time.
     Bench(BenchArgs),
+    /// Validate a scenario and print "NAME N" (or JSON): nothing is created.
+    Check(CheckArgs),
+}
+
+#[derive(Args)]
+struct CheckArgs {
+    /// Scenario file (TOML); the embedded default scenario when absent.
+    scenario: Option<PathBuf>,
+    /// Print JSON.
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(Args)]
@@ -226,6 +237,24 @@ fn main() -> ExitCode {
     }
     let _ = rlimit::increase_nofile_limit(u64::MAX);
     match cli.cmd {
+        Cmd::Check(a) => match commands::load_plan(a.scenario.as_deref()) {
+            Ok((_, plan)) => {
+                if a.json {
+                    out(&json(&serde_json::json!({
+                        "name": plan.name,
+                        "n_agents": plan.n(),
+                        "dim": plan.dim(),
+                        "steps": plan.steps,
+                        "k": plan.k(),
+                        "gain_source": plan.gain_source,
+                    })));
+                } else {
+                    out(&format!("{} {}\n", plan.name, plan.n()));
+                }
+                ExitCode::SUCCESS
+            }
+            Err(e) => fail(&e),
+        },
         Cmd::Simulate(a) => {
             let (ls, plan) = match commands::load_plan(a.common.scenario.as_deref()) {
                 Ok(x) => x,
@@ -235,7 +264,16 @@ fn main() -> ExitCode {
                 .common
                 .out
                 .unwrap_or_else(|| PathBuf::from("runs").join(&plan.name));
-            init_logging(None);
+            if let Err(e) = std::fs::create_dir_all(&dir) {
+                eprintln!("coordinator: error: run directory {}: {e}", dir.display());
+                return ExitCode::from(2);
+            }
+            init_logging(Some(&dir.join("run.log")));
+            tracing::info!(
+                agents = plan.n(),
+                steps = plan.steps,
+                "reference simulation"
+            );
             match commands::simulate(&ls, &plan, &dir) {
                 Ok(s) => {
                     out(&if a.common.json {

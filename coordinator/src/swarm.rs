@@ -428,6 +428,11 @@ impl<'a> Swarm<'a> {
             last_scan: Instant::now(),
             xs: vec![[0.0; protocol::MAX_DIM]; plan.n()],
         };
+        // Spinning pays only when the next event follows within the budget; a paced
+        // clock's period is far longer, so a paced swarm never spins.
+        if swarm.opts.rate_hz.is_some() {
+            swarm.opts.spin_us = 0;
+        }
         let services = create_services(&node, plan, swarm.opts.spin_us);
         swarm.node = Some(node);
         let services = services?;
@@ -676,6 +681,11 @@ impl<'a> Swarm<'a> {
             stats.steps = k + 1;
         }
         stats.loop_time = t_loop.elapsed();
+        tracing::info!(
+            steps = stats.steps,
+            seconds = stats.loop_time.as_secs_f64(),
+            "all steps done"
+        );
         if let (Some(a), Some(b)) = (cpu0_self, cpu_seconds(std::process::id())) {
             stats.coordinator_cpu = b - a;
         }
