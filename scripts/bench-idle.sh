@@ -13,13 +13,11 @@ trap 'rm -rf "$tmp"' EXIT
 sizes=("$@")
 [ ${#sizes[@]} -gt 0 ] || sizes=(20 200)
 
-cpu_ns() { # total CPU ns of every process whose command line names the swarm
-  local t=0 p v
+cpu_sample() { # "pid ns" for every process whose command line names the swarm
+  local p
   for p in $(pgrep -f -- "$1" || true); do
-    v=$(cut -d' ' -f1 "/proc/$p/schedstat" 2>/dev/null || echo 0)
-    t=$((t + v))
-  done
-  echo "$t"
+    echo "$p $(cut -d' ' -f1 "/proc/$p/schedstat" 2>/dev/null || echo 0)"
+  done | sort
 }
 
 measure() { # name, window seconds, coordinator flags...
@@ -30,11 +28,13 @@ measure() { # name, window seconds, coordinator flags...
   until grep -q "all agents joined" "$tmp/$name/run.log" 2>/dev/null; do sleep 0.1; done
   sleep 0.5
   local a b
-  a=$(cpu_ns "$name")
+  a=$(cpu_sample "$name")
   sleep "$window"
-  b=$(cpu_ns "$name")
+  b=$(cpu_sample "$name")
   wait "$pid" || true
-  awk -v d=$((b - a)) -v w="$window" 'BEGIN { printf "%.2f", 100 * d / (w * 1e9) }'
+  # Only processes present in both samples: the swarm's members.
+  join <(echo "$a") <(echo "$b") |
+    awk -v w="$window" '{ d += $3 - $2 } END { printf "%.2f", 100 * d / (w * 1e9) }'
 }
 
 printf '%6s %22s %22s\n' N "waiting (% of a core)" "--rate 50 (% of a core)"

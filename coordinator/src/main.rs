@@ -173,21 +173,23 @@ fn out(text: &str) {
     let _ = o.write_all(text.as_bytes()).and_then(|()| o.flush());
 }
 
+/// Diagnostics: warnings on stderr, the run's story (info) in its `run.log`;
+/// `RUST_LOG` overrides both.
 fn init_logging(log_file: Option<&Path>) {
-    let filter = || {
+    let filter = |default: &str| {
         tracing_subscriber::EnvFilter::try_from_default_env()
-            .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info,iceoryx2=warn"))
+            .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(default))
     };
     let stderr = tracing_subscriber::fmt::layer()
         .with_writer(std::io::stderr)
-        .with_filter(filter());
+        .with_filter(filter("warn"));
     let file = log_file
         .and_then(|p| std::fs::File::create(p).ok())
         .map(|f| {
             tracing_subscriber::fmt::layer()
                 .with_ansi(false)
                 .with_writer(std::sync::Mutex::new(f))
-                .with_filter(filter())
+                .with_filter(filter("info,iceoryx2=warn"))
         });
     let _ = tracing_subscriber::registry()
         .with(stderr)
