@@ -13,6 +13,7 @@ use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::reader::EntryHandle;
 use iceoryx2::port::writer::EntryHandleMut;
 use iceoryx2::prelude::*;
+use iceoryx2::service::builder::blackboard::BlackboardOpenError;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 use thiserror::Error;
@@ -137,19 +138,14 @@ struct Ports {
     relay: Option<Notifier<Ipc>>,
 }
 
-fn wait_for_swarm(
-    opts: &AgentOptions,
-    cfg: &iceoryx2::config::Config,
-    stop: &AtomicBool,
-) -> Result<(), AgentError> {
+fn wait_for_swarm(opts: &AgentOptions, stop: &AtomicBool) -> Result<(), AgentError> {
     let start = Instant::now();
     let root = protocol::swarm_root(&opts.swarm);
-    let plan = protocol::plan_service(&opts.swarm)?;
     loop {
         // Look before creating a node, so a missing swarm leaves no files behind.
-        if std::path::Path::new(&root).is_dir()
-            && Ipc::does_exist(&plan, cfg, MessagingPattern::Blackboard).unwrap_or(false)
-        {
+        // (Only the directory: iceoryx2's `does_exist` lists every node, which made
+        // the bring-up of N agents O(N²).)
+        if std::path::Path::new(&root).is_dir() {
             return Ok(());
         }
         if stop.load(Ordering::Relaxed) {
@@ -190,6 +186,12 @@ fn open_ports(
             Err(e) if start.elapsed() < opts.join_timeout && !stop.load(Ordering::Relaxed) => {
                 tracing::debug!(error = ?e, "plan not ready yet");
                 std::thread::sleep(JOIN_POLL);
+            }
+            Err(BlackboardOpenError::DoesNotExist) => {
+                return Err(AgentError::SwarmNotFound {
+                    swarm: swarm.clone(),
+                    waited: start.elapsed().as_secs_f64(),
+                });
             }
             Err(e) => return Err(ipc("opening the plan")(e)),
         }
@@ -336,7 +338,7 @@ fn open_ports(
 pub fn run(opts: &AgentOptions, stop: &AtomicBool) -> Result<Outcome, AgentError> {
     let start = Instant::now();
     let cfg = protocol::swarm_config(&opts.swarm)?;
-    wait_for_swarm(opts, &cfg, stop)?;
+    wait_for_swarm(opts, stop)?;
     let name = NodeName::new(&protocol::agent_node_name(opts.id)).map_err(ipc("node name"))?;
     let node = NodeBuilder::new()
         .name(&name)
