@@ -138,6 +138,27 @@ struct Ports {
     relay: Option<Notifier<Ipc>>,
 }
 
+/// Err when a join wait must end: a stop signal, or the join timeout.
+fn join_wait_over(
+    opts: &AgentOptions,
+    stop: &AtomicBool,
+    start: Instant,
+) -> Result<(), AgentError> {
+    if stop.load(Ordering::Relaxed) {
+        return Err(AgentError::Terminated {
+            id: opts.id,
+            step: 0,
+        });
+    }
+    if start.elapsed() >= opts.join_timeout {
+        return Err(AgentError::SwarmNotFound {
+            swarm: opts.swarm.clone(),
+            waited: start.elapsed().as_secs_f64(),
+        });
+    }
+    Ok(())
+}
+
 fn wait_for_swarm(opts: &AgentOptions, stop: &AtomicBool) -> Result<(), AgentError> {
     let start = Instant::now();
     let root = protocol::swarm_root(&opts.swarm);
@@ -148,18 +169,7 @@ fn wait_for_swarm(opts: &AgentOptions, stop: &AtomicBool) -> Result<(), AgentErr
         if std::path::Path::new(&root).is_dir() {
             return Ok(());
         }
-        if stop.load(Ordering::Relaxed) {
-            return Err(AgentError::Terminated {
-                id: opts.id,
-                step: 0,
-            });
-        }
-        if start.elapsed() >= opts.join_timeout {
-            return Err(AgentError::SwarmNotFound {
-                swarm: opts.swarm.clone(),
-                waited: start.elapsed().as_secs_f64(),
-            });
-        }
+        join_wait_over(opts, stop, start)?;
         std::thread::sleep(JOIN_POLL);
     }
 }
@@ -205,18 +215,7 @@ fn open_ports(
         .map_err(ipc("plan info entry"))?;
     // The coordinator writes the plan entries, then marks them ready.
     while info.get().ready == 0 {
-        if stop.load(Ordering::Relaxed) {
-            return Err(AgentError::Terminated {
-                id: opts.id,
-                step: 0,
-            });
-        }
-        if start.elapsed() >= opts.join_timeout {
-            return Err(AgentError::SwarmNotFound {
-                swarm: swarm.clone(),
-                waited: start.elapsed().as_secs_f64(),
-            });
-        }
+        join_wait_over(opts, stop, start)?;
         std::thread::sleep(JOIN_POLL);
     }
     let n = info.get().n_agents as usize;

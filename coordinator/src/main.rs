@@ -4,6 +4,8 @@
 
 use clap::{Args, Parser, Subcommand};
 use coordinator::commands::{self, CommandError};
+use coordinator::plan::Plan;
+use coordinator::scenario::LoadedScenario;
 use coordinator::swarm::{DEFAULT_SPIN_US, RunError, RunOptions};
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -219,6 +221,21 @@ fn summary_text(s: &commands::Summary) -> String {
     )
 }
 
+/// Loads the scenario, makes the run directory and starts logging into it.
+fn prepare(common: &Common) -> Result<(LoadedScenario, Plan, PathBuf), ExitCode> {
+    let (ls, plan) = commands::load_plan(common.scenario.as_deref()).map_err(|e| fail(&e))?;
+    let dir = common
+        .out
+        .clone()
+        .unwrap_or_else(|| PathBuf::from("runs").join(&plan.name));
+    if let Err(e) = std::fs::create_dir_all(&dir) {
+        eprintln!("coordinator: error: run directory {}: {e}", dir.display());
+        return Err(ExitCode::from(2));
+    }
+    init_logging(Some(&dir.join("run.log")));
+    Ok((ls, plan, dir))
+}
+
 fn fail(e: &CommandError) -> ExitCode {
     eprintln!("coordinator: error: {e}");
     ExitCode::from(match e {
@@ -242,14 +259,7 @@ fn main() -> ExitCode {
         Cmd::Check(a) => match commands::load_plan(a.scenario.as_deref()) {
             Ok((_, plan)) => {
                 if a.json {
-                    out(&json(&serde_json::json!({
-                        "name": plan.name,
-                        "n_agents": plan.n(),
-                        "dim": plan.dim(),
-                        "steps": plan.steps,
-                        "k": plan.k(),
-                        "gain_source": plan.gain_source,
-                    })));
+                    out(&json(&plan.facts()));
                 } else {
                     out(&format!("{} {}\n", plan.name, plan.n()));
                 }
@@ -258,19 +268,10 @@ fn main() -> ExitCode {
             Err(e) => fail(&e),
         },
         Cmd::Simulate(a) => {
-            let (ls, plan) = match commands::load_plan(a.common.scenario.as_deref()) {
+            let (ls, plan, dir) = match prepare(&a.common) {
                 Ok(x) => x,
-                Err(e) => return fail(&e),
+                Err(code) => return code,
             };
-            let dir = a
-                .common
-                .out
-                .unwrap_or_else(|| PathBuf::from("runs").join(&plan.name));
-            if let Err(e) = std::fs::create_dir_all(&dir) {
-                eprintln!("coordinator: error: run directory {}: {e}", dir.display());
-                return ExitCode::from(2);
-            }
-            init_logging(Some(&dir.join("run.log")));
             tracing::info!(
                 agents = plan.n(),
                 steps = plan.steps,
@@ -296,19 +297,10 @@ fn main() -> ExitCode {
                     return ExitCode::from(2);
                 }
             };
-            let (ls, plan) = match commands::load_plan(a.common.scenario.as_deref()) {
+            let (ls, plan, dir) = match prepare(&a.common) {
                 Ok(x) => x,
-                Err(e) => return fail(&e),
+                Err(code) => return code,
             };
-            let dir = a
-                .common
-                .out
-                .unwrap_or_else(|| PathBuf::from("runs").join(&plan.name));
-            if let Err(e) = std::fs::create_dir_all(&dir) {
-                eprintln!("coordinator: error: run directory {}: {e}", dir.display());
-                return ExitCode::from(2);
-            }
-            init_logging(Some(&dir.join("run.log")));
             match commands::run(&ls, &plan, &dir, opts, &signal) {
                 Ok((s, _)) => {
                     out(&if a.common.json {

@@ -244,6 +244,18 @@ impl Plan {
         self.law.k[..self.dim()].to_vec()
     }
 
+    /// The plan's facts as recorded in `plan.json` and printed by `check --json`.
+    pub fn facts(&self) -> serde_json::Value {
+        serde_json::json!({
+            "name": self.name,
+            "n_agents": self.n(),
+            "dim": self.dim(),
+            "steps": self.steps,
+            "k": self.k(),
+            "gain_source": self.gain_source,
+        })
+    }
+
     /// Agent `id`'s share of the plan.
     pub fn agent_plan(&self, id: usize, spin_us: u64) -> AgentPlan {
         let mut p = AgentPlan::EMPTY;

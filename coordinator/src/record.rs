@@ -65,17 +65,9 @@ impl Recorder {
         std::fs::create_dir_all(dir)?;
         std::fs::write(dir.join("scenario.toml"), scenario_text)?;
         std::fs::write(dir.join("graph.json"), plan.graph.to_json())?;
-        let plan_json = serde_json::json!({
-            "name": plan.name,
-            "n_agents": plan.n(),
-            "dim": plan.dim(),
-            "steps": plan.steps,
-            "k": plan.k(),
-            "gain_source": plan.gain_source,
-        });
         std::fs::write(
             dir.join("plan.json"),
-            serde_json::to_string_pretty(&plan_json)? + "\n",
+            serde_json::to_string_pretty(&plan.facts())? + "\n",
         )?;
         let mut traj =
             BufWriter::with_capacity(1 << 20, File::create(dir.join("trajectories.csv"))?);
