@@ -63,16 +63,7 @@ impl Law {
 
     /// x(k+1) = A x(k) + B u.
     pub fn advance(&self, x: &State, u: f64) -> State {
-        let n = self.dim;
-        let mut out = [0.0f64; MAX_DIM];
-        for r in 0..n {
-            let mut acc = 0.0;
-            for c in 0..n {
-                acc += self.a[r * MAX_DIM + c] * x[c];
-            }
-            out[r] = acc + self.b[r] * u;
-        }
-        out
+        affine(&self.a, &self.b, x, u, self.dim)
     }
 }
 
@@ -131,5 +122,331 @@ mod tests {
         let (x, h) = (s(&[5.0, 1.0]), s(&[5.0, 0.0]));
         let (xj, hj) = (s(&[0.0, 1.0]), s(&[0.0, 0.0]));
         assert_eq!(l.input(&x, &h, [(&xj, &hj)].into_iter()), 0.0);
+    }
+}
+
+/// How an agent computes its next state: the consensus law, or one of the paper's
+/// grounding modes (section 2.2), or the law plus a disturbance (section 6.1).
+// Fixed-size and Copy on purpose: no heap in the step loop; Ā is the large variant.
+#[allow(clippy::large_enum_variant)]
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Mode {
+    /// Eqs. (1), (2).
+    Law,
+    /// Mode 1: x_i(k) = c from the attack on (the state published for k0 + 1 and
+    /// after is `c`; with c = x_i(k0), the state simply stops).
+    Freeze {
+        /// The frozen value.
+        c: State,
+    },
+    /// Mode 2: u_i = 0, x_i(k+1) = Ā x_i(k).
+    CutInput {
+        /// Ā, row-major MAX_DIM×MAX_DIM block (A by default).
+        abar: [f64; MAX_DIM * MAX_DIM],
+    },
+    /// Mode 3: u_i = −K1 x_i + c1, so x_i(k+1) = (A − BK1) x_i(k) + B c1.
+    Hijack {
+        /// K1.
+        k1: State,
+        /// c1.
+        c1: f64,
+    },
+    /// Not a grounding: the consensus law plus an additive input w.
+    Disturb {
+        /// w.
+        w: f64,
+    },
+}
+
+/// x(k+1) = M x(k) + B·u for a row-major MAX_DIM×MAX_DIM block M (rows, then
+/// columns ascending; the one matrix-vector product of the step law).
+fn affine(m: &[f64; MAX_DIM * MAX_DIM], b: &State, x: &State, u: f64, dim: usize) -> State {
+    let mut out = [0.0f64; MAX_DIM];
+    for r in 0..dim {
+        let mut acc = 0.0;
+        for c in 0..dim {
+            acc += m[r * MAX_DIM + c] * x[c];
+        }
+        out[r] = acc + b[r] * u;
+    }
+    out
+}
+
+/// One step of agent i in `mode`. `Mode::Law` is exactly [`step`]: the same
+/// operations in the same order, so an unattacked agent's bits do not depend on
+/// which function computed them.
+pub fn step_mode<'a>(
+    law: &Law,
+    mode: &Mode,
+    x: &State,
+    h: &State,
+    neighbors: impl Iterator<Item = (&'a State, &'a State)>,
+) -> State {
+    match mode {
+        Mode::Law => step(law, x, h, neighbors),
+        Mode::Freeze { c } => *c,
+        Mode::CutInput { abar } => affine(abar, &law.b, x, 0.0, law.dim),
+        Mode::Hijack { k1, c1 } => {
+            // u = −K1 x + c1, then x⁺ = A x + B u: the law's own advance, so the
+            // grounded agent's arithmetic matches the paper's (A − BK1) x + B c1.
+            let mut kx = 0.0;
+            for c in 0..law.dim {
+                kx += k1[c] * x[c];
+            }
+            law.advance(x, -kx + c1)
+        }
+        Mode::Disturb { w } => {
+            let u = law.input(x, h, neighbors);
+            law.advance(x, u + w)
+        }
+    }
+}
+
+#[cfg(test)]
+mod mode_tests {
+    use super::*;
+
+    fn law() -> Law {
+        let mut a = [0.0; MAX_DIM * MAX_DIM];
+        a[0] = 1.07;
+        a[1] = 1.0;
+        a[MAX_DIM + 1] = 1.0;
+        let mut b = [0.0; MAX_DIM];
+        b[1] = 1.0;
+        let mut k = [0.0; MAX_DIM];
+        k[0] = 0.0476;
+        k[1] = 0.2036;
+        Law { dim: 2, a, b, k }
+    }
+
+    fn s(v: &[f64]) -> State {
+        let mut x = [0.0; MAX_DIM];
+        x[..v.len()].copy_from_slice(v);
+        x
+    }
+
+    #[test]
+    fn law_mode_is_bit_identical_to_step() {
+        let l = law();
+        let (x, h) = (s(&[0.3, -1.7]), s(&[]));
+        let nb = [s(&[1.1, 0.2]), s(&[-0.4, 2.5]), s(&[7.0, -3.0])];
+        let z = s(&[]);
+        let a = step(&l, &x, &h, nb.iter().map(|v| (v, &z)));
+        let b = step_mode(&l, &Mode::Law, &x, &h, nb.iter().map(|v| (v, &z)));
+        assert_eq!(a.map(f64::to_bits), b.map(f64::to_bits));
+    }
+
+    #[test]
+    fn freeze_and_cut_input_ignore_the_neighbours() {
+        let l = law();
+        let x = s(&[2.0, 1.0]);
+        let z = s(&[]);
+        let far = [s(&[100.0, 100.0])];
+        let c = s(&[5.0, 0.0]);
+        assert_eq!(
+            step_mode(&l, &Mode::Freeze { c }, &x, &z, far.iter().map(|v| (v, &z))),
+            c
+        );
+        // Cut input with Ā = A: x⁺ = A x exactly.
+        let cut = step_mode(
+            &l,
+            &Mode::CutInput { abar: l.a },
+            &x,
+            &z,
+            far.iter().map(|v| (v, &z)),
+        );
+        assert_eq!(cut[0], 1.07 * 2.0 + 1.0 * 1.0);
+        assert_eq!(cut[1], 1.0);
+    }
+
+    #[test]
+    fn hijack_converges_to_the_papers_set_point() {
+        // Section 6.1's lead vehicle: A double integrator, K1 = K, c1 = 1:
+        // c0 = (I − (A − BK1))⁻¹ B c1 = [c1/k1, 0].
+        let mut l = law();
+        l.a[0] = 1.0;
+        let k1 = s(&[0.0157, 0.1826]);
+        let mut x = s(&[3.0, -2.0]);
+        let z = s(&[]);
+        for _ in 0..5000 {
+            x = step_mode(
+                &l,
+                &Mode::Hijack { k1, c1: 1.0 },
+                &x,
+                &z,
+                std::iter::empty(),
+            );
+        }
+        assert!((x[0] - 1.0 / 0.0157).abs() < 1e-6, "{x:?}");
+        assert!(x[1].abs() < 1e-9);
+    }
+
+    #[test]
+    fn disturbance_adds_to_the_input() {
+        let l = law();
+        let x = s(&[1.0, 2.0]);
+        let z = s(&[]);
+        let nb = [s(&[2.0, 2.0])];
+        let base = step(&l, &x, &z, nb.iter().map(|v| (v, &z)));
+        let dist = step_mode(
+            &l,
+            &Mode::Disturb { w: 0.5 },
+            &x,
+            &z,
+            nb.iter().map(|v| (v, &z)),
+        );
+        assert_eq!(dist[0], base[0]);
+        assert!((dist[1] - base[1] - 0.5).abs() < 1e-15);
+    }
+}
+
+/// An attack order as given (defaults not yet resolved): what an attacker sends
+/// and what a scenario lists.
+// Fixed-size and Copy, like `Mode`.
+#[allow(clippy::large_enum_variant)]
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Grounding {
+    /// Mode 1; `None` freezes the state the agent holds when the order takes effect.
+    Freeze {
+        /// c, or the state at k0.
+        c: Option<State>,
+    },
+    /// Mode 2; `None` keeps Ā = A.
+    CutInput {
+        /// Ā, or A.
+        abar: Option<[f64; MAX_DIM * MAX_DIM]>,
+    },
+    /// Mode 3.
+    Hijack {
+        /// K1.
+        k1: State,
+        /// c1.
+        c1: f64,
+    },
+    /// An additive input w on steps [at, until].
+    Disturb {
+        /// w.
+        w: f64,
+        /// Last step disturbed.
+        until: u64,
+    },
+    /// Back to the consensus law.
+    Release,
+}
+
+/// One order for one agent, effective from step `at` (applied when computing
+/// x(at + 1) from the states of `at`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Order {
+    /// First step it applies to.
+    pub at: u64,
+    /// What to do.
+    pub what: Grounding,
+}
+
+/// The orders of one agent, and the mode in force: the one place that says which
+/// law an agent follows at step k. The agent process and the reference simulator
+/// both step through it, so attacked runs stay bit-equal too.
+#[derive(Debug, Clone, Default)]
+pub struct Schedule {
+    pending: Vec<Order>,
+    current: Option<(Mode, Option<u64>)>,
+}
+
+impl Schedule {
+    /// Adds an order (orders for the same step apply in the order given).
+    pub fn push(&mut self, order: Order) {
+        // Stable: equal steps keep their arrival order.
+        let pos = self.pending.partition_point(|o| o.at <= order.at);
+        self.pending.insert(pos, order);
+    }
+
+    /// Whether no order is pending or in force.
+    pub fn is_idle(&self) -> bool {
+        self.pending.is_empty() && self.current.is_none()
+    }
+
+    /// The mode for the step from k to k+1, given x_i(k); takes effect every
+    /// order with `at ≤ k` and ends a disturbance after its last step.
+    pub fn mode_at(&mut self, law: &Law, k: u64, x: &State) -> Mode {
+        while self.pending.first().is_some_and(|o| o.at <= k) {
+            let o = self.pending.remove(0);
+            self.current = match o.what {
+                Grounding::Release => None,
+                Grounding::Freeze { c } => Some((Mode::Freeze { c: c.unwrap_or(*x) }, None)),
+                Grounding::CutInput { abar } => Some((
+                    Mode::CutInput {
+                        abar: abar.unwrap_or(law.a),
+                    },
+                    None,
+                )),
+                Grounding::Hijack { k1, c1 } => Some((Mode::Hijack { k1, c1 }, None)),
+                Grounding::Disturb { w, until } => Some((Mode::Disturb { w }, Some(until))),
+            };
+        }
+        if let Some((_, Some(until))) = self.current
+            && k > until
+        {
+            self.current = None;
+        }
+        self.current.map_or(Mode::Law, |(m, _)| m)
+    }
+}
+
+#[cfg(test)]
+mod schedule_tests {
+    use super::*;
+
+    fn law() -> Law {
+        let mut a = [0.0; MAX_DIM * MAX_DIM];
+        a[0] = 1.0;
+        a[MAX_DIM + 1] = 1.0;
+        Law {
+            dim: 2,
+            a,
+            b: [0.0; MAX_DIM],
+            k: [0.0; MAX_DIM],
+        }
+    }
+
+    #[test]
+    fn orders_take_effect_at_their_step_and_disturbances_end() {
+        let l = law();
+        let mut s = Schedule::default();
+        let x = [1.0, 2.0, 0.0, 0.0, 0.0, 0.0];
+        s.push(Order {
+            at: 5,
+            what: Grounding::Freeze { c: None },
+        });
+        s.push(Order {
+            at: 2,
+            what: Grounding::Disturb { w: 1.0, until: 3 },
+        });
+        assert_eq!(s.mode_at(&l, 1, &x), Mode::Law);
+        assert_eq!(s.mode_at(&l, 2, &x), Mode::Disturb { w: 1.0 });
+        assert_eq!(s.mode_at(&l, 3, &x), Mode::Disturb { w: 1.0 });
+        assert_eq!(s.mode_at(&l, 4, &x), Mode::Law);
+        assert_eq!(s.mode_at(&l, 5, &x), Mode::Freeze { c: x });
+        // The frozen value is the state at k0, not at later steps.
+        assert_eq!(s.mode_at(&l, 6, &[9.0; MAX_DIM]), Mode::Freeze { c: x });
+        s.push(Order {
+            at: 7,
+            what: Grounding::Release,
+        });
+        assert_eq!(s.mode_at(&l, 7, &x), Mode::Law);
+        assert!(s.is_idle());
+    }
+
+    #[test]
+    fn a_late_order_applies_at_the_next_step() {
+        let l = law();
+        let mut s = Schedule::default();
+        let x = [0.0; MAX_DIM];
+        assert_eq!(s.mode_at(&l, 10, &x), Mode::Law);
+        s.push(Order {
+            at: 3,
+            what: Grounding::CutInput { abar: None },
+        });
+        assert_eq!(s.mode_at(&l, 11, &x), Mode::CutInput { abar: l.a });
     }
 }

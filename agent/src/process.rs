@@ -364,6 +364,7 @@ pub fn run(opts: &AgentOptions, stop: &AtomicBool) -> Result<Outcome, AgentError
     let mut k: u64 = 0;
     ports.own[0].update_with_copy(StateSample { step: 0, x });
 
+    let mut schedule = dynamics::Schedule::default();
     let mut relayed = (u64::MAX, Command::WAIT);
     let mut last_heartbeat = u64::MAX;
     let mut heard = Instant::now();
@@ -432,7 +433,10 @@ pub fn run(opts: &AgentOptions, stop: &AtomicBool) -> Result<Outcome, AgentError
             }
             xs[j] = sample.x;
         }
-        x = dynamics::step(&law, &x, &plan.h, xs.iter().zip(neighbor_h.iter()));
+        // The schedule holds the attack orders this agent has received (none yet:
+        // the fault-injection port comes with the attacker); it decides the law.
+        let mode = schedule.mode_at(&law, k, &x);
+        x = dynamics::step_mode(&law, &mode, &x, &plan.h, xs.iter().zip(neighbor_h.iter()));
         k += 1;
         ports.own[slot(k) as usize].update_with_copy(StateSample { step: k, x });
     }

@@ -1,36 +1,185 @@
-//! The in-process reference simulator: the same plan, the same step function
-//! ([`agent::dynamics::step`]), one process. The multi-process run must equal it bit
-//! for bit.
+//! The in-process reference simulator: the same plan, the same step law
+//! ([`agent::dynamics::step_mode`] through each agent's [`Schedule`]), one process.
+//! The multi-process run must equal it bit for bit.
 
 use crate::plan::Plan;
 use crate::record::Recorder;
-use agent::dynamics::{self, State};
+use agent::dynamics::{self, Schedule, State};
 
-/// Runs the plan in-process, handing every step's states to `record`.
-pub fn simulate(
+/// Runs the plan in-process with every agent following its schedule (attack
+/// orders; empty schedules follow the consensus law), handing every step's states
+/// to `record`.
+pub fn simulate_with(
     plan: &Plan,
+    schedules: &mut [Schedule],
     record: &mut dyn FnMut(u64, &[State]) -> std::io::Result<()>,
 ) -> std::io::Result<()> {
     let n = plan.n();
+    assert_eq!(schedules.len(), n, "one schedule per agent");
     let mut x: Vec<State> = plan.x0.clone();
     let mut next = x.clone();
     record(0, &x)?;
-    for k in 1..=plan.steps {
+    for k in 0..plan.steps {
         for i in 0..n {
+            let mode = schedules[i].mode_at(&plan.law, k, &x[i]);
             let nb = plan
                 .graph
                 .neighbors(i)
                 .iter()
                 .map(|&j| (&x[j], &plan.offsets[j]));
-            next[i] = dynamics::step(&plan.law, &x[i], &plan.offsets[i], nb);
+            next[i] = dynamics::step_mode(&plan.law, &mode, &x[i], &plan.offsets[i], nb);
         }
         std::mem::swap(&mut x, &mut next);
-        record(k, &x)?;
+        record(k + 1, &x)?;
     }
     Ok(())
+}
+
+/// Runs the plan in-process without attacks.
+pub fn simulate(
+    plan: &Plan,
+    record: &mut dyn FnMut(u64, &[State]) -> std::io::Result<()>,
+) -> std::io::Result<()> {
+    let mut schedules = vec![Schedule::default(); plan.n()];
+    simulate_with(plan, &mut schedules, record)
 }
 
 /// Runs the plan in-process into a recorder.
 pub fn simulate_into(plan: &Plan, rec: &mut Recorder) -> std::io::Result<()> {
     simulate(plan, &mut |k, xs| rec.record(k, xs))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::record::disagreement;
+    use crate::scenario::{DEFAULT_SCENARIO, parse};
+    use agent::dynamics::{Grounding, Order};
+    use std::path::Path;
+    use topology::{Dynamics, GroundSet, Method, spectrum, synthesis};
+
+    /// D(k) of the default scenario (section 6.2) with node 0 attacked at step 40.
+    fn run(what: Grounding, steps: u64) -> (Plan, Vec<f64>) {
+        let text = DEFAULT_SCENARIO.replace("steps = 300", &format!("steps = {steps}"));
+        let plan = Plan::build(&parse(Path::new("t.toml"), text).unwrap()).unwrap();
+        let mut schedules = vec![Schedule::default(); plan.n()];
+        schedules[0].push(Order { at: 40, what });
+        let mut d = Vec::new();
+        simulate_with(&plan, &mut schedules, &mut |_, xs| {
+            d.push(disagreement(xs, &plan.offsets, plan.dim()).0);
+            Ok(())
+        })
+        .unwrap();
+        (plan, d)
+    }
+
+    /// ρ̄ = max_i ρ(A − λ̄_i BK) over L̄({0}): the predicted growth rate of D.
+    fn predicted(plan: &Plan) -> f64 {
+        let a =
+            nalgebra::DMatrix::from_fn(2, 2, |i, j| plan.law.a[i * agent::protocol::MAX_DIM + j]);
+        let b = nalgebra::DMatrix::from_column_slice(2, 1, &plan.law.b[..2]);
+        let d = Dynamics::new(a, b).unwrap();
+        let k = d.gain(&plan.k()).unwrap();
+        let s = spectrum::grounded_spectrum(
+            &plan.graph,
+            &GroundSet::new(plan.n(), &[0]).unwrap(),
+            Method::Dense,
+            true,
+        )
+        .unwrap();
+        synthesis::loop_radius(&d, &k, &s, false).radius
+    }
+
+    /// Growth rate per step: the least-squares slope of ln D over [from, to]. D
+    /// oscillates when the dominant closed-loop eigenvalues are complex, so a fit
+    /// over many periods is needed, not a ratio of two points.
+    fn rate(d: &[f64], from: usize, to: usize) -> f64 {
+        let pts: Vec<(f64, f64)> = (from..=to).map(|k| (k as f64, d[k].ln())).collect();
+        let n = pts.len() as f64;
+        let (mx, my) = (
+            pts.iter().map(|p| p.0).sum::<f64>() / n,
+            pts.iter().map(|p| p.1).sum::<f64>() / n,
+        );
+        let sxy: f64 = pts.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum();
+        let sxx: f64 = pts.iter().map(|p| (p.0 - mx).powi(2)).sum();
+        (sxy / sxx).exp()
+    }
+
+    #[test]
+    fn grounding_destroys_consensus_at_the_predicted_rate() {
+        // Section 6.2: M(A) = 1.07 > δ̄, so the followers' error grows at
+        // ρ̄ = max ρ(A − λ̄_i BK) from the topology crate. Freeze and hijack throw
+        // the network far from consensus, and D's fitted rate is ρ̄.
+        let k = {
+            let (plan, _) = run(Grounding::Release, 1);
+            plan.law.k
+        };
+        for what in [
+            Grounding::Freeze { c: None },
+            Grounding::Hijack { k1: k, c1: 1.0 },
+        ] {
+            let (plan, d) = run(what, 500);
+            assert!(
+                d[40] < d[0] * 1e-2,
+                "{what:?}: no consensus before the attack"
+            );
+            let rho = predicted(&plan);
+            assert!(rho > 1.0);
+            let measured = rate(&d, 250, 500);
+            assert!(
+                (measured - rho).abs() < 2e-3,
+                "{what:?}: measured {measured}, predicted {rho}"
+            );
+        }
+    }
+
+    #[test]
+    fn cut_input_after_consensus_diverges_slowly() {
+        // Cutting the input of an agent already at consensus leaves it on the
+        // consensus trajectory (the paper's remark): only the residual disagreement
+        // and the round-off of states growing as 1.07^k seed the unstable grounded
+        // modes, so D grows, but from ~1e-3 and slower than the common trajectory.
+        let (plan, d) = run(Grounding::CutInput { abar: None }, 500);
+        let rho = predicted(&plan);
+        let measured = rate(&d, 250, 500);
+        assert!(measured > 1.0 && measured < 1.07, "measured {measured}");
+        assert!(
+            measured >= rho - 2e-3,
+            "measured {measured} below ρ̄ = {rho}"
+        );
+        assert!(
+            d[100] < 1e-1 && d[500] > d[100],
+            "D(100) = {}, D(500) = {}",
+            d[100],
+            d[500]
+        );
+    }
+
+    #[test]
+    fn unattacked_schedule_path_is_the_plain_law() {
+        let text = DEFAULT_SCENARIO.replace("steps = 300", "steps = 50");
+        let plan = Plan::build(&parse(Path::new("t.toml"), text).unwrap()).unwrap();
+        let mut plain = Vec::new();
+        simulate(&plan, &mut |_, xs| {
+            plain.push(xs.to_vec());
+            Ok(())
+        })
+        .unwrap();
+        // Hand-rolled loop over dynamics::step: the same bits.
+        let mut x = plan.x0.clone();
+        for k in 0..50usize {
+            let next: Vec<State> = (0..plan.n())
+                .map(|i| {
+                    let nb = plan
+                        .graph
+                        .neighbors(i)
+                        .iter()
+                        .map(|&j| (&x[j], &plan.offsets[j]));
+                    dynamics::step(&plan.law, &x[i], &plan.offsets[i], nb)
+                })
+                .collect();
+            x = next;
+            assert_eq!(x, plain[k + 1]);
+        }
+    }
 }
