@@ -579,3 +579,173 @@ fn swarm_sh_launches_a_join_mode_swarm() {
         .expect("swarm.sh");
     assert_eq!(o.status.code(), Some(2));
 }
+
+fn disagreement_series(out: &Path) -> Vec<f64> {
+    std::fs::read_to_string(out.join("disagreement.csv"))
+        .expect("disagreement.csv")
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').nth(1).expect("column").parse().expect("float"))
+        .collect()
+}
+
+#[test]
+fn every_grounding_mode_through_the_attacker_is_bit_equal_to_the_reference() {
+    let modes = [
+        ("freeze", "mode = \"freeze\""),
+        ("cut", "mode = \"cut-input\""),
+        (
+            "hijack",
+            "mode = \"hijack\"\nk1 = [0.0448, 0.2045]\nc1 = 1.0",
+        ),
+    ];
+    for (tag, mode) in modes {
+        let ts = TestSwarm::new(&format!("mode{tag}"));
+        let attack = format!("\n[[attack]]\nnode = 6\nat = 40\n{mode}\n");
+        let sc = ts.scenario(20, 6, 200, "");
+        let text = std::fs::read_to_string(&sc).expect("read") + &attack;
+        std::fs::write(&sc, text).expect("write");
+        let (status, err) = run_to_end(&ts, &sc, &ts.out("run"), &[]);
+        assert!(status.success(), "{tag}: {err}");
+        simulate(&ts, &sc, &ts.out("ref"));
+        assert_bit_equal(&ts.out("run"), &ts.out("ref"));
+        let d = disagreement_series(&ts.out("run"));
+        assert!(d[40] < 1e-2 * d[0], "{tag}: no consensus before the attack");
+        assert!(d[200] > d[60], "{tag}: D did not grow after the attack");
+        ts.assert_clean();
+    }
+}
+
+#[test]
+fn attacker_bad_input_is_exit_2_and_leaves_the_swarm_unharmed() {
+    let ts = TestSwarm::new("badattack");
+    let mut coord = start_long_run(&ts, 10);
+    let attacker = |args: &[&str]| {
+        Command::new(workspace_bin("attacker"))
+            .args(args)
+            .output()
+            .expect("attacker")
+    };
+    let name = ts.name.clone();
+    let cases: Vec<(Vec<&str>, &str)> = vec![
+        (
+            vec!["--swarm", &name, "--node", "3", "--at", "9999999", "melt"],
+            "melt",
+        ),
+        (
+            vec![
+                "--swarm", &name, "--node", "3", "--at", "9999999", "freeze", "--value", "1,2,3",
+            ],
+            "has 3 entries",
+        ),
+        (
+            vec![
+                "--swarm", &name, "--node", "3", "--at", "9999999", "hijack", "--k1", "1,NaN",
+                "--c1", "1",
+            ],
+            "NaN",
+        ),
+        (
+            vec![
+                "--swarm", &name, "--node", "10", "--at", "9999999", "release",
+            ],
+            "node 10 does not exist",
+        ),
+        (
+            vec![
+                "--swarm",
+                "nosuchswarm",
+                "--node",
+                "1",
+                "--at",
+                "5",
+                "release",
+                "--join-timeout",
+                "0.2",
+            ],
+            "not running",
+        ),
+        (
+            vec!["--swarm", &name, "--node", "x", "--at", "5", "release"],
+            "not a node id",
+        ),
+    ];
+    for (args, want) in cases {
+        let o = attacker(&args);
+        let err = String::from_utf8_lossy(&o.stderr).into_owned();
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains(want), "{args:?}: {err}");
+    }
+    // The swarm kept running through all of it.
+    assert!(
+        coord.try_wait().expect("try_wait").is_none(),
+        "the coordinator stopped"
+    );
+    let before = disagreement_series(&ts.out("run")).len();
+    std::thread::sleep(Duration::from_millis(300));
+    let after = disagreement_series(&ts.out("run")).len();
+    assert!(after >= before, "the swarm stalled");
+    assert!(
+        Command::new("kill")
+            .args(["-TERM", &coord.id().to_string()])
+            .status()
+            .expect("kill")
+            .success()
+    );
+    assert_eq!(
+        wait_bounded(&mut coord, Duration::from_secs(10)).code(),
+        Some(143)
+    );
+    ts.assert_clean();
+}
+
+#[test]
+fn two_attackers_at_once_both_take_effect() {
+    let ts = TestSwarm::new("twoatt");
+    let sc = ts.scenario(12, 3, 60, "");
+    let mut coord = ts
+        .coordinator(&[
+            "run",
+            sc.to_str().expect("utf-8"),
+            "--out",
+            ts.out("run").to_str().expect("utf-8"),
+            "--hold",
+            "2",
+        ])
+        .stdout(Stdio::null())
+        .spawn()
+        .expect("spawn coordinator");
+    let spawn = |node: &str| {
+        Command::new(workspace_bin("attacker"))
+            .args([
+                "--swarm",
+                &ts.name,
+                "--node",
+                node,
+                "--at",
+                "20",
+                "freeze",
+                "--join-timeout",
+                "10",
+            ])
+            .stdout(Stdio::null())
+            .spawn()
+            .expect("attacker")
+    };
+    let (mut a, mut b) = (spawn("1"), spawn("2,3"));
+    assert!(wait_bounded(&mut a, Duration::from_secs(20)).success());
+    assert!(wait_bounded(&mut b, Duration::from_secs(20)).success());
+    assert!(wait_bounded(&mut coord, Duration::from_secs(60)).success());
+    let traj = std::fs::read_to_string(ts.out("run").join("trajectories.csv")).expect("read");
+    for node in [1, 2, 3] {
+        let at = |k: u64| {
+            traj.lines()
+                .find(|l| l.starts_with(&format!("{k},{node},")))
+                .map(|l| l.split_once(',').map(|(_, r)| r.to_string()))
+                .expect("row")
+        };
+        assert_eq!(at(21), at(60), "node {node} not frozen");
+        assert_ne!(at(19), at(20), "node {node} frozen too early");
+    }
+    ts.assert_clean();
+}

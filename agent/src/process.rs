@@ -136,6 +136,8 @@ struct Ports {
     tick: EntryHandle<Ipc, u64, Tick>,
     go: Listener<Ipc>,
     relay: Option<Notifier<Ipc>>,
+    attack_count: EntryHandle<Ipc, u64, u64>,
+    attack_slots: Vec<EntryHandle<Ipc, u64, protocol::AttackOrder>>,
 }
 
 /// Err when a join wait must end: a stop signal, or the join timeout.
@@ -319,6 +321,24 @@ fn open_ports(
     } else {
         None
     };
+    // The fault-injection port: a compromised node's channel, opened by every agent.
+    let attack_reader = node
+        .service_builder(&protocol::attack_service(swarm)?)
+        .blackboard_opener::<u64>()
+        .max_readers(1)
+        .max_nodes(1)
+        .open()
+        .map_err(ipc("opening the attack port"))?
+        .reader_builder()
+        .create()
+        .map_err(ipc("attack reader"))?;
+    let attack_count = attack_reader
+        .entry::<u64>(&protocol::ATTACK_COUNT_KEY)
+        .map_err(ipc("attack count"))?;
+    let attack_slots = (0..protocol::ATTACK_SLOTS as u64)
+        .map(|i| attack_reader.entry::<protocol::AttackOrder>(&i))
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(ipc("attack slots"))?;
     Ok((
         Ports {
             info,
@@ -327,6 +347,8 @@ fn open_ports(
             tick,
             go,
             relay,
+            attack_count,
+            attack_slots,
         },
         plan,
     ))
@@ -365,6 +387,9 @@ pub fn run(opts: &AgentOptions, stop: &AtomicBool) -> Result<Outcome, AgentError
     ports.own[0].update_with_copy(StateSample { step: 0, x });
 
     let mut schedule = dynamics::Schedule::default();
+    // Orders already in the ring when this agent joined are for it too: a scenario's
+    // attacks are injected before step 0, possibly before a late agent joins.
+    let mut orders_seen: u64 = 0;
     let mut relayed = (u64::MAX, Command::WAIT);
     let mut last_heartbeat = u64::MAX;
     let mut heard = Instant::now();
@@ -433,8 +458,36 @@ pub fn run(opts: &AgentOptions, stop: &AtomicBool) -> Result<Outcome, AgentError
             }
             xs[j] = sample.x;
         }
-        // The schedule holds the attack orders this agent has received (none yet:
-        // the fault-injection port comes with the attacker); it decides the law.
+        // Orders received by now take effect at their step (or now, if late); the
+        // schedule decides the law.
+        let count = *ports.attack_count.get();
+        if count.saturating_sub(orders_seen) > protocol::ATTACK_SLOTS as u64 {
+            tracing::warn!(
+                id = opts.id,
+                lost = count - orders_seen - protocol::ATTACK_SLOTS as u64,
+                "attack orders overwritten before they were read"
+            );
+            orders_seen = count - protocol::ATTACK_SLOTS as u64;
+        }
+        while orders_seen < count {
+            let wire =
+                *ports.attack_slots[(orders_seen % protocol::ATTACK_SLOTS as u64) as usize].get();
+            orders_seen += 1;
+            if wire.targets(opts.id)
+                && let Some(order) = wire.order()
+            {
+                if order.at < k {
+                    tracing::warn!(
+                        id = opts.id,
+                        at = order.at,
+                        step = k,
+                        "attack order arrived late; applied now"
+                    );
+                }
+                tracing::info!(id = opts.id, at = order.at, "attack order received");
+                schedule.push(order);
+            }
+        }
         let mode = schedule.mode_at(&law, k, &x);
         x = dynamics::step_mode(&law, &mode, &x, &plan.h, xs.iter().zip(neighbor_h.iter()));
         k += 1;

@@ -11,6 +11,7 @@
 //! | `S/control` | blackboard, key 0 | coordinator → agents | [`Tick`] |
 //! | `S/go` | event | coordinator → group leaders | "a new tick is written" |
 //! | `S/go/<g>` | event | leader of group g → the group's other members | the same, relayed |
+//! | `S/attack` | blackboard, keys 0..[`ATTACK_SLOTS`] and [`ATTACK_COUNT_KEY`] | attackers (one at a time) → agents (never the coordinator) | [`AttackOrder`] ring, order count |
 //!
 //! The wake-up is a two-level tree ([`wake_groups`]): one notification costs the
 //! sender a `sendto` per listener, and waking a blocked process is the expensive
@@ -290,6 +291,153 @@ pub fn wake_groups(n: usize) -> Vec<std::ops::Range<usize>> {
     (0..n).step_by(size).map(|s| s..(s + size).min(n)).collect()
 }
 
+/// `S/attack`: the fault-injection port (a compromised node's channel). The
+/// coordinator creates it but never reads it: the defender is not told.
+///
+/// A blackboard, not publish-subscribe: an attacker exits right after injecting,
+/// and a publisher's samples vanish with it before agents that were waiting could
+/// map its segment. Orders live in a ring of [`ATTACK_SLOTS`] entries owned by the
+/// service, with a count; a blackboard has one writer at a time, which serialises
+/// concurrent attackers (each takes the writer, appends, and lets go).
+pub fn attack_service(swarm: &str) -> Result<ServiceName, ProtocolError> {
+    service(swarm, "attack")
+}
+
+/// Orders the attack ring holds; an agent must read them within this many orders.
+pub const ATTACK_SLOTS: usize = 64;
+/// Key of the order count (a `u64`) in the attack board.
+pub const ATTACK_COUNT_KEY: u64 = u64::MAX;
+/// Readers of the attack board beyond the agents: attackers reading the count.
+pub const ATTACK_EXTRA_READERS: usize = 8;
+/// Orders a scenario may list (they are injected before step 0).
+pub const ATTACK_BUFFER: usize = ATTACK_SLOTS / 2;
+/// Words of the target bit set (MAX_AGENTS bits).
+pub const TARGET_WORDS: usize = MAX_AGENTS / 64;
+
+/// One attack order: which agents, from which step, doing what. One sample carries
+/// every target of one attacker invocation.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("grounding_swarm::AttackOrder")]
+pub struct AttackOrder {
+    /// Bit i set: agent i obeys.
+    pub targets: [u64; TARGET_WORDS],
+    /// First step the order applies to (x(at + 1) is the first state it shapes).
+    pub at: u64,
+    /// Last disturbed step (`disturb`).
+    pub until: u64,
+    /// [`AttackOrder::FREEZE`] … [`AttackOrder::RELEASE`].
+    pub kind: u32,
+    /// Bit 0: `c` given; bit 1: `abar` given.
+    pub flags: u32,
+    /// Freeze value.
+    pub c: [f64; MAX_DIM],
+    /// Ā, row-major MAX_DIM×MAX_DIM block.
+    pub abar: [f64; MAX_DIM * MAX_DIM],
+    /// K1 (hijack).
+    pub k1: [f64; MAX_DIM],
+    /// c1 (hijack).
+    pub c1: f64,
+    /// w (disturb).
+    pub w: f64,
+}
+
+impl AttackOrder {
+    /// Mode 1.
+    pub const FREEZE: u32 = 1;
+    /// Mode 2.
+    pub const CUT_INPUT: u32 = 2;
+    /// Mode 3.
+    pub const HIJACK: u32 = 3;
+    /// Additive input.
+    pub const DISTURB: u32 = 4;
+    /// Back to the law.
+    pub const RELEASE: u32 = 5;
+
+    /// An empty slot (no target, unknown kind).
+    pub const NONE: AttackOrder = AttackOrder {
+        targets: [0; TARGET_WORDS],
+        at: 0,
+        until: 0,
+        kind: 0,
+        flags: 0,
+        c: [0.0; MAX_DIM],
+        abar: [0.0; MAX_DIM * MAX_DIM],
+        k1: [0.0; MAX_DIM],
+        c1: 0.0,
+        w: 0.0,
+    };
+
+    /// Encodes an order for `targets`.
+    pub fn new(targets: &[usize], order: &crate::dynamics::Order) -> AttackOrder {
+        use crate::dynamics::Grounding as G;
+        let mut o = AttackOrder {
+            at: order.at,
+            ..AttackOrder::NONE
+        };
+        for &t in targets {
+            o.targets[t / 64] |= 1 << (t % 64);
+        }
+        match order.what {
+            G::Freeze { c } => {
+                o.kind = Self::FREEZE;
+                if let Some(c) = c {
+                    o.c = c;
+                    o.flags |= 1;
+                }
+            }
+            G::CutInput { abar } => {
+                o.kind = Self::CUT_INPUT;
+                if let Some(a) = abar {
+                    o.abar = a;
+                    o.flags |= 2;
+                }
+            }
+            G::Hijack { k1, c1 } => {
+                o.kind = Self::HIJACK;
+                o.k1 = k1;
+                o.c1 = c1;
+            }
+            G::Disturb { w, until } => {
+                o.kind = Self::DISTURB;
+                o.w = w;
+                o.until = until;
+            }
+            G::Release => o.kind = Self::RELEASE,
+        }
+        o
+    }
+
+    /// Whether agent `id` is targeted.
+    pub fn targets(&self, id: usize) -> bool {
+        id < MAX_AGENTS && self.targets[id / 64] & (1 << (id % 64)) != 0
+    }
+
+    /// Decodes the order (None for an unknown kind: ignored, never guessed).
+    pub fn order(&self) -> Option<crate::dynamics::Order> {
+        use crate::dynamics::Grounding as G;
+        let what = match self.kind {
+            Self::FREEZE => G::Freeze {
+                c: (self.flags & 1 != 0).then_some(self.c),
+            },
+            Self::CUT_INPUT => G::CutInput {
+                abar: (self.flags & 2 != 0).then_some(self.abar),
+            },
+            Self::HIJACK => G::Hijack {
+                k1: self.k1,
+                c1: self.c1,
+            },
+            Self::DISTURB => G::Disturb {
+                w: self.w,
+                until: self.until,
+            },
+            Self::RELEASE => G::Release,
+            _ => return None,
+        };
+        Some(crate::dynamics::Order { at: self.at, what })
+    }
+}
+
 /// Node name of the coordinator.
 pub const COORDINATOR_NODE: &str = "coordinator";
 
@@ -349,6 +497,16 @@ mod tests {
         assert_eq!(g.iter().map(|r| r.len()).sum::<usize>(), 20);
         assert_eq!(wake_groups(2), vec![0..2]);
         assert_eq!(wake_groups(1), vec![0..1]);
+        let order = crate::dynamics::Order {
+            at: 50,
+            what: crate::dynamics::Grounding::Hijack {
+                k1: [0.5; MAX_DIM],
+                c1: 1.0,
+            },
+        };
+        let wire = AttackOrder::new(&[6, 10, 700], &order);
+        assert!(wire.targets(6) && wire.targets(10) && wire.targets(700) && !wire.targets(7));
+        assert_eq!(wire.order(), Some(order));
     }
 
     #[test]

@@ -77,6 +77,9 @@ struct Runtime {
     /// The agent binary (default: `agent` beside this binary).
     #[arg(long, env = "GROUNDING_SWARM_AGENT")]
     agent_bin: Option<PathBuf>,
+    /// The attacker binary for scenario attacks (default: `attacker` beside this binary).
+    #[arg(long, env = "GROUNDING_SWARM_ATTACKER")]
+    attacker_bin: Option<PathBuf>,
 }
 
 #[derive(Args)]
@@ -138,11 +141,18 @@ fn options(rt: &Runtime, join: bool, rate: Option<f64>, hold: f64) -> Result<Run
             "--rate must be a positive number of steps per second, not {r}"
         ));
     }
+    let beside = |name: &str| -> Result<PathBuf, String> {
+        Ok(std::env::current_exe()
+            .map_err(|e| format!("cannot locate this binary: {e}"))?
+            .with_file_name(format!("{name}{}", std::env::consts::EXE_SUFFIX)))
+    };
     let agent_bin = match &rt.agent_bin {
         Some(p) => p.clone(),
-        None => std::env::current_exe()
-            .map_err(|e| format!("cannot locate this binary: {e}"))?
-            .with_file_name(format!("agent{}", std::env::consts::EXE_SUFFIX)),
+        None => beside("agent")?,
+    };
+    let attacker_bin = match &rt.attacker_bin {
+        Some(p) => p.clone(),
+        None => beside("attacker")?,
     };
     if !join && !agent_bin.is_file() {
         return Err(format!(
@@ -159,6 +169,7 @@ fn options(rt: &Runtime, join: bool, rate: Option<f64>, hold: f64) -> Result<Run
             rt.spin_us.unwrap_or(DEFAULT_SPIN_US)
         },
         agent_bin,
+        attacker_bin,
         join_timeout: seconds(
             "--join-timeout",
             rt.join_timeout.unwrap_or(if join { 60.0 } else { 10.0 }),

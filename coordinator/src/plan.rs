@@ -35,6 +35,8 @@ pub struct Plan {
     pub x0: Vec<State>,
     /// h_i.
     pub offsets: Vec<State>,
+    /// The scenario's attacks, checked against the plan, in scenario order.
+    pub attacks: Vec<attacker::RawAttack>,
 }
 
 fn finite(ls: &LoadedScenario, field: &str, v: &[f64]) -> Result<(), ScenarioError> {
@@ -111,6 +113,76 @@ fn build_graph(ls: &LoadedScenario) -> Result<Graph, ScenarioError> {
         .check_connected()
         .map_err(|e| ls.error("graph", e.to_string()))?;
     Ok(graph)
+}
+
+/// A scenario's `[[attack]]` as an attacker's raw attack (fields checked for the mode).
+fn raw_attack(spec: &crate::scenario::AttackSpec) -> Result<attacker::RawAttack, String> {
+    use attacker::RawMode;
+    let nodes = match (&spec.node, &spec.nodes) {
+        (Some(n), None) => vec![*n],
+        (None, Some(v)) => v.clone(),
+        _ => return Err("give node = N or nodes = [..]".into()),
+    };
+    let only = |allowed: &[&str]| -> Result<(), String> {
+        let given = [
+            ("value", spec.value.is_some()),
+            ("abar", spec.abar.is_some()),
+            ("k1", spec.k1.is_some()),
+            ("c1", spec.c1.is_some()),
+            ("input", spec.input.is_some()),
+            ("until", spec.until.is_some()),
+        ];
+        match given
+            .iter()
+            .find(|(name, set)| *set && !allowed.contains(name))
+        {
+            Some((name, _)) => Err(format!("{name} does not apply to mode {:?}", spec.mode)),
+            None => Ok(()),
+        }
+    };
+    let missing = |what: &str| format!("mode {:?} needs {what}", spec.mode);
+    let mode = match spec.mode.as_str() {
+        "freeze" => {
+            only(&["value"])?;
+            RawMode::Freeze {
+                value: spec.value.clone(),
+            }
+        }
+        "cut-input" => {
+            only(&["abar"])?;
+            RawMode::CutInput {
+                abar: spec.abar.clone(),
+            }
+        }
+        "hijack" => {
+            only(&["k1", "c1"])?;
+            RawMode::Hijack {
+                k1: spec.k1.clone().ok_or_else(|| missing("k1"))?,
+                c1: spec.c1.ok_or_else(|| missing("c1"))?,
+            }
+        }
+        "disturb" => {
+            only(&["input", "until"])?;
+            RawMode::Disturb {
+                input: spec.input.ok_or_else(|| missing("input"))?,
+                until: spec.until.ok_or_else(|| missing("until"))?,
+            }
+        }
+        "release" => {
+            only(&[])?;
+            RawMode::Release
+        }
+        other => {
+            return Err(format!(
+                "unknown mode {other:?} (freeze, cut-input, hijack, disturb, release)"
+            ));
+        }
+    };
+    Ok(attacker::RawAttack {
+        nodes,
+        at: spec.at,
+        mode,
+    })
 }
 
 impl Plan {
@@ -218,7 +290,7 @@ impl Plan {
         b[..dim].copy_from_slice(&s.dynamics.b);
         let mut kk = [0.0; MAX_DIM];
         kk[..dim].copy_from_slice(&k);
-        Ok(Plan {
+        let mut plan = Plan {
             name: s.name.clone(),
             steps: s.steps,
             graph,
@@ -226,7 +298,26 @@ impl Plan {
             gain_source,
             x0,
             offsets,
-        })
+            attacks: Vec::new(),
+        };
+        if s.attacks.len() > protocol::ATTACK_BUFFER {
+            return Err(ls.error(
+                "attack",
+                format!(
+                    "{} attacks; at most {} per scenario",
+                    s.attacks.len(),
+                    protocol::ATTACK_BUFFER
+                ),
+            ));
+        }
+        for (i, spec) in s.attacks.iter().enumerate() {
+            let field = format!("attack[{i}]");
+            let raw = raw_attack(spec).map_err(|why| ls.error(&field, why))?;
+            attacker::resolve(&raw, plan.n(), &plan.agent_plan(0, 0))
+                .map_err(|e| ls.error(&field, e.to_string()))?;
+            plan.attacks.push(raw);
+        }
+        Ok(plan)
     }
 
     /// Number of agents N.
@@ -254,6 +345,21 @@ impl Plan {
             "k": self.k(),
             "gain_source": self.gain_source,
         })
+    }
+
+    /// Every agent's schedule of the scenario's attacks, in the order the attacker
+    /// processes deliver them (scenario order), for the reference simulator.
+    pub fn schedules(&self) -> Vec<agent::dynamics::Schedule> {
+        let mut s = vec![agent::dynamics::Schedule::default(); self.n()];
+        for raw in &self.attacks {
+            // Checked when the plan was built.
+            if let Ok(r) = attacker::resolve(raw, self.n(), &self.agent_plan(0, 0)) {
+                for &v in &r.nodes {
+                    s[v].push(r.order);
+                }
+            }
+        }
+        s
     }
 
     /// Agent `id`'s share of the plan.

@@ -35,12 +35,12 @@ pub fn simulate_with(
     Ok(())
 }
 
-/// Runs the plan in-process without attacks.
+/// Runs the plan in-process with its scenario's attacks.
 pub fn simulate(
     plan: &Plan,
     record: &mut dyn FnMut(u64, &[State]) -> std::io::Result<()>,
 ) -> std::io::Result<()> {
-    let mut schedules = vec![Schedule::default(); plan.n()];
+    let mut schedules = plan.schedules();
     simulate_with(plan, &mut schedules, record)
 }
 

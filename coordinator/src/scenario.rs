@@ -35,6 +35,35 @@ pub struct Scenario {
     /// Formation offsets (consensus on x_i − h_i).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub formation: Option<FormationSpec>,
+    /// Attacks, each handed to an attacker process the coordinator starts.
+    #[serde(default, rename = "attack", skip_serializing_if = "Vec::is_empty")]
+    pub attacks: Vec<AttackSpec>,
+}
+
+/// `[[attack]]`: one attack, as the `attacker` command line takes it.
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq, Default)]
+#[serde(deny_unknown_fields)]
+pub struct AttackSpec {
+    /// One target…
+    pub node: Option<usize>,
+    /// …or several.
+    pub nodes: Option<Vec<usize>>,
+    /// First step.
+    pub at: u64,
+    /// freeze | cut-input | hijack | disturb | release.
+    pub mode: String,
+    /// freeze: c.
+    pub value: Option<Vec<f64>>,
+    /// cut-input: Ā.
+    pub abar: Option<Vec<Vec<f64>>>,
+    /// hijack: K1.
+    pub k1: Option<Vec<f64>>,
+    /// hijack: c1.
+    pub c1: Option<f64>,
+    /// disturb: w.
+    pub input: Option<f64>,
+    /// disturb: last step.
+    pub until: Option<u64>,
 }
 
 /// `[graph]`: a random d-regular graph (n, d, seed) or a graph file.

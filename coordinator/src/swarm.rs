@@ -49,6 +49,8 @@ pub struct RunOptions {
     pub spin_us: u64,
     /// The agent binary (spawn mode).
     pub agent_bin: PathBuf,
+    /// The attacker binary (scenarios with attacks).
+    pub attacker_bin: PathBuf,
     /// How long to wait for all agents to join.
     pub join_timeout: Duration,
     /// How long a step may take before the silent agents are named.
@@ -137,6 +139,16 @@ pub enum RunError {
         /// Expected.
         expected: u64,
     },
+    /// Occurs when an attacker process for a scenario attack did not succeed.
+    #[error("attack {index} of the scenario: the attacker process failed ({status}): {stderr}")]
+    Attacker {
+        /// Index in the scenario's `[[attack]]` list.
+        index: usize,
+        /// Its exit status.
+        status: String,
+        /// What it said.
+        stderr: String,
+    },
     /// Occurs when SIGINT or SIGTERM stopped the run.
     #[error("interrupted by signal {signal} at step {step}")]
     Interrupted {
@@ -194,6 +206,7 @@ struct Services {
     _go: event::PortFactory<Ipc>,
     go: Notifier<Ipc>,
     _go_groups: Vec<event::PortFactory<Ipc>>,
+    _attack: blackboard::PortFactory<Ipc, u64>,
 }
 
 /// One running swarm, owned by the coordinator.
@@ -305,6 +318,18 @@ fn create_services(node: &Node<Ipc>, plan: &Plan, spin_us: u64) -> Result<Servic
             .map_err(ipc(format!("creating wake group {g}'s go event")))?,
         );
     }
+    // The fault-injection port. The coordinator only creates it (sized for every
+    // agent and a few attackers) and never reads it: the defender is not told.
+    let mut attack = node
+        .service_builder(&protocol::attack_service(swarm).map_err(ipc("attack name"))?)
+        .blackboard_creator::<u64>()
+        .max_readers(n + protocol::ATTACK_EXTRA_READERS)
+        .max_nodes(wide)
+        .add::<u64>(protocol::ATTACK_COUNT_KEY, 0);
+    for i in 0..protocol::ATTACK_SLOTS as u64 {
+        attack = attack.add::<protocol::AttackOrder>(i, protocol::AttackOrder::NONE);
+    }
+    let attack = attack.create().map_err(ipc("creating the attack port"))?;
     Ok(Services {
         _plan: plan_svc,
         info,
@@ -315,6 +340,7 @@ fn create_services(node: &Node<Ipc>, plan: &Plan, spin_us: u64) -> Result<Servic
         _go: go_svc,
         go,
         _go_groups: go_groups,
+        _attack: attack,
     })
 }
 
@@ -615,6 +641,52 @@ impl<'a> Swarm<'a> {
         }
     }
 
+    /// Hands each scenario attack to an attacker process, in order, before step 0:
+    /// the orders travel through the fault-injection port like any attacker's, and
+    /// arrive before the steps they name, so the run stays reproducible.
+    fn launch_attacks(&mut self) -> Result<(), RunError> {
+        for (index, raw) in self.plan.attacks.iter().enumerate() {
+            let mut child = std::process::Command::new(&self.opts.attacker_bin)
+                .args(attacker::to_args(&self.plan.name, raw))
+                .stdin(Stdio::null())
+                .stdout(Stdio::null())
+                .stderr(Stdio::piped())
+                .spawn()
+                .map_err(|err| RunError::Attacker {
+                    index,
+                    status: "not started".into(),
+                    stderr: format!("{}: {err}", self.opts.attacker_bin.display()),
+                })?;
+            let deadline = Instant::now() + Duration::from_secs(10);
+            let status = loop {
+                if let Some(st) = child.try_wait()? {
+                    break st;
+                }
+                if Instant::now() >= deadline {
+                    let _ = child.kill();
+                    break child.wait()?;
+                }
+                // Keep the heartbeat going while the attacker joins.
+                self.health(0)?;
+                std::thread::sleep(Duration::from_millis(5));
+            };
+            if !status.success() {
+                let mut stderr = String::new();
+                if let Some(mut e) = child.stderr.take() {
+                    use std::io::Read;
+                    let _ = e.read_to_string(&mut stderr);
+                }
+                return Err(RunError::Attacker {
+                    index,
+                    status: status.to_string(),
+                    stderr: stderr.trim().to_string(),
+                });
+            }
+            tracing::info!(index, nodes = ?raw.nodes, at = raw.at, "scenario attack injected");
+        }
+        Ok(())
+    }
+
     /// Sleeps until `until`, keeping the heartbeat and supervision going.
     fn idle_until(&mut self, until: Instant, step: u64) -> Result<(), RunError> {
         loop {
@@ -647,6 +719,7 @@ impl<'a> Swarm<'a> {
         if !self.opts.hold.is_zero() {
             self.idle_until(Instant::now() + self.opts.hold, 0)?;
         }
+        self.launch_attacks()?;
 
         let agent_pids: Vec<u32> = self.children.iter().flatten().map(Child::id).collect();
         let cpu0_self = cpu_seconds(std::process::id());
