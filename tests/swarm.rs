@@ -612,6 +612,23 @@ fn every_grounding_mode_through_the_attacker_is_bit_equal_to_the_reference() {
         let d = disagreement_series(&ts.out("run"));
         assert!(d[40] < 1e-2 * d[0], "{tag}: no consensus before the attack");
         assert!(d[200] > d[60], "{tag}: D did not grow after the attack");
+        // The defender, told nothing, names node 6 from its first deviating state
+        // and raises the consensus-loss alarm after the attack.
+        let s = summary(&ts.out("run"));
+        assert_eq!(
+            s["identified"],
+            serde_json::json!([{"node": 6, "step": 41}]),
+            "{tag}"
+        );
+        let det = s["detection_step"]
+            .as_u64()
+            .unwrap_or_else(|| panic!("{tag}: not detected"));
+        assert!((41..=80).contains(&det), "{tag}: detected at {det}");
+        assert_eq!(
+            summary(&ts.out("ref"))["detection_step"],
+            det,
+            "{tag}: reference disagrees"
+        );
         ts.assert_clean();
     }
 }

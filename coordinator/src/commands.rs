@@ -61,6 +61,13 @@ pub struct Summary {
     pub join_time_s: Option<f64>,
     /// The gain used.
     pub k: Vec<f64>,
+    /// The scenario's attacks (what the attacker processes were given; the
+    /// defender does not read this).
+    pub attacks: Vec<AttackSummary>,
+    /// The first consensus-loss alarm.
+    pub detection_step: Option<u64>,
+    /// Agents identified as grounded, with the step each was first seen deviating.
+    pub identified: Vec<IdentifiedNode>,
     /// "completed", "interrupted" or "failed".
     pub outcome: &'static str,
     /// The error, when not completed.
@@ -68,6 +75,37 @@ pub struct Summary {
     pub error: Option<String>,
     /// The run directory.
     pub run_dir: String,
+}
+
+/// One scenario attack, as reported in the summary.
+#[derive(Debug, Clone, Serialize)]
+pub struct AttackSummary {
+    /// Targets.
+    pub nodes: Vec<usize>,
+    /// First step.
+    pub at: u64,
+    /// The mode and its parameters.
+    pub mode: attacker::RawMode,
+}
+
+/// An identified agent.
+#[derive(Debug, Clone, Serialize)]
+pub struct IdentifiedNode {
+    /// The agent.
+    pub node: usize,
+    /// The first step its state deviated from the consensus law.
+    pub step: u64,
+}
+
+fn attacks_of(plan: &Plan) -> Vec<AttackSummary> {
+    plan.attacks
+        .iter()
+        .map(|a| AttackSummary {
+            nodes: a.nodes.clone(),
+            at: a.at,
+            mode: a.mode.clone(),
+        })
+        .collect()
 }
 
 /// Loads and validates a scenario file (or the embedded default when `path` is None).
@@ -115,6 +153,14 @@ fn summary(
         },
         join_time_s: None,
         k: plan.k(),
+        attacks: attacks_of(plan),
+        detection_step: rec.defender.detection_step,
+        identified: rec
+            .defender
+            .identified
+            .iter()
+            .map(|&(node, step)| IdentifiedNode { node, step })
+            .collect(),
         outcome: "completed",
         error: None,
         run_dir: rec.dir().display().to_string(),
@@ -207,6 +253,9 @@ fn summary_without_recording(plan: &Plan, out: &Path) -> Summary {
         steps_per_s: 0.0,
         join_time_s: None,
         k: plan.k(),
+        attacks: attacks_of(plan),
+        detection_step: None,
+        identified: Vec::new(),
         outcome: "failed",
         error: None,
         run_dir: out.display().to_string(),

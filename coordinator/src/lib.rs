@@ -5,6 +5,7 @@
 //! in-process ([`reference`]), and either way leaves a run directory ([`record`]).
 
 pub mod commands;
+pub mod defence;
 pub mod plan;
 pub mod record;
 pub mod reference;

@@ -7,9 +7,11 @@
 //! | `graph.json` | the plan's graph, topology JSON format |
 //! | `trajectories.csv` | `step,agent,x1,…,xn`, long format, shortest round-trip decimals (so equal files ⇔ equal bits) |
 //! | `disagreement.csv` | `step,disagreement`: D(k) = ‖e(k) − 1⊗ē(k)‖, e_i = x_i − h_i |
+//! | `events.jsonl` | what the defender noticed, one JSON object a line, with its step |
 //! | `summary.json` | N, steps, final disagreement, converged, wall time, steps/s, how it ended |
 //! | `run.log` | the coordinator's log |
 
+use crate::defence::Defender;
 use crate::plan::Plan;
 use agent::dynamics::State;
 use serde::Serialize;
@@ -25,6 +27,11 @@ pub struct Recorder {
     dir: PathBuf,
     dim: usize,
     offsets: Vec<State>,
+    plan: Plan,
+    /// The defender watching every recorded step.
+    pub defender: Defender,
+    prev: Option<Vec<State>>,
+    events: BufWriter<File>,
     traj: BufWriter<File>,
     dis: BufWriter<File>,
     /// Last step recorded.
@@ -79,6 +86,10 @@ impl Recorder {
             dir: dir.to_path_buf(),
             dim: plan.dim(),
             offsets: plan.offsets.clone(),
+            plan: plan.clone(),
+            defender: Defender::default(),
+            prev: None,
+            events: BufWriter::new(File::create(dir.join("events.jsonl"))?),
             traj,
             dis,
             last_step: None,
@@ -108,6 +119,17 @@ impl Recorder {
         }
         let (d, m) = disagreement(xs, &self.offsets, self.dim);
         writeln!(self.dis, "{k},{d}")?;
+        for e in self
+            .defender
+            .observe(&self.plan, k, self.prev.as_deref(), xs)
+        {
+            tracing::info!(step = k, event = ?e, "defender");
+            writeln!(self.events, "{}", serde_json::to_string(&e)?)?;
+        }
+        match &mut self.prev {
+            Some(p) => p.copy_from_slice(xs),
+            None => self.prev = Some(xs.to_vec()),
+        }
         self.last_step = Some(k);
         self.last_disagreement = d;
         self.last_mean_norm = m;
@@ -122,6 +144,7 @@ impl Recorder {
     /// Flushes the streams (the recording so far is then valid).
     pub fn flush(&mut self) -> std::io::Result<()> {
         self.traj.flush()?;
+        self.events.flush()?;
         self.dis.flush()
     }
 
