@@ -766,3 +766,45 @@ fn two_attackers_at_once_both_take_effect() {
     }
     ts.assert_clean();
 }
+
+#[test]
+fn redesign_recovers_a_grounded_double_integrator_at_the_predicted_rate() {
+    let ts = TestSwarm::new("redesign");
+    let text = format!(
+        "name = \"{}\"\nsteps = 400\n[graph]\nn = 20\nd = 6\nseed = 1\n[dynamics]\n\
+         a = [[1.0, 1.0], [0.0, 1.0]]\nb = [0.0, 1.0]\nk = [0.0157, 0.1826]\n[initial]\nseed = 1\nscale = 5.0\n\
+         [defence]\npolicy = \"redesign\"\n[[attack]]\nnode = 6\nmode = \"hijack\"\nat = 40\nk1 = [0.0157, 0.1826]\nc1 = 1.0\n",
+        ts.name
+    );
+    let sc = ts.dir.join("redesign.toml");
+    std::fs::write(&sc, text).expect("write");
+    let (status, err) = run_to_end(&ts, &sc, &ts.out("run"), &[]);
+    assert!(status.success(), "{err}");
+    simulate(&ts, &sc, &ts.out("ref"));
+    assert_bit_equal(&ts.out("run"), &ts.out("ref"));
+    let s = summary(&ts.out("run"));
+    assert_eq!(
+        s["identified"],
+        serde_json::json!([{"node": 6, "step": 41}])
+    );
+    assert_eq!(s["countermeasure_steps"].as_array().map(Vec::len), Some(1));
+    assert_eq!(s["recovered"], true);
+    let rate = s["rates"]
+        .as_array()
+        .and_then(|r| r.iter().find(|r| r["after"] == "countermeasure"))
+        .expect("countermeasure rate");
+    let (p, m) = (
+        rate["predicted"].as_f64().expect("p"),
+        rate["measured"].as_f64().expect("m"),
+    );
+    assert!(
+        p < 1.0 && (p - m).abs() < 5e-3,
+        "predicted {p}, measured {m}"
+    );
+    let events = std::fs::read_to_string(ts.out("run").join("events.jsonl")).expect("events");
+    assert!(
+        events.contains("\"event\":\"countermeasure\"") && events.contains("k_new"),
+        "{events}"
+    );
+    ts.assert_clean();
+}

@@ -370,7 +370,8 @@ pub fn run(opts: &AgentOptions, stop: &AtomicBool) -> Result<Outcome, AgentError
     let (ports, plan) = open_ports(&node, opts, stop, start)?;
     let _ = ports.info.get();
     tracing::debug!(id = opts.id, degree = plan.degree, "joined");
-    let law = Law::of_plan(&plan);
+    let mut law = Law::of_plan(&plan);
+    let mut gain_epoch = 0u64;
     let degree = plan.degree as usize;
     let neighbor_h: Vec<State> = (0..degree)
         .map(|j| {
@@ -443,6 +444,17 @@ pub fn run(opts: &AgentOptions, stop: &AtomicBool) -> Result<Outcome, AgentError
         };
         last_heartbeat = tick.heartbeat;
         heard = Instant::now();
+        // A redesigned K takes effect for every agent at the same step.
+        if tick.gain_epoch != gain_epoch {
+            gain_epoch = tick.gain_epoch;
+            law.k = tick.gain;
+            tracing::info!(
+                id = opts.id,
+                step = k,
+                epoch = gain_epoch,
+                "switched to a new gain"
+            );
+        }
 
         // Read the neighbours' step-k states, checking every step number.
         let s = slot(k) as usize;

@@ -84,6 +84,11 @@ pub struct Tick {
     /// Changes at least every [`HEARTBEAT_PERIOD_MS`] while the coordinator lives;
     /// agents exit when it stops changing for [`COORDINATOR_SILENCE_MS`].
     pub heartbeat: u64,
+    /// 0: the plan's K. Each countermeasure that redesigns K increments it; every
+    /// agent switches to `gain` at the step of the first tick that carries it.
+    pub gain_epoch: u64,
+    /// The gain in force from `gain_epoch` ≥ 1.
+    pub gain: [f64; MAX_DIM],
 }
 
 /// How often the coordinator refreshes the heartbeat while it waits.
@@ -98,6 +103,8 @@ impl Tick {
         command: Command::WAIT,
         _pad: 0,
         heartbeat: 0,
+        gain_epoch: 0,
+        gain: [0.0; MAX_DIM],
     };
 }
 

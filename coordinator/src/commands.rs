@@ -68,6 +68,16 @@ pub struct Summary {
     pub detection_step: Option<u64>,
     /// Agents identified as grounded, with the step each was first seen deviating.
     pub identified: Vec<IdentifiedNode>,
+    /// The countermeasure policy.
+    pub policy: crate::defence::Policy,
+    /// Steps whose states decided a countermeasure (applied from the next step).
+    pub countermeasure_steps: Vec<u64>,
+    /// Growth/decay of D after each event, predicted by `topology` and measured
+    /// (least-squares fit of ln D over 200 steps starting 50 after the event).
+    pub rates: Vec<crate::defence::Rate>,
+    /// After a countermeasure: whether D decays again (measured rate < 1).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub recovered: Option<bool>,
     /// "completed", "interrupted" or "failed".
     pub outcome: &'static str,
     /// The error, when not completed.
@@ -161,6 +171,15 @@ fn summary(
             .iter()
             .map(|&(node, step)| IdentifiedNode { node, step })
             .collect(),
+        policy: plan.policy,
+        countermeasure_steps: rec.defender.countermeasure_steps.clone(),
+        rates: rec.defender.rates.clone(),
+        recovered: rec
+            .defender
+            .rates
+            .iter()
+            .rfind(|r| r.after == "countermeasure")
+            .map(|r| r.measured.is_some_and(|m| m < 1.0)),
         outcome: "completed",
         error: None,
         run_dir: rec.dir().display().to_string(),
@@ -176,6 +195,7 @@ pub fn simulate(ls: &LoadedScenario, plan: &Plan, out: &Path) -> Result<Summary,
         err,
     };
     reference::simulate_into(plan, &mut rec).map_err(io)?;
+    rec.defender.measure_rates();
     let wall = t.elapsed();
     let s = summary(plan, &rec, "reference", wall, wall, plan.steps);
     rec.write_summary(&s).map_err(io)?;
@@ -203,6 +223,7 @@ pub fn run(
         Err(e) => Err(e),
     };
     let wall = t.elapsed();
+    rec.defender.measure_rates();
     let (stats, err) = match result {
         Ok(stats) => (stats, None),
         Err(e) => (RunStats::default(), Some(e)),
@@ -256,6 +277,10 @@ fn summary_without_recording(plan: &Plan, out: &Path) -> Summary {
         attacks: attacks_of(plan),
         detection_step: None,
         identified: Vec::new(),
+        policy: plan.policy,
+        countermeasure_steps: Vec::new(),
+        rates: Vec::new(),
+        recovered: None,
         outcome: "failed",
         error: None,
         run_dir: out.display().to_string(),

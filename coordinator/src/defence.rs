@@ -14,8 +14,42 @@
 
 use crate::plan::Plan;
 use crate::record::disagreement;
-use agent::dynamics::{self, State};
-use serde::Serialize;
+use agent::dynamics::{self, Law, State};
+use agent::protocol::MAX_DIM;
+use serde::{Deserialize, Serialize};
+use topology::{Dynamics, GroundSet, Method, spectrum, synthesis};
+
+/// What the defender does once it has detected and identified a grounding.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Policy {
+    /// Observe and report only.
+    #[default]
+    None,
+    /// Section 5, 2a: when the grounded network is consensusable, design K for
+    /// L̄(S) and switch every agent to it at one step.
+    Redesign,
+}
+
+/// Steps after an event over which its growth or decay rate is fitted: transients
+/// inflate short fits.
+pub const RATE_FIT_STEPS: usize = 200;
+/// Steps skipped after an event before the fit starts.
+pub const RATE_FIT_SKIP: usize = 50;
+
+/// A predicted rate, and (after the run) the measured one.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Rate {
+    /// What happened ("grounded", "countermeasure").
+    pub after: &'static str,
+    /// When.
+    pub step: u64,
+    /// The spectral radius the topology crate predicts for the disagreement.
+    pub predicted: f64,
+    /// exp of the least-squares slope of ln D over the fit window (None: too few
+    /// steps recorded after the event).
+    pub measured: Option<f64>,
+}
 
 /// Round-off floor of the alarm, relative to ‖x(k)‖.
 pub const FLOOR_REL: f64 = 1e-12;
@@ -42,6 +76,37 @@ pub enum Event {
         /// Their residuals ‖x_i(step) − law‖.
         residuals: Vec<f64>,
     },
+    /// A countermeasure applied, with the numbers behind it.
+    Countermeasure {
+        /// The step whose states decided it (agents apply it from the next one).
+        step: u64,
+        /// The policy.
+        policy: Policy,
+        /// The grounded set it was designed for.
+        nodes: Vec<usize>,
+        /// λ̄1 and λ̄max of L̄(S).
+        interval: [f64; 2],
+        /// δ̄ of L̄(S) ("inf" when r̄ = 1).
+        #[serde(serialize_with = "topology::analysis::ser_f64_inf")]
+        delta: f64,
+        /// M(A).
+        unstable_product: f64,
+        /// K before.
+        k_old: Vec<f64>,
+        /// K after.
+        k_new: Vec<f64>,
+        /// The predicted spectral radius of the grounded loop under the new K.
+        predicted_radius: f64,
+    },
+    /// The policy could not act, and why (e.g. no gain exists: M(A) ≥ δ̄).
+    CountermeasureRefused {
+        /// The step.
+        step: u64,
+        /// The policy.
+        policy: Policy,
+        /// Why.
+        reason: String,
+    },
     /// D grew over the window: consensus is being lost.
     ConsensusLoss {
         /// The step.
@@ -63,10 +128,20 @@ pub struct Defender {
     persist: usize,
     streak: usize,
     history: Vec<(f64, f64)>,
+    policy: Policy,
+    /// The law the defender expects honest agents to follow (K changes with
+    /// countermeasures).
+    law: Option<Law>,
+    pending_gain: Option<State>,
+    acted: bool,
     /// Identified agents, ascending, with the step each was first seen.
     pub identified: Vec<(usize, u64)>,
     /// The first consensus-loss alarm.
     pub detection_step: Option<u64>,
+    /// Steps at which countermeasures were decided.
+    pub countermeasure_steps: Vec<u64>,
+    /// Predicted rates after each event (measured by [`Defender::measure_rates`]).
+    pub rates: Vec<Rate>,
 }
 
 impl Defender {
@@ -78,8 +153,103 @@ impl Defender {
             persist: DEFAULT_PERSIST,
             streak: 0,
             history: Vec::new(),
+            policy: Policy::None,
+            law: None,
+            pending_gain: None,
+            acted: false,
             identified: Vec::new(),
             detection_step: None,
+            countermeasure_steps: Vec::new(),
+            rates: Vec::new(),
+        }
+    }
+
+    /// This defender with a countermeasure policy.
+    pub fn with_policy(mut self, policy: Policy) -> Defender {
+        self.policy = policy;
+        self
+    }
+
+    /// A gain decided by a countermeasure, to be sent with the next tick (taken once).
+    pub fn take_gain(&mut self) -> Option<State> {
+        self.pending_gain.take()
+    }
+
+    fn dynamics(plan: &Plan) -> Option<Dynamics> {
+        let n = plan.dim();
+        let a = nalgebra::DMatrix::from_fn(n, n, |i, j| plan.law.a[i * MAX_DIM + j]);
+        let b = nalgebra::DMatrix::from_column_slice(n, 1, &plan.law.b[..n]);
+        Dynamics::new(a, b).ok()
+    }
+
+    /// ρ̄ of gain `k` on L̄(S).
+    fn grounded_radius(plan: &Plan, k: &[f64], nodes: &[usize]) -> Option<f64> {
+        let d = Self::dynamics(plan)?;
+        let set = GroundSet::new(plan.n(), nodes).ok()?;
+        let s = spectrum::grounded_spectrum(
+            &plan.graph,
+            &set,
+            Method::Auto,
+            plan.n() <= spectrum::DENSE_MAX_N,
+        )
+        .ok()?;
+        Some(synthesis::loop_radius(&d, &d.gain(k).ok()?, &s, false).radius)
+    }
+
+    fn countermeasure(&mut self, plan: &Plan, k: u64, law: &Law) -> Option<Event> {
+        let nodes: Vec<usize> = self.identified.iter().map(|&(v, _)| v).collect();
+        match self.policy {
+            Policy::None => None,
+            Policy::Redesign => {
+                let dynamics = Self::dynamics(plan)?;
+                let refused = |reason: String| Event::CountermeasureRefused {
+                    step: k,
+                    policy: self.policy,
+                    reason,
+                };
+                let set = match GroundSet::new(plan.n(), &nodes) {
+                    Ok(s) => s,
+                    Err(e) => return Some(refused(e.to_string())),
+                };
+                match synthesis::grounded(&plan.graph, &set, &dynamics, None, Method::Auto) {
+                    Ok(design) => {
+                        let mut gain = [0.0; MAX_DIM];
+                        gain[..plan.dim()].copy_from_slice(&design.k);
+                        self.pending_gain = Some(gain);
+                        self.countermeasure_steps.push(k);
+                        self.rates.push(Rate {
+                            after: "countermeasure",
+                            step: k,
+                            predicted: design.spectral_radius.radius,
+                            measured: None,
+                        });
+                        Some(Event::Countermeasure {
+                            step: k,
+                            policy: self.policy,
+                            nodes,
+                            interval: design.interval,
+                            delta: design.delta,
+                            unstable_product: design.unstable_product,
+                            k_old: law.k[..plan.dim()].to_vec(),
+                            k_new: design.k.clone(),
+                            predicted_radius: design.spectral_radius.radius,
+                        })
+                    }
+                    Err(e) => Some(refused(e.to_string())),
+                }
+            }
+        }
+    }
+
+    /// Fits the measured rate of every predicted one from the recorded D(k).
+    pub fn measure_rates(&mut self) {
+        let d: Vec<f64> = self.history.iter().map(|h| h.0).collect();
+        for r in &mut self.rates {
+            let from = r.step as usize + RATE_FIT_SKIP;
+            let to = from + RATE_FIT_STEPS;
+            if to < d.len() && d[from..=to].iter().all(|&v| v > 0.0) {
+                r.measured = Some(fit_rate(&d[from..=to]));
+            }
         }
     }
 
@@ -93,6 +263,7 @@ impl Defender {
         xs: &[State],
     ) -> Vec<Event> {
         let mut events = Vec::new();
+        let law = *self.law.get_or_insert(plan.law);
         if let Some(prev) = prev {
             let (mut nodes, mut residuals) = (Vec::new(), Vec::new());
             for (i, x) in xs.iter().enumerate() {
@@ -104,7 +275,7 @@ impl Defender {
                     .neighbors(i)
                     .iter()
                     .map(|&j| (&prev[j], &plan.offsets[j]));
-                let expected = dynamics::step(&plan.law, &prev[i], &plan.offsets[i], nb);
+                let expected = dynamics::step(&law, &prev[i], &plan.offsets[i], nb);
                 if expected != *x {
                     let r: f64 = (0..plan.dim())
                         .map(|c| (x[c] - expected[c]).powi(2))
@@ -117,6 +288,15 @@ impl Defender {
             }
             self.identified.sort_unstable();
             if !nodes.is_empty() {
+                let all: Vec<usize> = self.identified.iter().map(|&(v, _)| v).collect();
+                if let Some(predicted) = Self::grounded_radius(plan, &law.k[..plan.dim()], &all) {
+                    self.rates.push(Rate {
+                        after: "grounded",
+                        step: k,
+                        predicted,
+                        measured: None,
+                    });
+                }
                 events.push(Event::Identified {
                     step: k,
                     nodes,
@@ -148,8 +328,37 @@ impl Defender {
                 });
             }
         }
+        // Act once, on the first alarm, for the agents identified by then.
+        if self.detection_step.is_some() && !self.acted && !self.identified.is_empty() {
+            self.acted = true;
+            if let Some(e) = self.countermeasure(plan, k, &law) {
+                if let Some(g) = self.pending_gain {
+                    // Honest agents follow the new K from the next step on.
+                    let mut next = law;
+                    next.k = g;
+                    self.law = Some(next);
+                }
+                events.push(e);
+            }
+        }
         events
     }
+}
+
+/// exp of the least-squares slope of ln D: the per-step rate. D oscillates when the
+/// dominant closed-loop eigenvalues are complex, so a fit over many periods is
+/// needed, not a ratio of two points.
+pub fn fit_rate(d: &[f64]) -> f64 {
+    let n = d.len() as f64;
+    let mx = (n - 1.0) / 2.0;
+    let my = d.iter().map(|v| v.ln()).sum::<f64>() / n;
+    let (mut sxy, mut sxx) = (0.0, 0.0);
+    for (i, v) in d.iter().enumerate() {
+        let x = i as f64 - mx;
+        sxy += x * (v.ln() - my);
+        sxx += x * x;
+    }
+    (sxy / sxx).exp()
 }
 
 impl Default for Defender {
@@ -167,7 +376,7 @@ mod tests {
 
     fn watch(text: &str) -> (Defender, Vec<Event>) {
         let plan = Plan::build(&parse(Path::new("t.toml"), text.to_string()).unwrap()).unwrap();
-        let mut def = Defender::default();
+        let mut def = Defender::default().with_policy(plan.policy);
         let mut events = Vec::new();
         let mut prev: Option<Vec<State>> = None;
         simulate(&plan, &mut |k, xs| {
@@ -200,6 +409,74 @@ mod tests {
             let (_, events) = watch(&platoon(n, seed));
             assert!(events.is_empty(), "6.1 platoon N = {n}: {events:?}");
         }
+    }
+
+    #[test]
+    fn redesign_recovers_the_double_integrator_at_the_predicted_rate() {
+        // Section 5, 2a on the section 6.1 platoon: node 6 frozen at step 40 (the
+        // network now follows a leader); the redesigned K for L̄({6}) makes D decay
+        // at the predicted grounded radius.
+        let text = platoon(20, 1).replace("steps = 1500", "steps = 700")
+            + "\n[[attack]]\nnode = 6\nat = 40\nmode = \"hijack\"\nk1 = [0.0157, 0.1826]\nc1 = 1.0\n";
+        let plan = Plan::build(&parse(Path::new("t.toml"), text).unwrap()).unwrap();
+        let mut def = Defender::default().with_policy(Policy::Redesign);
+        let mut events = Vec::new();
+        let mut law = plan.law;
+        let mut x = plan.x0.clone();
+        let mut schedules = plan.schedules();
+        events.extend(def.observe(&plan, 0, None, &x));
+        for k in 0..plan.steps {
+            if let Some(g) = def.take_gain() {
+                law.k = g;
+            }
+            let next: Vec<State> = (0..plan.n())
+                .map(|i| {
+                    let mode = schedules[i].mode_at(&law, k, &x[i]);
+                    let nb = plan
+                        .graph
+                        .neighbors(i)
+                        .iter()
+                        .map(|&j| (&x[j], &plan.offsets[j]));
+                    dynamics::step_mode(&law, &mode, &x[i], &plan.offsets[i], nb)
+                })
+                .collect();
+            events.extend(def.observe(&plan, k + 1, Some(&x), &next));
+            x = next;
+        }
+        def.measure_rates();
+        assert_eq!(def.identified, vec![(6, 41)], "{events:?}");
+        assert!(
+            events
+                .iter()
+                .any(|e| matches!(e, Event::Countermeasure { .. })),
+            "{events:?}"
+        );
+        let cm = def
+            .rates
+            .iter()
+            .find(|r| r.after == "countermeasure")
+            .expect("countermeasure rate");
+        let measured = cm.measured.expect("measured");
+        assert!(cm.predicted < 1.0 && measured < 1.0, "{cm:?}");
+        assert!((measured - cm.predicted).abs() < 5e-3, "{cm:?}");
+    }
+
+    #[test]
+    fn redesign_refuses_with_the_numbers_when_no_gain_exists() {
+        // The section 6.2 network: after one grounding M(A) = 1.07 ≥ δ̄ ≈ 1.056.
+        let text = DEFAULT_SCENARIO.replace("steps = 300", "steps = 120")
+            + "\n[defence]\npolicy = \"redesign\"\n[[attack]]\nnode = 6\nat = 40\nmode = \"freeze\"\n";
+        let (def, events) = watch(&text);
+        assert!(def.countermeasure_steps.is_empty());
+        let refused = events.iter().find_map(|e| match e {
+            Event::CountermeasureRefused { reason, .. } => Some(reason.clone()),
+            _ => None,
+        });
+        let reason = refused.expect("a refusal event");
+        assert!(
+            reason.contains("M(A) = 1.07") && reason.contains("δ = 1.06"),
+            "{reason}"
+        );
     }
 
     #[test]

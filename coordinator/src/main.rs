@@ -58,6 +58,15 @@ struct Common {
     /// Print the summary as JSON.
     #[arg(long)]
     json: bool,
+    /// The defender's countermeasure policy (overrides the scenario's `[defence]`).
+    #[arg(long, value_enum)]
+    policy: Option<PolicyArg>,
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum PolicyArg {
+    None,
+    Redesign,
 }
 
 #[derive(Args, Clone)]
@@ -234,7 +243,13 @@ fn summary_text(s: &commands::Summary) -> String {
 
 /// Loads the scenario, makes the run directory and starts logging into it.
 fn prepare(common: &Common) -> Result<(LoadedScenario, Plan, PathBuf), ExitCode> {
-    let (ls, plan) = commands::load_plan(common.scenario.as_deref()).map_err(|e| fail(&e))?;
+    let (ls, mut plan) = commands::load_plan(common.scenario.as_deref()).map_err(|e| fail(&e))?;
+    if let Some(p) = common.policy {
+        plan.policy = match p {
+            PolicyArg::None => coordinator::defence::Policy::None,
+            PolicyArg::Redesign => coordinator::defence::Policy::Redesign,
+        };
+    }
     let dir = common
         .out
         .clone()

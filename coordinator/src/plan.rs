@@ -37,6 +37,8 @@ pub struct Plan {
     pub offsets: Vec<State>,
     /// The scenario's attacks, checked against the plan, in scenario order.
     pub attacks: Vec<attacker::RawAttack>,
+    /// The defender's countermeasure policy.
+    pub policy: crate::defence::Policy,
 }
 
 fn finite(ls: &LoadedScenario, field: &str, v: &[f64]) -> Result<(), ScenarioError> {
@@ -299,6 +301,7 @@ impl Plan {
             x0,
             offsets,
             attacks: Vec::new(),
+            policy: s.defence.as_ref().map(|d| d.policy).unwrap_or_default(),
         };
         if s.attacks.len() > protocol::ATTACK_BUFFER {
             return Err(ls.error(
@@ -344,6 +347,7 @@ impl Plan {
             "steps": self.steps,
             "k": self.k(),
             "gain_source": self.gain_source,
+            "policy": self.policy,
         })
     }
 

@@ -44,9 +44,33 @@ pub fn simulate(
     simulate_with(plan, &mut schedules, record)
 }
 
-/// Runs the plan in-process into a recorder.
+/// Runs the plan in-process into a recorder, with its defender acting exactly as it
+/// does for the swarm: a gain it decides on the states of step k takes effect when
+/// x(k + 1) is computed.
 pub fn simulate_into(plan: &Plan, rec: &mut Recorder) -> std::io::Result<()> {
-    simulate(plan, &mut |k, xs| rec.record(k, xs))
+    let n = plan.n();
+    let mut law = plan.law;
+    let mut schedules = plan.schedules();
+    let mut x: Vec<State> = plan.x0.clone();
+    let mut next = x.clone();
+    rec.record(0, &x)?;
+    for k in 0..plan.steps {
+        if let Some(g) = rec.defender.take_gain() {
+            law.k = g;
+        }
+        for i in 0..n {
+            let mode = schedules[i].mode_at(&law, k, &x[i]);
+            let nb = plan
+                .graph
+                .neighbors(i)
+                .iter()
+                .map(|&j| (&x[j], &plan.offsets[j]));
+            next[i] = dynamics::step_mode(&law, &mode, &x[i], &plan.offsets[i], nb);
+        }
+        std::mem::swap(&mut x, &mut next);
+        rec.record(k + 1, &x)?;
+    }
+    Ok(())
 }
 
 #[cfg(test)]

@@ -35,9 +35,21 @@ pub struct Scenario {
     /// Formation offsets (consensus on x_i − h_i).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub formation: Option<FormationSpec>,
+    /// What the defender does after detecting and identifying a grounding.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub defence: Option<DefenceSpec>,
     /// Attacks, each handed to an attacker process the coordinator starts.
     #[serde(default, rename = "attack", skip_serializing_if = "Vec::is_empty")]
     pub attacks: Vec<AttackSpec>,
+}
+
+/// `[defence]`.
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq, Default)]
+#[serde(deny_unknown_fields)]
+pub struct DefenceSpec {
+    /// `none` (observe and report) or `redesign` (section 5, 2a).
+    #[serde(default)]
+    pub policy: crate::defence::Policy,
 }
 
 /// `[[attack]]`: one attack, as the `attacker` command line takes it.

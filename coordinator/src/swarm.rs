@@ -481,6 +481,8 @@ impl<'a> Swarm<'a> {
         self.heartbeat += 1;
         self.current = Tick {
             heartbeat: self.heartbeat,
+            gain_epoch: self.current.gain_epoch,
+            gain: self.current.gain,
             ..tick
         };
         self.svc().tick.update_with_copy(self.current);
@@ -742,8 +744,7 @@ impl<'a> Swarm<'a> {
             self.publish_tick(Tick {
                 step: k,
                 command: Command::RUN,
-                _pad: 0,
-                heartbeat: 0,
+                ..Tick::INITIAL
             });
             self.fire_go()?;
             self.collect(k + 1, self.opts.step_timeout, false)?;
@@ -752,6 +753,12 @@ impl<'a> Swarm<'a> {
             }
             rec.record(k + 1, &self.xs)?;
             stats.steps = k + 1;
+            // A countermeasure decided on the states of k + 1 goes out with the
+            // next tick: every agent applies it when computing x(k + 2).
+            if let Some(gain) = rec.defender.take_gain() {
+                self.current.gain_epoch += 1;
+                self.current.gain = gain;
+            }
         }
         stats.loop_time = t_loop.elapsed();
         tracing::info!(
@@ -778,8 +785,7 @@ impl<'a> Swarm<'a> {
             self.publish_tick(Tick {
                 step: self.current.step,
                 command: Command::STOP,
-                _pad: 0,
-                heartbeat: 0,
+                ..Tick::INITIAL
             });
             let _ = self.fire_go();
         }
