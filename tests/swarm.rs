@@ -808,3 +808,57 @@ fn redesign_recovers_a_grounded_double_integrator_at_the_predicted_rate() {
     );
     ts.assert_clean();
 }
+
+#[test]
+fn ground_more_regains_consensus_after_each_grounding_mode() {
+    // Section 6.3 decided by the coordinator itself: the section 6.2 network,
+    // node 6 grounded at step 50; the defender detects, identifies node 6, grounds
+    // the best extra node (δ̄ > M(A) = 1.07 again) and D settles at the rate the
+    // topology crate predicts — bit-equal to the reference.
+    let modes = [
+        ("freeze", "mode = \"freeze\""),
+        ("cut", "mode = \"cut-input\""),
+        (
+            "hijack",
+            "mode = \"hijack\"\nk1 = [0.0448, 0.2045]\nc1 = 1.0",
+        ),
+    ];
+    for (tag, mode) in modes {
+        let ts = TestSwarm::new(&format!("gm{tag}"));
+        let sc = ts.scenario(20, 6, 900, "");
+        let text = std::fs::read_to_string(&sc).expect("read")
+            + &format!(
+                "\n[defence]\npolicy = \"ground-more\"\n[[attack]]\nnode = 6\nat = 50\n{mode}\n"
+            );
+        std::fs::write(&sc, text).expect("write");
+        let (status, err) = run_to_end(&ts, &sc, &ts.out("run"), &[]);
+        assert!(status.success(), "{tag}: {err}");
+        simulate(&ts, &sc, &ts.out("ref"));
+        assert_bit_equal(&ts.out("run"), &ts.out("ref"));
+        let s = summary(&ts.out("run"));
+        assert_eq!(
+            s["identified"],
+            serde_json::json!([{"node": 6, "step": 51}]),
+            "{tag}"
+        );
+        assert_eq!(s["recovered"], true, "{tag}: {s}");
+        let rate = s["rates"]
+            .as_array()
+            .and_then(|r| r.iter().find(|r| r["after"] == "countermeasure"))
+            .expect("countermeasure rate");
+        let (p, m) = (
+            rate["predicted"].as_f64().expect("p"),
+            rate["measured"].as_f64().expect("m"),
+        );
+        assert!(
+            p < 1.0 && (p - m).abs() < 5e-3,
+            "{tag}: predicted {p}, measured {m}"
+        );
+        let events = std::fs::read_to_string(ts.out("run").join("events.jsonl")).expect("events");
+        assert!(
+            events.contains("\"policy\":\"ground-more\"") && events.contains("\"added\""),
+            "{tag}: {events}"
+        );
+        ts.assert_clean();
+    }
+}

@@ -500,7 +500,11 @@ pub fn run(opts: &AgentOptions, stop: &AtomicBool) -> Result<Outcome, AgentError
                 schedule.push(order);
             }
         }
-        let mode = schedule.mode_at(&law, k, &x);
+        let mut mode = schedule.mode_at(&law, k, &x);
+        if tick.grounds(opts.id) {
+            // Grounded by the defender (countermeasure 2b): follow the leader.
+            mode = dynamics::Mode::Freeze { c: tick.relay };
+        }
         x = dynamics::step_mode(&law, &mode, &x, &plan.h, xs.iter().zip(neighbor_h.iter()));
         k += 1;
         ports.own[slot(k) as usize].update_with_copy(StateSample { step: k, x });

@@ -89,6 +89,19 @@ pub struct Tick {
     pub gain_epoch: u64,
     /// The gain in force from `gain_epoch` ≥ 1.
     pub gain: [f64; MAX_DIM],
+    /// Agents the defender has grounded (bit i: agent i), countermeasure 2b: from
+    /// this tick on they publish `relay` instead of following the law.
+    pub grounded: [u64; TARGET_WORDS],
+    /// The identified leader's state at step + 1 as the coordinator predicts it, so
+    /// the defensively grounded agents and the leader act as one leader.
+    pub relay: [f64; MAX_DIM],
+}
+
+impl Tick {
+    /// Whether the defender has grounded agent `id`.
+    pub fn grounds(&self, id: usize) -> bool {
+        id < MAX_AGENTS && self.grounded[id / 64] & (1 << (id % 64)) != 0
+    }
 }
 
 /// How often the coordinator refreshes the heartbeat while it waits.
@@ -105,6 +118,8 @@ impl Tick {
         heartbeat: 0,
         gain_epoch: 0,
         gain: [0.0; MAX_DIM],
+        grounded: [0; TARGET_WORDS],
+        relay: [0.0; MAX_DIM],
     };
 }
 

@@ -29,6 +29,10 @@ pub enum Policy {
     /// Section 5, 2a: when the grounded network is consensusable, design K for
     /// L̄(S) and switch every agent to it at one step.
     Redesign,
+    /// Section 5, 2b (the paper's simulation): ground more nodes, chosen greedily
+    /// until M(A) < δ̄(S); they follow the identified leader's trajectory (relayed
+    /// in the tick), and K is redesigned for L̄(S) when the current one fails it.
+    GroundMore,
 }
 
 /// Steps after an event over which its growth or decay rate is fitted: transients
@@ -84,6 +88,15 @@ pub enum Event {
         policy: Policy,
         /// The grounded set it was designed for.
         nodes: Vec<usize>,
+        /// ground-more: the nodes grounded by the defender, in the order chosen.
+        #[serde(skip_serializing_if = "Vec::is_empty")]
+        added: Vec<usize>,
+        /// ground-more: δ̄ after each addition.
+        #[serde(
+            skip_serializing_if = "Vec::is_empty",
+            serialize_with = "topology::analysis::ser_vec_inf"
+        )]
+        delta_history: Vec<f64>,
         /// λ̄1 and λ̄max of L̄(S).
         interval: [f64; 2],
         /// δ̄ of L̄(S) ("inf" when r̄ = 1).
@@ -134,6 +147,11 @@ pub struct Defender {
     law: Option<Law>,
     pending_gain: Option<State>,
     acted: bool,
+    /// ground-more: the defensively grounded agents (bit set) and the leader they follow.
+    grounded: Option<([u64; agent::protocol::TARGET_WORDS], usize)>,
+    /// The leader's last two states, to predict its next one.
+    leader_track: Option<(State, State)>,
+    relay: State,
     /// Identified agents, ascending, with the step each was first seen.
     pub identified: Vec<(usize, u64)>,
     /// The first consensus-loss alarm.
@@ -157,6 +175,9 @@ impl Defender {
             law: None,
             pending_gain: None,
             acted: false,
+            grounded: None,
+            leader_track: None,
+            relay: [0.0; MAX_DIM],
             identified: Vec::new(),
             detection_step: None,
             countermeasure_steps: Vec::new(),
@@ -168,6 +189,47 @@ impl Defender {
     pub fn with_policy(mut self, policy: Policy) -> Defender {
         self.policy = policy;
         self
+    }
+
+    /// ground-more: the defensively grounded set and the relayed leader state for
+    /// the next step (None before the countermeasure).
+    pub fn grounding(&self) -> Option<([u64; agent::protocol::TARGET_WORDS], State)> {
+        self.grounded.map(|(set, _)| (set, self.relay))
+    }
+
+    fn is_grounded(&self, i: usize) -> bool {
+        self.grounded
+            .is_some_and(|(set, _)| set[i / 64] & (1 << (i % 64)) != 0)
+    }
+
+    /// Predicts the leader's next state from its last two: a frozen leader stays, a
+    /// cut-input leader (Ā = A) advances by A — both checked to the bit, so the
+    /// grounded set then moves exactly with it; any other law is followed one
+    /// step behind (a hijacked leader settles, and so does the lag).
+    fn predict_leader(&self, law: &Law, now: &State) -> State {
+        if let Some((before, last)) = &self.leader_track {
+            let _ = before;
+            if last == now {
+                return *now;
+            }
+            let cut = dynamics::step_mode(
+                law,
+                &dynamics::Mode::CutInput { abar: law.a },
+                last,
+                &[0.0; MAX_DIM],
+                std::iter::empty(),
+            );
+            if cut == *now {
+                return dynamics::step_mode(
+                    law,
+                    &dynamics::Mode::CutInput { abar: law.a },
+                    now,
+                    &[0.0; MAX_DIM],
+                    std::iter::empty(),
+                );
+            }
+        }
+        *now
     }
 
     /// A gain decided by a countermeasure, to be sent with the next tick (taken once).
@@ -227,6 +289,8 @@ impl Defender {
                             step: k,
                             policy: self.policy,
                             nodes,
+                            added: Vec::new(),
+                            delta_history: Vec::new(),
                             interval: design.interval,
                             delta: design.delta,
                             unstable_product: design.unstable_product,
@@ -238,17 +302,107 @@ impl Defender {
                     Err(e) => Some(refused(e.to_string())),
                 }
             }
+            Policy::GroundMore => {
+                let dynamics = Self::dynamics(plan)?;
+                let refused = |reason: String| Event::CountermeasureRefused {
+                    step: k,
+                    policy: self.policy,
+                    reason,
+                };
+                let set = match GroundSet::new(plan.n(), &nodes) {
+                    Ok(s) => s,
+                    Err(e) => return Some(refused(e.to_string())),
+                };
+                let current = dynamics.gain(&law.k[..plan.dim()]).ok()?;
+                let m = dynamics.unstable_product();
+                let cm = match topology::countermeasure::ground_more(
+                    &plan.graph,
+                    &set,
+                    m,
+                    Some((&dynamics, Some(&current))),
+                    Method::Auto,
+                    topology::countermeasure::DEFAULT_MAX_ADDED,
+                ) {
+                    Ok(cm) => cm,
+                    Err(e) => return Some(refused(e.to_string())),
+                };
+                if !cm.achieved {
+                    return Some(refused(format!(
+                        "δ̄ stays below M(A) = {m:.6} after grounding {} more nodes",
+                        cm.added.len()
+                    )));
+                }
+                let mut bits = [0u64; agent::protocol::TARGET_WORDS];
+                for &v in &cm.added {
+                    bits[v / 64] |= 1 << (v % 64);
+                }
+                self.grounded = Some((bits, nodes[0]));
+                let (k_new, predicted) = match &cm.redesigned {
+                    Some(d) => {
+                        let mut gain = [0.0; MAX_DIM];
+                        gain[..plan.dim()].copy_from_slice(&d.k);
+                        self.pending_gain = Some(gain);
+                        (d.k.clone(), d.spectral_radius.radius)
+                    }
+                    None => (
+                        law.k[..plan.dim()].to_vec(),
+                        cm.current_k_radius.map_or(f64::NAN, |r| r.radius),
+                    ),
+                };
+                self.countermeasure_steps.push(k);
+                self.rates.push(Rate {
+                    after: "countermeasure",
+                    step: k,
+                    predicted,
+                    measured: None,
+                });
+                Some(Event::Countermeasure {
+                    step: k,
+                    policy: self.policy,
+                    nodes: cm.final_set.clone(),
+                    added: cm.added.clone(),
+                    delta_history: cm.delta_history.clone(),
+                    interval: cm.final_interval,
+                    delta: *cm.delta_history.last().unwrap_or(&cm.initial_delta),
+                    unstable_product: m,
+                    k_old: law.k[..plan.dim()].to_vec(),
+                    k_new,
+                    predicted_radius: predicted,
+                })
+            }
         }
     }
 
-    /// Fits the measured rate of every predicted one from the recorded D(k).
+    /// Fits the measured rate of every predicted one from the recorded D(k). After
+    /// a countermeasure D may settle on a non-zero value instead of vanishing (a
+    /// frozen leader under unstable A holds the followers at a fixed point that is
+    /// not consensus), so the fit is of |D(k) − D_end| when D has settled (the last
+    /// 10 % of the run vary by under 1e-4 relative), and of D otherwise.
     pub fn measure_rates(&mut self) {
         let d: Vec<f64> = self.history.iter().map(|h| h.0).collect();
+        let Some(&end) = d.last() else { return };
+        let tail = &d[d.len() - d.len() / 10..];
+        let settled = end > 0.0 && tail.iter().all(|&v| ((v - end) / end).abs() < 1e-4);
+        let steps: Vec<u64> = self.rates.iter().map(|r| r.step).collect();
         for r in &mut self.rates {
             let from = r.step as usize + RATE_FIT_SKIP;
             let to = from + RATE_FIT_STEPS;
-            if to < d.len() && d[from..=to].iter().all(|&v| v > 0.0) {
-                r.measured = Some(fit_rate(&d[from..=to]));
+            // A later event inside the window changes the dynamics: no fit.
+            if to >= d.len() || steps.iter().any(|&s| s > r.step && (s as usize) < to) {
+                continue;
+            }
+            let w: Vec<f64> = d[from..=to]
+                .iter()
+                .map(|&v| {
+                    if settled && r.after == "countermeasure" {
+                        (v - end).abs()
+                    } else {
+                        v
+                    }
+                })
+                .collect();
+            if w.iter().all(|&v| v > 0.0) {
+                r.measured = Some(fit_rate(&w));
             }
         }
     }
@@ -267,7 +421,7 @@ impl Defender {
         if let Some(prev) = prev {
             let (mut nodes, mut residuals) = (Vec::new(), Vec::new());
             for (i, x) in xs.iter().enumerate() {
-                if self.identified.iter().any(|&(v, _)| v == i) {
+                if self.identified.iter().any(|&(v, _)| v == i) || self.is_grounded(i) {
                     continue;
                 }
                 let nb = plan
@@ -327,6 +481,13 @@ impl Defender {
                     window: self.window,
                 });
             }
+        }
+        // Track the first identified agent: the leader a defensive grounding follows.
+        if let Some(&(leader, _)) = self.identified.first() {
+            let now = xs[leader];
+            let relay = self.predict_leader(&law, &now);
+            self.leader_track = Some((self.leader_track.map_or(now, |t| t.1), now));
+            self.relay = relay;
         }
         // Act once, on the first alarm, for the agents identified by then.
         if self.detection_step.is_some() && !self.acted && !self.identified.is_empty() {

@@ -67,6 +67,7 @@ struct Common {
 enum PolicyArg {
     None,
     Redesign,
+    GroundMore,
 }
 
 #[derive(Args, Clone)]
@@ -248,6 +249,7 @@ fn prepare(common: &Common) -> Result<(LoadedScenario, Plan, PathBuf), ExitCode>
         plan.policy = match p {
             PolicyArg::None => coordinator::defence::Policy::None,
             PolicyArg::Redesign => coordinator::defence::Policy::Redesign,
+            PolicyArg::GroundMore => coordinator::defence::Policy::GroundMore,
         };
     }
     let dir = common

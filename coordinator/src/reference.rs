@@ -58,8 +58,14 @@ pub fn simulate_into(plan: &Plan, rec: &mut Recorder) -> std::io::Result<()> {
         if let Some(g) = rec.defender.take_gain() {
             law.k = g;
         }
+        let grounding = rec.defender.grounding();
         for i in 0..n {
-            let mode = schedules[i].mode_at(&law, k, &x[i]);
+            let mut mode = schedules[i].mode_at(&law, k, &x[i]);
+            if let Some((set, relay)) = &grounding
+                && set[i / 64] & (1 << (i % 64)) != 0
+            {
+                mode = dynamics::Mode::Freeze { c: *relay };
+            }
             let nb = plan
                 .graph
                 .neighbors(i)

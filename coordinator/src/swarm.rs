@@ -483,6 +483,8 @@ impl<'a> Swarm<'a> {
             heartbeat: self.heartbeat,
             gain_epoch: self.current.gain_epoch,
             gain: self.current.gain,
+            grounded: self.current.grounded,
+            relay: self.current.relay,
             ..tick
         };
         self.svc().tick.update_with_copy(self.current);
@@ -758,6 +760,10 @@ impl<'a> Swarm<'a> {
             if let Some(gain) = rec.defender.take_gain() {
                 self.current.gain_epoch += 1;
                 self.current.gain = gain;
+            }
+            if let Some((set, relay)) = rec.defender.grounding() {
+                self.current.grounded = set;
+                self.current.relay = relay;
             }
         }
         stats.loop_time = t_loop.elapsed();
