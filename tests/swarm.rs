@@ -862,3 +862,50 @@ fn ground_more_regains_consensus_after_each_grounding_mode() {
         ts.assert_clean();
     }
 }
+
+#[test]
+fn robust_gain_survives_a_grounding_unchanged_or_is_refused() {
+    let ts = TestSwarm::new("robust");
+    let text = format!(
+        "name = \"{}\"\nsteps = 600\n[graph]\nn = 16\nd = 6\nseed = 4\n[dynamics]\n\
+         a = [[1.0, 1.0], [0.0, 1.0]]\nb = [0.0, 1.0]\n[initial]\nseed = 1\nscale = 5.0\n\
+         [defence]\npolicy = \"robust\"\n[[attack]]\nnode = 6\nmode = \"hijack\"\nat = 40\nk1 = [0.0157, 0.1826]\nc1 = 1.0\n",
+        ts.name
+    );
+    let sc = ts.dir.join("robust.toml");
+    std::fs::write(&sc, &text).expect("write");
+    let (status, err) = run_to_end(&ts, &sc, &ts.out("run"), &[]);
+    assert!(status.success(), "{err}");
+    simulate(&ts, &sc, &ts.out("ref"));
+    assert_bit_equal(&ts.out("run"), &ts.out("ref"));
+    let s = summary(&ts.out("run"));
+    assert_eq!(
+        s["countermeasure_steps"],
+        serde_json::json!([]),
+        "the passive K needs no action"
+    );
+    let rate = &s["rates"][0];
+    assert_eq!(rate["after"], "grounded");
+    let (p, m) = (
+        rate["predicted"].as_f64().expect("p"),
+        rate["measured"].as_f64().expect("m"),
+    );
+    assert!(
+        p < 1.0 && (p - m).abs() < 5e-3,
+        "predicted {p}, measured {m}"
+    );
+    // On the section 6.2 network no robust K exists: refused with both numbers,
+    // nothing started.
+    let refused = text
+        .replace("a = [[1.0, 1.0]", "a = [[1.07, 1.0]")
+        .replace("n = 16\nd = 6\nseed = 4", "n = 20\nd = 6\nseed = 1051");
+    std::fs::write(&sc, refused).expect("write");
+    let (status, err) = run_to_end(&ts, &sc, &ts.out("refused"), &[]);
+    assert_eq!(status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("robust") && err.contains("M(A) = 1.07") && err.contains("δ = "),
+        "{err}"
+    );
+    assert!(!ts.out("refused").exists());
+    ts.assert_clean();
+}

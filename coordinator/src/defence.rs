@@ -33,6 +33,10 @@ pub enum Policy {
     /// until M(A) < δ̄(S); they follow the identified leader's trajectory (relayed
     /// in the tick), and K is redesigned for L̄(S) when the current one fails it.
     GroundMore,
+    /// Section 5, item 1 (passive): the plan's K is the robust design, which
+    /// stabilises the leaderless network and every single-node grounding; nothing
+    /// changes at run time. A scenario for which no such K exists is refused.
+    Robust,
 }
 
 /// Steps after an event over which its growth or decay rate is fitted: transients
@@ -261,7 +265,7 @@ impl Defender {
     fn countermeasure(&mut self, plan: &Plan, k: u64, law: &Law) -> Option<Event> {
         let nodes: Vec<usize> = self.identified.iter().map(|&(v, _)| v).collect();
         match self.policy {
-            Policy::None => None,
+            Policy::None | Policy::Robust => None,
             Policy::Redesign => {
                 let dynamics = Self::dynamics(plan)?;
                 let refused = |reason: String| Event::CountermeasureRefused {

@@ -69,6 +69,7 @@ enum PolicyArg {
     Redesign,
     GroundMore,
 }
+// `robust` is chosen in the scenario: it shapes the plan's K before anything runs.
 
 #[derive(Args, Clone)]
 struct Runtime {

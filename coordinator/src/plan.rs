@@ -220,7 +220,14 @@ impl Plan {
         let b_mat = nalgebra::DMatrix::from_column_slice(dim, 1, &s.dynamics.b);
         let dynamics =
             Dynamics::new(a_mat, b_mat).map_err(|e| ls.error("dynamics", e.to_string()))?;
+        let policy = s.defence.as_ref().map(|d| d.policy).unwrap_or_default();
         let (k, gain_source) = match &s.dynamics.k {
+            Some(_) if policy == crate::defence::Policy::Robust => {
+                return Err(ls.error(
+                    "dynamics.k",
+                    "policy \"robust\" designs the passive K itself: omit k",
+                ));
+            }
             Some(k) => {
                 if k.len() != dim {
                     return Err(ls.error(
@@ -240,14 +247,20 @@ impl Plan {
                 if let Some(z) = s.dynamics.zeta {
                     finite(ls, "dynamics.zeta", &[z])?;
                 }
-                let design =
+                let design = if policy == crate::defence::Policy::Robust {
+                    // The passive countermeasure: one K for the leaderless network
+                    // and every single grounding, or a refusal with the numbers.
+                    synthesis::robust(&graph, &dynamics, s.dynamics.zeta, Method::Auto)
+                        .map_err(|e| ls.error("defence.policy", format!("robust: {e}")))?
+                } else {
                     synthesis::leaderless(&graph, &dynamics, s.dynamics.zeta, Method::Auto)
                         .map_err(|e| {
                             ls.error(
                                 "dynamics.k",
                                 format!("omitted, and no gain can be designed: {e}"),
                             )
-                        })?;
+                        })?
+                };
                 (design.k, GainSource::Designed)
             }
         };
@@ -301,7 +314,7 @@ impl Plan {
             x0,
             offsets,
             attacks: Vec::new(),
-            policy: s.defence.as_ref().map(|d| d.policy).unwrap_or_default(),
+            policy,
         };
         if s.attacks.len() > protocol::ATTACK_BUFFER {
             return Err(ls.error(
