@@ -245,6 +245,9 @@ fn bit_equal_case(tag: &str, n: usize, steps: u64) {
     assert_eq!(s["outcome"], "completed");
     assert_eq!(s["steps_completed"], steps);
     assert_eq!(s["n_agents"], n);
+    // Nominal run: the defender raised nothing.
+    let events = std::fs::read_to_string(run.join("events.jsonl")).expect("events");
+    assert!(events.is_empty(), "false alarm: {events}");
     ts.assert_clean();
 }
 
@@ -602,7 +605,7 @@ fn every_grounding_mode_through_the_attacker_is_bit_equal_to_the_reference() {
     for (tag, mode) in modes {
         let ts = TestSwarm::new(&format!("mode{tag}"));
         let attack = format!("\n[[attack]]\nnode = 6\nat = 40\n{mode}\n");
-        let sc = ts.scenario(20, 6, 200, "");
+        let sc = ts.scenario(20, 6, 320, "");
         let text = std::fs::read_to_string(&sc).expect("read") + &attack;
         std::fs::write(&sc, text).expect("write");
         let (status, err) = run_to_end(&ts, &sc, &ts.out("run"), &[]);
@@ -612,6 +615,18 @@ fn every_grounding_mode_through_the_attacker_is_bit_equal_to_the_reference() {
         let d = disagreement_series(&ts.out("run"));
         assert!(d[40] < 1e-2 * d[0], "{tag}: no consensus before the attack");
         assert!(d[200] > d[60], "{tag}: D did not grow after the attack");
+        // Policy none: D grows at the grounded loop's spectral radius (cut-input
+        // after consensus grows from ~1e-3 and is seeded by round-off growing as
+        // 1.07^k, so only its direction is asserted).
+        let rate = &summary(&ts.out("run"))["rates"][0];
+        let (p, m) = (
+            rate["predicted"].as_f64().expect("p"),
+            rate["measured"].as_f64().expect("m"),
+        );
+        assert!(p > 1.0 && m > 1.0, "{tag}: predicted {p}, measured {m}");
+        if tag != "cut" {
+            assert!((p - m).abs() < 5e-3, "{tag}: predicted {p}, measured {m}");
+        }
         // The defender, told nothing, names node 6 from its first deviating state
         // and raises the consensus-loss alarm after the attack.
         let s = summary(&ts.out("run"));

@@ -72,6 +72,8 @@ pub struct Summary {
     pub policy: crate::defence::Policy,
     /// Steps whose states decided a countermeasure (applied from the next step).
     pub countermeasure_steps: Vec<u64>,
+    /// The countermeasure decisions with their numbers (nodes, K, δ̄, predicted radius).
+    pub countermeasures: Vec<crate::defence::Event>,
     /// Growth/decay of D after each event, predicted by `topology` and measured
     /// (least-squares fit of ln D over 200 steps starting 50 after the event).
     pub rates: Vec<crate::defence::Rate>,
@@ -173,6 +175,7 @@ fn summary(
             .collect(),
         policy: plan.policy,
         countermeasure_steps: rec.defender.countermeasure_steps.clone(),
+        countermeasures: rec.defender.decisions.clone(),
         rates: rec.defender.rates.clone(),
         recovered: rec
             .defender
@@ -279,6 +282,7 @@ fn summary_without_recording(plan: &Plan, out: &Path) -> Summary {
         identified: Vec::new(),
         policy: plan.policy,
         countermeasure_steps: Vec::new(),
+        countermeasures: Vec::new(),
         rates: Vec::new(),
         recovered: None,
         outcome: "failed",

@@ -164,6 +164,8 @@ pub struct Defender {
     pub countermeasure_steps: Vec<u64>,
     /// Predicted rates after each event (measured by [`Defender::measure_rates`]).
     pub rates: Vec<Rate>,
+    /// Every countermeasure decision (also in `events.jsonl`).
+    pub decisions: Vec<Event>,
 }
 
 impl Defender {
@@ -186,6 +188,7 @@ impl Defender {
             detection_step: None,
             countermeasure_steps: Vec::new(),
             rates: Vec::new(),
+            decisions: Vec::new(),
         }
     }
 
@@ -503,6 +506,7 @@ impl Defender {
                     next.k = g;
                     self.law = Some(next);
                 }
+                self.decisions.push(e.clone());
                 events.push(e);
             }
         }
