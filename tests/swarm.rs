@@ -233,6 +233,18 @@ fn summary(out: &Path) -> serde_json::Value {
         .expect("json")
 }
 
+/// The (predicted, measured) rate after the countermeasure, from a summary.
+fn countermeasure_rate(s: &serde_json::Value) -> (f64, f64) {
+    let rate = s["rates"]
+        .as_array()
+        .and_then(|r| r.iter().find(|r| r["after"] == "countermeasure"))
+        .expect("countermeasure rate");
+    (
+        rate["predicted"].as_f64().expect("predicted"),
+        rate["measured"].as_f64().expect("measured"),
+    )
+}
+
 fn bit_equal_case(tag: &str, n: usize, steps: u64) {
     let ts = TestSwarm::new(tag);
     let sc = ts.scenario(n, 6, steps, "");
@@ -804,14 +816,7 @@ fn redesign_recovers_a_grounded_double_integrator_at_the_predicted_rate() {
     );
     assert_eq!(s["countermeasure_steps"].as_array().map(Vec::len), Some(1));
     assert_eq!(s["recovered"], true);
-    let rate = s["rates"]
-        .as_array()
-        .and_then(|r| r.iter().find(|r| r["after"] == "countermeasure"))
-        .expect("countermeasure rate");
-    let (p, m) = (
-        rate["predicted"].as_f64().expect("p"),
-        rate["measured"].as_f64().expect("m"),
-    );
+    let (p, m) = countermeasure_rate(&s);
     assert!(
         p < 1.0 && (p - m).abs() < 5e-3,
         "predicted {p}, measured {m}"
@@ -857,14 +862,7 @@ fn ground_more_regains_consensus_after_each_grounding_mode() {
             "{tag}"
         );
         assert_eq!(s["recovered"], true, "{tag}: {s}");
-        let rate = s["rates"]
-            .as_array()
-            .and_then(|r| r.iter().find(|r| r["after"] == "countermeasure"))
-            .expect("countermeasure rate");
-        let (p, m) = (
-            rate["predicted"].as_f64().expect("p"),
-            rate["measured"].as_f64().expect("m"),
-        );
+        let (p, m) = countermeasure_rate(&s);
         assert!(
             p < 1.0 && (p - m).abs() < 5e-3,
             "{tag}: predicted {p}, measured {m}"

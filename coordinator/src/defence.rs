@@ -266,20 +266,24 @@ impl Defender {
     }
 
     fn countermeasure(&mut self, plan: &Plan, k: u64, law: &Law) -> Option<Event> {
+        if matches!(self.policy, Policy::None | Policy::Robust) {
+            return None;
+        }
         let nodes: Vec<usize> = self.identified.iter().map(|&(v, _)| v).collect();
+        let dynamics = Self::dynamics(plan)?;
+        let policy = self.policy;
+        let refused = |reason: String| Event::CountermeasureRefused {
+            step: k,
+            policy,
+            reason,
+        };
+        let set = match GroundSet::new(plan.n(), &nodes) {
+            Ok(s) => s,
+            Err(e) => return Some(refused(e.to_string())),
+        };
         match self.policy {
             Policy::None | Policy::Robust => None,
             Policy::Redesign => {
-                let dynamics = Self::dynamics(plan)?;
-                let refused = |reason: String| Event::CountermeasureRefused {
-                    step: k,
-                    policy: self.policy,
-                    reason,
-                };
-                let set = match GroundSet::new(plan.n(), &nodes) {
-                    Ok(s) => s,
-                    Err(e) => return Some(refused(e.to_string())),
-                };
                 match synthesis::grounded(&plan.graph, &set, &dynamics, None, Method::Auto) {
                     Ok(design) => {
                         let mut gain = [0.0; MAX_DIM];
@@ -310,16 +314,6 @@ impl Defender {
                 }
             }
             Policy::GroundMore => {
-                let dynamics = Self::dynamics(plan)?;
-                let refused = |reason: String| Event::CountermeasureRefused {
-                    step: k,
-                    policy: self.policy,
-                    reason,
-                };
-                let set = match GroundSet::new(plan.n(), &nodes) {
-                    Ok(s) => s,
-                    Err(e) => return Some(refused(e.to_string())),
-                };
                 let current = dynamics.gain(&law.k[..plan.dim()]).ok()?;
                 let m = dynamics.unstable_product();
                 let cm = match topology::countermeasure::ground_more(
