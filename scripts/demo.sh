@@ -1,11 +1,12 @@
 #!/usr/bin/env bash
-# The main job, end to end on the default scenario (the paper's section 6.2
-# network: N = 20, d = 6, A = [[1.07, 1], [0, 1]], B = [0; 1]):
+# The main job, end to end: the paper's section 6.3 story on the section 6.2
+# network (N = 20, d = 6, A = [[1.07, 1], [0, 1]], B = [0; 1]):
 #   1. the analysis — the designed leaderless gain; grounding node 0 destroys
 #      consensusability (δ̄ < M(A) < δ); the greedy countermeasure restores it;
-#   2. the swarm — 20 agent processes over iceoryx2, driven in lockstep by the
-#      coordinator, checked bit for bit against the in-process reference.
-# (Attacks and the live countermeasure come with the attacker, see ARCHITECTURE.md.)
+#   2. the swarm — 20 agent processes over iceoryx2 in lockstep; an attacker
+#      process freezes node 0 at step 50; the coordinator, told nothing, detects
+#      the loss, identifies node 0, grounds one more node and the network settles
+#      at the predicted rate — checked bit for bit against the in-process reference.
 # Builds what it needs; writes its files under --out.
 #
 # Usage: scripts/demo.sh [--out DIR]
@@ -21,7 +22,7 @@ while [ $# -gt 0 ]; do
   esac
 done
 
-cargo build --release --quiet -p topology -p agent -p coordinator --manifest-path "$root/Cargo.toml"
+cargo build --release --quiet -p topology -p agent -p coordinator -p attacker --manifest-path "$root/Cargo.toml"
 bin="${CARGO_TARGET_DIR:-$root/target}/release"
 mkdir -p "$out"
 
@@ -35,14 +36,17 @@ grep -q '"added": \[\]' "$out/analysis.json" &&
   { echo "demo.sh: expected the countermeasure to ground more nodes" >&2; exit 1; }
 
 echo
-echo "== swarm (20 agent processes) and reference"
-"$bin/coordinator" run --out "$out/swarm"
-"$bin/coordinator" simulate --out "$out/reference" >/dev/null
+echo "== swarm: attack, detection, identification, countermeasure (scenarios/section-6-3.toml)"
+scenario="$root/scenarios/section-6-3.toml"
+"$bin/coordinator" run "$scenario" --out "$out/swarm"
+"$bin/coordinator" simulate "$scenario" --out "$out/reference" >/dev/null
 if cmp -s "$out/swarm/trajectories.csv" "$out/reference/trajectories.csv"; then
   echo "multi-process trajectories equal the in-process reference bit for bit"
 else
   echo "demo.sh: the swarm's trajectories differ from the reference" >&2
   exit 1
 fi
+grep -q '"recovered": true' "$out/swarm/summary.json" ||
+  { echo "demo.sh: expected the countermeasure to regain leader-following convergence" >&2; exit 1; }
 echo
-echo "files: $out/analysis.txt $out/swarm/ (trajectories.csv, disagreement.csv, summary.json, run.log)"
+echo "files: $out/analysis.txt $out/swarm/ (trajectories.csv, disagreement.csv, events.jsonl, summary.json, run.log)"

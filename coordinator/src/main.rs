@@ -224,23 +224,61 @@ fn init_logging(log_file: Option<&Path>) {
 use tracing_subscriber::Layer;
 
 fn summary_text(s: &commands::Summary) -> String {
-    format!(
-        "{} {}: {} agents, {}/{} steps, D = {:.3e} ({}), {:.0} steps/s, {:.2} s\nrun directory: {}\n",
+    let mut t = format!(
+        "{} {}: {} agents, {}/{} steps, D = {:.3e} ({}), {:.0} steps/s, {:.2} s\n",
         s.name,
         s.outcome,
         s.n_agents,
         s.steps_completed,
         s.steps_requested,
         s.final_disagreement,
-        if s.converged {
-            "consensus"
-        } else {
-            "no consensus"
-        },
+        if s.converged { "consensus" } else { "no consensus" },
         s.steps_per_s,
         s.wall_time_s,
-        s.run_dir
-    )
+    );
+    for a in &s.attacks {
+        let mode = serde_json::to_value(&a.mode)
+            .ok()
+            .and_then(|v| v.get("mode").and_then(|m| m.as_str().map(str::to_string)))
+            .unwrap_or_default();
+        t += &format!("  attack      {mode} on nodes {:?} from step {}\n", a.nodes, a.at);
+    }
+    for i in &s.identified {
+        t += &format!("  identified  node {} (its state left the law at step {})\n", i.node, i.step);
+    }
+    if let Some(d) = s.detection_step {
+        t += &format!("  alarm       consensus loss detected at step {d}\n");
+    }
+    for c in &s.countermeasures {
+        match c {
+            coordinator::defence::Event::Countermeasure { step, policy, added, delta, k_old, k_new, .. } => {
+                let policy = serde_json::to_value(policy).ok().and_then(|v| v.as_str().map(str::to_string)).unwrap_or_default();
+                t += &format!(
+                    "  defence     {policy} at step {step}: {}δ̄ = {}, K {}\n",
+                    if added.is_empty() { String::new() } else { format!("grounded {added:?}, ") },
+                    topology::consensus::fmt_delta(*delta),
+                    if k_old == k_new { "kept".to_string() } else { format!("redesigned to {k_new:?}") }
+                );
+            }
+            coordinator::defence::Event::CountermeasureRefused { step, reason, .. } => {
+                t += &format!("  defence     refused at step {step}: {reason}\n");
+            }
+            _ => {}
+        }
+    }
+    for r in &s.rates {
+        if let Some(m) = r.measured {
+            t += &format!(
+                "  rate        after {} at step {}: D × {m:.5} per step (predicted {:.5})\n",
+                r.after, r.step, r.predicted
+            );
+        }
+    }
+    if let Some(rec) = s.recovered {
+        t += &format!("  recovered   {}\n", if rec { "yes" } else { "no" });
+    }
+    t += &format!("run directory: {}\n", s.run_dir);
+    t
 }
 
 /// Loads the scenario, makes the run directory and starts logging into it.
