@@ -232,7 +232,11 @@ fn summary_text(s: &commands::Summary) -> String {
         s.steps_completed,
         s.steps_requested,
         s.final_disagreement,
-        if s.converged { "consensus" } else { "no consensus" },
+        if s.converged {
+            "consensus"
+        } else {
+            "no consensus"
+        },
         s.steps_per_s,
         s.wall_time_s,
     );
@@ -241,23 +245,48 @@ fn summary_text(s: &commands::Summary) -> String {
             .ok()
             .and_then(|v| v.get("mode").and_then(|m| m.as_str().map(str::to_string)))
             .unwrap_or_default();
-        t += &format!("  attack      {mode} on nodes {:?} from step {}\n", a.nodes, a.at);
+        t += &format!(
+            "  attack      {mode} on nodes {:?} from step {}\n",
+            a.nodes, a.at
+        );
     }
     for i in &s.identified {
-        t += &format!("  identified  node {} (its state left the law at step {})\n", i.node, i.step);
+        t += &format!(
+            "  identified  node {} (its state left the law at step {})\n",
+            i.node, i.step
+        );
     }
     if let Some(d) = s.detection_step {
         t += &format!("  alarm       consensus loss detected at step {d}\n");
     }
     for c in &s.countermeasures {
         match c {
-            coordinator::defence::Event::Countermeasure { step, policy, added, delta, k_old, k_new, .. } => {
-                let policy = serde_json::to_value(policy).ok().and_then(|v| v.as_str().map(str::to_string)).unwrap_or_default();
+            coordinator::defence::Event::Countermeasure {
+                step,
+                policy,
+                added,
+                delta,
+                k_old,
+                k_new,
+                ..
+            } => {
+                let policy = serde_json::to_value(policy)
+                    .ok()
+                    .and_then(|v| v.as_str().map(str::to_string))
+                    .unwrap_or_default();
                 t += &format!(
                     "  defence     {policy} at step {step}: {}δ̄ = {}, K {}\n",
-                    if added.is_empty() { String::new() } else { format!("grounded {added:?}, ") },
+                    if added.is_empty() {
+                        String::new()
+                    } else {
+                        format!("grounded {added:?}, ")
+                    },
                     topology::consensus::fmt_delta(*delta),
-                    if k_old == k_new { "kept".to_string() } else { format!("redesigned to {k_new:?}") }
+                    if k_old == k_new {
+                        "kept".to_string()
+                    } else {
+                        format!("redesigned to {k_new:?}")
+                    }
                 );
             }
             coordinator::defence::Event::CountermeasureRefused { step, reason, .. } => {

@@ -133,3 +133,19 @@ fn simulate_writes_a_complete_run_directory() {
             .expect("graph");
     assert_eq!(g.regular_degree(), Some(6));
 }
+
+#[test]
+fn every_shipped_scenario_is_valid() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios");
+    let mut checked = 0;
+    for e in std::fs::read_dir(&dir).expect("scenarios/").flatten() {
+        let p = e.path();
+        if p.extension().is_some_and(|x| x == "toml") {
+            let (code, out, err) = coordinator(&["check", p.to_str().expect("utf-8")]);
+            assert_eq!(code, Some(0), "{}: {err}", p.display());
+            assert!(out.split_whitespace().count() == 2, "{out}");
+            checked += 1;
+        }
+    }
+    assert!(checked >= 2, "only {checked} scenarios found");
+}
