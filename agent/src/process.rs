@@ -130,7 +130,6 @@ const JOIN_POLL: Duration = Duration::from_millis(20);
 type Ipc = ipc::Service;
 
 struct Ports {
-    info: EntryHandle<Ipc, u64, SwarmInfo>,
     own: [EntryHandleMut<Ipc, u64, StateSample>; 2],
     neighbors: Vec<[EntryHandle<Ipc, u64, StateSample>; 2]>,
     tick: EntryHandle<Ipc, u64, Tick>,
@@ -341,7 +340,6 @@ fn open_ports(
         .map_err(ipc("attack slots"))?;
     Ok((
         Ports {
-            info,
             own,
             neighbors,
             tick,
@@ -368,7 +366,6 @@ pub fn run(opts: &AgentOptions, stop: &AtomicBool) -> Result<Outcome, AgentError
         .create::<Ipc>()
         .map_err(ipc("creating the agent's node"))?;
     let (ports, plan) = open_ports(&node, opts, stop, start)?;
-    let _ = ports.info.get();
     tracing::debug!(id = opts.id, degree = plan.degree, "joined");
     let mut law = Law::of_plan(&plan);
     let mut gain_epoch = 0u64;

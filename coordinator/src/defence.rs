@@ -153,8 +153,8 @@ pub struct Defender {
     acted: bool,
     /// ground-more: the defensively grounded agents (bit set) and the leader they follow.
     grounded: Option<([u64; agent::protocol::TARGET_WORDS], usize)>,
-    /// The leader's last two states, to predict its next one.
-    leader_track: Option<(State, State)>,
+    /// The leader's previous state, to predict its next one.
+    leader_last: Option<State>,
     relay: State,
     /// Identified agents, ascending, with the step each was first seen.
     pub identified: Vec<(usize, u64)>,
@@ -182,7 +182,7 @@ impl Defender {
             pending_gain: None,
             acted: false,
             grounded: None,
-            leader_track: None,
+            leader_last: None,
             relay: [0.0; MAX_DIM],
             identified: Vec::new(),
             detection_step: None,
@@ -209,13 +209,13 @@ impl Defender {
             .is_some_and(|(set, _)| set[i / 64] & (1 << (i % 64)) != 0)
     }
 
-    /// Predicts the leader's next state from its last two: a frozen leader stays, a
+    /// Predicts the leader's next state from its last two (the previous one kept in
+    /// `leader_last`, and `now`): a frozen leader stays, a
     /// cut-input leader (Ā = A) advances by A — both checked to the bit, so the
     /// grounded set then moves exactly with it; any other law is followed one
     /// step behind (a hijacked leader settles, and so does the lag).
     fn predict_leader(&self, law: &Law, now: &State) -> State {
-        if let Some((before, last)) = &self.leader_track {
-            let _ = before;
+        if let Some(last) = &self.leader_last {
             if last == now {
                 return *now;
             }
@@ -487,7 +487,7 @@ impl Defender {
         if let Some(&(leader, _)) = self.identified.first() {
             let now = xs[leader];
             let relay = self.predict_leader(&law, &now);
-            self.leader_track = Some((self.leader_track.map_or(now, |t| t.1), now));
+            self.leader_last = Some(now);
             self.relay = relay;
         }
         // Act once, on the first alarm, for the agents identified by then.
