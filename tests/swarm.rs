@@ -325,6 +325,23 @@ fn two_swarms_at_once_are_each_bit_equal() {
     b.assert_clean();
 }
 
+/// Starts a coordinator in join mode (quiet) for the scenario `sc`.
+fn spawn_join_coordinator(ts: &TestSwarm, sc: &Path, join_timeout: &str) -> Child {
+    ts.coordinator(&[
+        "run",
+        sc.to_str().expect("utf-8"),
+        "--out",
+        ts.out("run").to_str().expect("utf-8"),
+        "--join",
+        "--join-timeout",
+        join_timeout,
+    ])
+    .stdout(Stdio::null())
+    .stderr(Stdio::null())
+    .spawn()
+    .expect("spawn coordinator")
+}
+
 /// Starts a long, paced run and waits until all agents are up.
 fn start_long_run(ts: &TestSwarm, n: usize) -> Child {
     let sc = ts.scenario(n, 6, 100_000, "k = [0.0476, 0.2036]");
@@ -457,19 +474,7 @@ fn sigint_stops_in_order() {
 fn join_mode_with_agents_started_separately() {
     let ts = TestSwarm::new("join");
     let sc = ts.scenario(8, 3, 100, "");
-    let mut coord = ts
-        .coordinator(&[
-            "run",
-            sc.to_str().expect("utf-8"),
-            "--out",
-            ts.out("run").to_str().expect("utf-8"),
-            "--join",
-            "--join-timeout",
-            "30",
-        ])
-        .stdout(Stdio::null())
-        .spawn()
-        .expect("spawn coordinator");
+    let mut coord = spawn_join_coordinator(&ts, &sc, "30");
     let mut agents: Vec<Child> = (0..8)
         .rev()
         .map(|id| {
@@ -505,20 +510,7 @@ fn join_mode_with_agents_started_separately() {
 fn join_mode_rejects_an_out_of_range_id() {
     let ts = TestSwarm::new("joinid");
     let sc = ts.scenario(4, 3, 10, "");
-    let mut coord = ts
-        .coordinator(&[
-            "run",
-            sc.to_str().expect("utf-8"),
-            "--out",
-            ts.out("run").to_str().expect("utf-8"),
-            "--join",
-            "--join-timeout",
-            "5",
-        ])
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .expect("spawn coordinator");
+    let mut coord = spawn_join_coordinator(&ts, &sc, "5");
     let t = Instant::now();
     let o = loop {
         let o = Command::new(workspace_bin("agent"))

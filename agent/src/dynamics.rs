@@ -82,20 +82,30 @@ pub fn step<'a>(
 mod tests {
     use super::*;
 
-    fn law() -> Law {
+    /// The paper's 2-state agent: A = [[a00, 1], [0, 1]], B = [0; 1], K = k.
+    pub(super) fn law_with(a00: f64, k: [f64; 2]) -> Law {
         let mut a = [0.0; MAX_DIM * MAX_DIM];
-        a[0] = 1.0;
+        a[0] = a00;
         a[1] = 1.0;
         a[MAX_DIM + 1] = 1.0;
         let mut b = [0.0; MAX_DIM];
         b[1] = 1.0;
-        let mut k = [0.0; MAX_DIM];
-        k[0] = 0.0157;
-        k[1] = 0.1826;
-        Law { dim: 2, a, b, k }
+        let mut kk = [0.0; MAX_DIM];
+        kk[..2].copy_from_slice(&k);
+        Law {
+            dim: 2,
+            a,
+            b,
+            k: kk,
+        }
     }
 
-    fn s(v: &[f64]) -> State {
+    fn law() -> Law {
+        law_with(1.0, [0.0157, 0.1826])
+    }
+
+    /// A state from its first entries.
+    pub(super) fn s(v: &[f64]) -> State {
         let mut x = [0.0; MAX_DIM];
         x[..v.len()].copy_from_slice(v);
         x
@@ -206,23 +216,10 @@ pub fn step_mode<'a>(
 mod mode_tests {
     use super::*;
 
-    fn law() -> Law {
-        let mut a = [0.0; MAX_DIM * MAX_DIM];
-        a[0] = 1.07;
-        a[1] = 1.0;
-        a[MAX_DIM + 1] = 1.0;
-        let mut b = [0.0; MAX_DIM];
-        b[1] = 1.0;
-        let mut k = [0.0; MAX_DIM];
-        k[0] = 0.0476;
-        k[1] = 0.2036;
-        Law { dim: 2, a, b, k }
-    }
+    use super::tests::s;
 
-    fn s(v: &[f64]) -> State {
-        let mut x = [0.0; MAX_DIM];
-        x[..v.len()].copy_from_slice(v);
-        x
+    fn law() -> Law {
+        super::tests::law_with(1.07, [0.0476, 0.2036])
     }
 
     #[test]

@@ -5,6 +5,7 @@
 //! ([`process`]) that joins a swarm by id, receives its part of the plan, and steps
 //! in lockstep with the coordinator's clock.
 
+pub mod cli;
 pub mod dynamics;
 pub mod process;
 pub mod protocol;

@@ -4,7 +4,6 @@ use clap::Parser;
 use std::process::ExitCode;
 use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
-use std::time::Duration;
 
 #[derive(Parser)]
 #[command(
@@ -26,17 +25,14 @@ struct Cli {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    tracing_subscriber::fmt()
-        .with_writer(std::io::stderr)
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn")),
-        )
-        .init();
-    if !(cli.join_timeout.is_finite() && cli.join_timeout >= 0.0) {
-        eprintln!("agent: error: --join-timeout must be a non-negative number of seconds");
-        return ExitCode::from(2);
-    }
+    agent::cli::init_stderr_logging();
+    let join_timeout = match agent::cli::seconds("--join-timeout", cli.join_timeout) {
+        Ok(d) => d,
+        Err(e) => {
+            eprintln!("agent: error: {e}");
+            return ExitCode::from(2);
+        }
+    };
     let stop = Arc::new(AtomicBool::new(false));
     for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
         if let Err(e) = signal_hook::flag::register(sig, Arc::clone(&stop)) {
@@ -47,7 +43,7 @@ fn main() -> ExitCode {
     let opts = agent::process::AgentOptions {
         swarm: cli.swarm,
         id: cli.id,
-        join_timeout: Duration::from_secs_f64(cli.join_timeout),
+        join_timeout,
     };
     match agent::process::run(&opts, &stop) {
         Ok(_) => ExitCode::SUCCESS,

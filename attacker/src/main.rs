@@ -4,7 +4,6 @@
 use attacker::{RawAttack, RawMode, parse_nodes, parse_rows, parse_vector};
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
-use std::time::Duration;
 
 #[derive(Parser)]
 #[command(
@@ -98,17 +97,14 @@ fn raw(cli: &Cli) -> Result<RawAttack, String> {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    tracing_subscriber::fmt()
-        .with_writer(std::io::stderr)
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn")),
-        )
-        .init();
-    if !(cli.join_timeout.is_finite() && cli.join_timeout >= 0.0) {
-        eprintln!("attacker: error: --join-timeout must be a non-negative number of seconds");
-        return ExitCode::from(2);
-    }
+    agent::cli::init_stderr_logging();
+    let join_timeout = match agent::cli::seconds("--join-timeout", cli.join_timeout) {
+        Ok(d) => d,
+        Err(e) => {
+            eprintln!("attacker: error: {e}");
+            return ExitCode::from(2);
+        }
+    };
     let attack = match raw(&cli) {
         Ok(a) => a,
         Err(e) => {
@@ -116,11 +112,7 @@ fn main() -> ExitCode {
             return ExitCode::from(2);
         }
     };
-    match attacker::inject(
-        &cli.swarm,
-        &attack,
-        Duration::from_secs_f64(cli.join_timeout),
-    ) {
+    match attacker::inject(&cli.swarm, &attack, join_timeout) {
         Ok(inj) => {
             for w in &inj.resolved.warnings {
                 eprintln!("attacker: warning: {w}");

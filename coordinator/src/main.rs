@@ -12,7 +12,6 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::sync::Arc;
 use std::sync::atomic::AtomicUsize;
-use std::time::Duration;
 use tracing_subscriber::layer::SubscriberExt;
 use tracing_subscriber::util::SubscriberInitExt;
 
@@ -134,16 +133,6 @@ struct BenchArgs {
     json: bool,
 }
 
-fn seconds(name: &str, v: f64) -> Result<Duration, String> {
-    if v.is_finite() && v >= 0.0 {
-        Ok(Duration::from_secs_f64(v))
-    } else {
-        Err(format!(
-            "{name} must be a non-negative number of seconds, not {v}"
-        ))
-    }
-}
-
 fn options(rt: &Runtime, join: bool, rate: Option<f64>, hold: f64) -> Result<RunOptions, String> {
     if let Some(r) = rate
         && !(r.is_finite() && r > 0.0)
@@ -181,12 +170,12 @@ fn options(rt: &Runtime, join: bool, rate: Option<f64>, hold: f64) -> Result<Run
         },
         agent_bin,
         attacker_bin,
-        join_timeout: seconds(
+        join_timeout: agent::cli::seconds(
             "--join-timeout",
             rt.join_timeout.unwrap_or(if join { 60.0 } else { 10.0 }),
         )?,
-        step_timeout: seconds("--step-timeout", rt.step_timeout)?,
-        hold: seconds("--hold", hold)?,
+        step_timeout: agent::cli::seconds("--step-timeout", rt.step_timeout)?,
+        hold: agent::cli::seconds("--hold", hold)?,
         keep_latencies: false,
     })
 }
