@@ -233,6 +233,15 @@ fn summary(out: &Path) -> serde_json::Value {
         .expect("json")
 }
 
+/// Runs scenario `sc` as a swarm into `run/` and in-process into `ref/`, and
+/// asserts the swarm completed and equals the reference bit for bit.
+fn run_against_reference(ts: &TestSwarm, sc: &Path) {
+    let (status, err) = run_to_end(ts, sc, &ts.out("run"), &[]);
+    assert!(status.success(), "{}: {err}", sc.display());
+    simulate(ts, sc, &ts.out("ref"));
+    assert_bit_equal(&ts.out("run"), &ts.out("ref"));
+}
+
 /// The (predicted, measured) rate after the countermeasure, from a summary.
 fn countermeasure_rate(s: &serde_json::Value) -> (f64, f64) {
     let rate = s["rates"]
@@ -612,10 +621,7 @@ fn every_grounding_mode_through_the_attacker_is_bit_equal_to_the_reference() {
         let sc = ts.scenario(20, 6, 320, "");
         let text = std::fs::read_to_string(&sc).expect("read") + &attack;
         std::fs::write(&sc, text).expect("write");
-        let (status, err) = run_to_end(&ts, &sc, &ts.out("run"), &[]);
-        assert!(status.success(), "{tag}: {err}");
-        simulate(&ts, &sc, &ts.out("ref"));
-        assert_bit_equal(&ts.out("run"), &ts.out("ref"));
+        run_against_reference(&ts, &sc);
         let d = disagreement_series(&ts.out("run"));
         assert!(d[40] < 1e-2 * d[0], "{tag}: no consensus before the attack");
         assert!(d[200] > d[60], "{tag}: D did not grow after the attack");
@@ -797,10 +803,7 @@ fn redesign_recovers_a_grounded_double_integrator_at_the_predicted_rate() {
     );
     let sc = ts.dir.join("redesign.toml");
     std::fs::write(&sc, text).expect("write");
-    let (status, err) = run_to_end(&ts, &sc, &ts.out("run"), &[]);
-    assert!(status.success(), "{err}");
-    simulate(&ts, &sc, &ts.out("ref"));
-    assert_bit_equal(&ts.out("run"), &ts.out("ref"));
+    run_against_reference(&ts, &sc);
     let s = summary(&ts.out("run"));
     assert_eq!(
         s["identified"],
@@ -843,10 +846,7 @@ fn ground_more_regains_consensus_after_each_grounding_mode() {
                 "\n[defence]\npolicy = \"ground-more\"\n[[attack]]\nnode = 6\nat = 50\n{mode}\n"
             );
         std::fs::write(&sc, text).expect("write");
-        let (status, err) = run_to_end(&ts, &sc, &ts.out("run"), &[]);
-        assert!(status.success(), "{tag}: {err}");
-        simulate(&ts, &sc, &ts.out("ref"));
-        assert_bit_equal(&ts.out("run"), &ts.out("ref"));
+        run_against_reference(&ts, &sc);
         let s = summary(&ts.out("run"));
         assert_eq!(
             s["identified"],
@@ -879,10 +879,7 @@ fn robust_gain_survives_a_grounding_unchanged_or_is_refused() {
     );
     let sc = ts.dir.join("robust.toml");
     std::fs::write(&sc, &text).expect("write");
-    let (status, err) = run_to_end(&ts, &sc, &ts.out("run"), &[]);
-    assert!(status.success(), "{err}");
-    simulate(&ts, &sc, &ts.out("ref"));
-    assert_bit_equal(&ts.out("run"), &ts.out("ref"));
+    run_against_reference(&ts, &sc);
     let s = summary(&ts.out("run"));
     assert_eq!(
         s["countermeasure_steps"],
