@@ -154,6 +154,9 @@ pub enum Error {
         /// Last residual bound.
         residual: f64,
     },
+    /// Occurs when a parameter of a computation is out of its range (e.g. a sweep with no seeds).
+    #[error("invalid argument: {0}")]
+    InvalidArgument(String),
     /// Occurs when a graph file is not valid JSON of the expected shape.
     #[error("graph file: {0}")]
     GraphFormat(String),

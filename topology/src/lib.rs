@@ -29,6 +29,7 @@ pub mod lanczos;
 pub mod linalg;
 pub mod rng;
 pub mod spectrum;
+pub mod sweep;
 pub mod synthesis;
 
 pub use consensus::Dynamics;

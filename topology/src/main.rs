@@ -33,6 +33,8 @@ enum Cmd {
     Countermeasure(CountermeasureArgs),
     /// The exact Cheeger constant (n ≤ 24) and the paper's bounds.
     Cheeger(CheegerArgs),
+    /// Figure 5: eigenratio against N, nongrounded vs grounded, medians over seeds.
+    Sweep(SweepArgs),
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -177,6 +179,99 @@ struct CountermeasureArgs {
     /// Most nodes the countermeasure may add.
     #[arg(long, default_value_t = countermeasure::DEFAULT_MAX_ADDED)]
     max_added: usize,
+}
+
+#[derive(Args)]
+struct SweepArgs {
+    /// Degree d.
+    #[arg(long, default_value_t = 4)]
+    d: usize,
+    /// Graph sizes, e.g. "10,20,50,100".
+    #[arg(long, default_value = "10,20,50,100,200,500,1000,2000")]
+    n: String,
+    /// Graphs (seeds) per size.
+    #[arg(long, default_value_t = 20)]
+    seeds: usize,
+    /// First seed.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Grounded nodes evaluated per graph: every node up to this many nodes, a
+    /// seeded sample of this many above.
+    #[arg(long, default_value_t = 32)]
+    nodes: usize,
+    /// Spectrum method (auto: dense up to 500 nodes, Lanczos above).
+    #[arg(long, value_enum, default_value = "auto")]
+    method: SpecMethod,
+    /// Also write the JSON to this file.
+    #[arg(short, long)]
+    output: Option<std::path::PathBuf>,
+    /// Print JSON instead of a table.
+    #[arg(long)]
+    json: bool,
+    /// Progress bar on stderr: auto (when stderr is a terminal), always, never.
+    #[arg(long, value_enum, default_value = "auto")]
+    progress: Progress,
+}
+
+#[derive(Clone, Copy, PartialEq, ValueEnum)]
+enum Progress {
+    Auto,
+    Always,
+    Never,
+}
+
+/// A one-line progress bar redrawn in place on stderr.
+fn progress_bar(enabled: bool) -> impl FnMut(usize, usize) {
+    let start = std::time::Instant::now();
+    let mut drawn = start;
+    move |done, total| {
+        // Redrawn at most ten times a second, and once at the end.
+        if !enabled || total == 0 || (done < total && drawn.elapsed().as_millis() < 100) {
+            return;
+        }
+        drawn = std::time::Instant::now();
+        const WIDTH: usize = 30;
+        let filled = done * WIDTH / total;
+        let elapsed = start.elapsed().as_secs_f64();
+        let eta = if done > 0 {
+            elapsed * (total - done) as f64 / done as f64
+        } else {
+            0.0
+        };
+        eprint!(
+            "\r[{}{}] {done}/{total} graphs, {elapsed:.0} s, ~{eta:.0} s left ",
+            "#".repeat(filled),
+            "-".repeat(WIDTH - filled)
+        );
+        if done == total {
+            eprintln!();
+        }
+    }
+}
+
+fn render_sweep(s: &topology::sweep::Sweep) -> String {
+    let mut out = format!(
+        "eigenratio sweep: {}-regular random graphs, medians over {} seeds (limit of r: {:.4})\n",
+        s.d, s.seeds, s.r_limit
+    );
+    out += &format!(
+        "{:>7} {:>9} {:>9} {:>10} {:>10} {:>10} {:>10} {:>7}\n",
+        "N", "λ2", "r", "λ̄1", "d/(N-1)", "r̄", "r̄ worst", "N·r̄"
+    );
+    for r in &s.rows {
+        out += &format!(
+            "{:>7} {:>9.5} {:>9.5} {:>10.3e} {:>10.3e} {:>10.3e} {:>10.3e} {:>7.3}\n",
+            r.n,
+            r.lambda2,
+            r.r,
+            r.lambda_bar1,
+            r.lambda_bar1_bound,
+            r.r_bar,
+            r.r_bar_worst,
+            r.n_times_r_bar
+        );
+    }
+    out
 }
 
 #[derive(Args)]
@@ -340,6 +435,32 @@ fn run(cli: Cli) -> Result<String> {
                 a.max_added,
             )?;
             emit(a.graph.json, &cm, || analysis::render_countermeasure(&cm))
+        }
+        Cmd::Sweep(a) => {
+            let sizes =
+                a.n.split(',')
+                    .map(|s| s.trim().parse::<usize>())
+                    .collect::<std::result::Result<Vec<_>, _>>()
+                    .with_context(|| format!("--n {:?} is not a list of sizes", a.n))?;
+            let opts = topology::sweep::SweepOptions {
+                d: a.d,
+                sizes,
+                seeds: a.seeds,
+                base_seed: a.seed,
+                nodes: a.nodes,
+                method: a.method.into(),
+            };
+            let show = match a.progress {
+                Progress::Auto => std::io::IsTerminal::is_terminal(&std::io::stderr()),
+                Progress::Always => true,
+                Progress::Never => false,
+            };
+            let s = topology::sweep::sweep(&opts, progress_bar(show))?;
+            if let Some(path) = &a.output {
+                std::fs::write(path, serde_json::to_string_pretty(&s)? + "\n")
+                    .with_context(|| format!("writing {}", path.display()))?;
+            }
+            emit(a.json, &s, || render_sweep(&s))
         }
         Cmd::Cheeger(a) => {
             let g = read_graph(&a.graph)?;

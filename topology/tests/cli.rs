@@ -282,3 +282,46 @@ fn large_cheeger_is_refused() {
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("exceeds the limit 24"));
 }
+
+#[test]
+fn sweep_json_rows_and_bad_sizes() {
+    let o = topology(&[
+        "sweep",
+        "--n",
+        "10,30",
+        "--seeds",
+        "3",
+        "--nodes",
+        "8",
+        "--json",
+        "--progress",
+        "never",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_str(&stdout(&o)).expect("json");
+    let rows = v["rows"].as_array().expect("rows");
+    assert_eq!(rows.len(), 2);
+    assert_eq!(rows[1]["n"], 30);
+    assert_eq!(rows[1]["nodes_per_graph"], 8);
+    let (r, rb) = (
+        rows[1]["r"].as_f64().unwrap(),
+        rows[1]["r_bar"].as_f64().unwrap(),
+    );
+    assert!(
+        rb < r && rb <= rows[1]["r_bar_bound"].as_f64().unwrap(),
+        "{v}"
+    );
+    // No progress bar when told not to (and none when stderr is not a terminal).
+    assert!(stderr(&o).is_empty(), "{}", stderr(&o));
+    for bad in [
+        vec!["--n", "5", "--d", "5"],
+        vec!["--n", "11", "--d", "3"],
+        vec!["--n", "10,x"],
+    ] {
+        let mut args = vec!["sweep"];
+        args.extend(bad.iter().copied());
+        let o = topology(&args);
+        assert_eq!(o.status.code(), Some(2), "{bad:?}: {}", stderr(&o));
+        assert!(stderr(&o).starts_with("topology: error:"), "{}", stderr(&o));
+    }
+}
