@@ -45,7 +45,7 @@ for n in "${sizes[@]}"; do
     [ "$mode" = rate ] && steps=400
     "$bin/coordinator" check >/dev/null
     sed -e "s/^name = .*/name = \"$name\"/" -e "s/^steps = .*/steps = $steps/" \
-      -e "s/^n = .*/n = $n/" "$root/scenarios/demo.toml" >"$tmp/$name.toml"
+      -e "s/^n = .*/n = $n/" "$root/scenarios/network.toml" >"$tmp/$name.toml"
   done
   h=$(measure "idle${n}hold$$" 3 --hold 5)
   r=$(measure "idle${n}rate$$" 3 --rate 50)

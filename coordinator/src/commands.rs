@@ -31,6 +31,83 @@ pub enum CommandError {
     /// Occurs when the swarm failed or was interrupted (the summary says so too).
     #[error(transparent)]
     Run(#[from] RunError),
+    /// Occurs when a figure or report cannot be made.
+    #[error(transparent)]
+    Plot(#[from] crate::plot::PlotError),
+    /// Occurs for a combination of arguments that does not make sense.
+    #[error("{0}")]
+    Usage(String),
+}
+
+/// `coordinator plot`: each run directory's figures and report, then the
+/// side-by-side figure (or figure 5 from a sweep) when `out` is given. Returns the
+/// files written.
+pub fn plot(
+    runs: &[PathBuf],
+    out: Option<&Path>,
+    labels: &[String],
+    component: usize,
+    title: Option<&str>,
+    sweep: Option<&Path>,
+) -> Result<Vec<PathBuf>, CommandError> {
+    if runs.is_empty() && sweep.is_none() {
+        return Err(CommandError::Usage(
+            "plot needs run directories or --sweep FILE".into(),
+        ));
+    }
+    if !labels.is_empty() && labels.len() != runs.len() {
+        return Err(CommandError::Usage(format!(
+            "{} --label given for {} run directories",
+            labels.len(),
+            runs.len()
+        )));
+    }
+    if component == 0 {
+        return Err(CommandError::Usage("--component counts from 1".into()));
+    }
+    if sweep.is_some() && out.is_none() {
+        return Err(CommandError::Usage("--sweep needs --out STEM".into()));
+    }
+    let mut files = Vec::new();
+    for dir in runs {
+        files.extend(crate::plot::plot_run(dir)?);
+        files.push(crate::report::write(dir)?);
+    }
+    if let Some(stem) = out {
+        if let Some(parent) = stem.parent().filter(|p| !p.as_os_str().is_empty()) {
+            std::fs::create_dir_all(parent).map_err(|err| CommandError::Output {
+                dir: parent.display().to_string(),
+                err,
+            })?;
+        }
+        if let Some(sweep) = sweep {
+            files.extend(crate::plot::plot_eigenratio(sweep, stem)?);
+        }
+        if !runs.is_empty() {
+            let named: Vec<(PathBuf, String)> = runs
+                .iter()
+                .enumerate()
+                .map(|(i, d)| {
+                    let label = labels.get(i).cloned().unwrap_or_else(|| {
+                        d.file_name()
+                            .map_or_else(|| d.display().to_string(), |f| f.to_string_lossy().into())
+                    });
+                    (d.clone(), label)
+                })
+                .collect();
+            let title = title.map_or_else(
+                || format!("state x{component}, deviation from the agents' mean"),
+                str::to_string,
+            );
+            files.extend(crate::plot::plot_compare(
+                &named,
+                component - 1,
+                &title,
+                stem,
+            )?);
+        }
+    }
+    Ok(files)
 }
 
 /// `summary.json`.
@@ -68,6 +145,8 @@ pub struct Summary {
     pub detection_step: Option<u64>,
     /// Agents identified as grounded, with the step each was first seen deviating.
     pub identified: Vec<IdentifiedNode>,
+    /// Identified agents that followed the law again, with the step.
+    pub rejoined: Vec<IdentifiedNode>,
     /// The countermeasure policy.
     pub policy: crate::defence::Policy,
     /// Steps whose states decided a countermeasure (applied from the next step).
@@ -120,6 +199,24 @@ fn attacks_of(plan: &Plan) -> Vec<AttackSummary> {
         .collect()
 }
 
+/// A run directory's figures (see [`crate::report::metrics`]).
+pub fn metrics(dir: &Path) -> Result<Vec<(String, serde_json::Value)>, CommandError> {
+    let run = crate::rundata::RunData::load(dir)?;
+    let a = crate::report::analyse(&run)?;
+    Ok(crate::report::metrics(&run, &a))
+}
+
+/// One metric as a single shell word: numbers as JSON prints them, lists joined
+/// by commas ("" when empty), null as "-".
+pub fn metric_text(v: &serde_json::Value) -> String {
+    match v {
+        serde_json::Value::Null => "-".into(),
+        serde_json::Value::String(s) => s.clone(),
+        serde_json::Value::Array(a) => a.iter().map(metric_text).collect::<Vec<_>>().join(","),
+        other => other.to_string(),
+    }
+}
+
 /// Loads and validates a scenario file (or the embedded default when `path` is None).
 pub fn load_plan(path: Option<&Path>) -> Result<(LoadedScenario, Plan), CommandError> {
     let ls = match path {
@@ -170,6 +267,12 @@ fn summary(
         identified: rec
             .defender
             .identified
+            .iter()
+            .map(|&(node, step)| IdentifiedNode { node, step })
+            .collect(),
+        rejoined: rec
+            .defender
+            .rejoined
             .iter()
             .map(|&(node, step)| IdentifiedNode { node, step })
             .collect(),
@@ -280,6 +383,7 @@ fn summary_without_recording(plan: &Plan, out: &Path) -> Summary {
         attacks: attacks_of(plan),
         detection_step: None,
         identified: Vec::new(),
+        rejoined: Vec::new(),
         policy: plan.policy,
         countermeasure_steps: Vec::new(),
         countermeasures: Vec::new(),

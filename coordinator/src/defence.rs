@@ -39,6 +39,78 @@ pub enum Policy {
     Robust,
 }
 
+/// When and how much the defender acts, beyond what its policy does.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+pub struct Trigger {
+    /// Act at the first step ≥ `at` at which an agent has been identified, instead
+    /// of on the first alarm (the paper's section 6.3 acts at k = 150).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub at: Option<u64>,
+    /// ground-more: ground exactly this many more nodes (greedily), instead of as
+    /// few as restore consensusability.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub add: Option<usize>,
+}
+
+impl Trigger {
+    /// Checks the trigger against the policy and the run: the field at fault and
+    /// why.
+    pub fn check(
+        &self,
+        policy: Policy,
+        steps: u64,
+        n: usize,
+    ) -> Result<(), (&'static str, String)> {
+        if let Some(at) = self.at {
+            if !matches!(policy, Policy::Redesign | Policy::GroundMore) {
+                return Err((
+                    "defence.at",
+                    format!("policy {} never acts at run time", policy.name()),
+                ));
+            }
+            if at >= steps {
+                return Err((
+                    "defence.at",
+                    format!("step {at} is past the run's last step {}", steps - 1),
+                ));
+            }
+        }
+        if let Some(add) = self.add {
+            if policy != Policy::GroundMore {
+                return Err((
+                    "defence.add",
+                    format!(
+                        "counts nodes to ground: needs policy ground-more, not {}",
+                        policy.name()
+                    ),
+                ));
+            }
+            if add == 0 || add + 2 > n {
+                return Err((
+                    "defence.add",
+                    format!(
+                        "{add} nodes: between 1 and {} (one leader, one follower left)",
+                        n.saturating_sub(2)
+                    ),
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
+impl Policy {
+    /// The name scenario files and `--policy` use.
+    pub fn name(self) -> &'static str {
+        match self {
+            Policy::None => "none",
+            Policy::Redesign => "redesign",
+            Policy::GroundMore => "ground-more",
+            Policy::Robust => "robust",
+        }
+    }
+}
+
 /// Steps after an event over which its growth or decay rate is fitted: transients
 /// inflate short fits.
 pub const RATE_FIT_STEPS: usize = 200;
@@ -83,6 +155,14 @@ pub enum Event {
         nodes: Vec<usize>,
         /// Their residuals ‖x_i(step) − law‖.
         residuals: Vec<f64>,
+    },
+    /// An identified agent that follows the consensus law again at `step` (a
+    /// disturbance that ended, an attack released): no longer a leader.
+    Rejoined {
+        /// The first step whose state is the law's again.
+        step: u64,
+        /// The agent.
+        node: usize,
     },
     /// A countermeasure applied, with the numbers behind it.
     Countermeasure {
@@ -146,6 +226,7 @@ pub struct Defender {
     streak: usize,
     history: Vec<(f64, f64)>,
     policy: Policy,
+    trigger: Trigger,
     /// The law the defender expects honest agents to follow (K changes with
     /// countermeasures).
     law: Option<Law>,
@@ -158,6 +239,11 @@ pub struct Defender {
     relay: State,
     /// Identified agents, ascending, with the step each was first seen.
     pub identified: Vec<(usize, u64)>,
+    /// Agents out of the law now (ascending): the identified ones that have not
+    /// rejoined. The countermeasure grounds around these.
+    deviant: Vec<usize>,
+    /// Identified agents that followed the law again, with the step.
+    pub rejoined: Vec<(usize, u64)>,
     /// The first consensus-loss alarm.
     pub detection_step: Option<u64>,
     /// Steps at which countermeasures were decided.
@@ -178,6 +264,7 @@ impl Defender {
             streak: 0,
             history: Vec::new(),
             policy: Policy::None,
+            trigger: Trigger::default(),
             law: None,
             pending_gain: None,
             acted: false,
@@ -185,6 +272,8 @@ impl Defender {
             leader_last: None,
             relay: [0.0; MAX_DIM],
             identified: Vec::new(),
+            deviant: Vec::new(),
+            rejoined: Vec::new(),
             detection_step: None,
             countermeasure_steps: Vec::new(),
             rates: Vec::new(),
@@ -196,6 +285,19 @@ impl Defender {
     pub fn with_policy(mut self, policy: Policy) -> Defender {
         self.policy = policy;
         self
+    }
+
+    /// This defender with a trigger (when, and for ground-more how many).
+    pub fn with_trigger(mut self, trigger: Trigger) -> Defender {
+        self.trigger = trigger;
+        self
+    }
+
+    /// The default defender with the plan's policy and trigger.
+    pub fn for_plan(plan: &Plan) -> Defender {
+        Defender::default()
+            .with_policy(plan.policy)
+            .with_trigger(plan.trigger)
     }
 
     /// ground-more: the defensively grounded set and the relayed leader state for
@@ -251,6 +353,19 @@ impl Defender {
         Dynamics::new(a, b).ok()
     }
 
+    /// ρ of gain `k` on the leaderless disagreement subspace.
+    fn leaderless_radius(plan: &Plan, k: &[f64]) -> Option<f64> {
+        let d = Self::dynamics(plan)?;
+        let s = spectrum::laplacian_spectrum(
+            &plan.graph,
+            Method::Auto,
+            plan.n() <= spectrum::DENSE_MAX_N,
+        )
+        .ok()?;
+        // λ2..λN: the consensus mode λ1 = 0 is not disagreement.
+        Some(synthesis::loop_radius(&d, &d.gain(k).ok()?, &s, true).radius)
+    }
+
     /// ρ̄ of gain `k` on L̄(S).
     fn grounded_radius(plan: &Plan, k: &[f64], nodes: &[usize]) -> Option<f64> {
         let d = Self::dynamics(plan)?;
@@ -269,7 +384,7 @@ impl Defender {
         if matches!(self.policy, Policy::None | Policy::Robust) {
             return None;
         }
-        let nodes: Vec<usize> = self.identified.iter().map(|&(v, _)| v).collect();
+        let nodes = self.deviant.clone();
         let dynamics = Self::dynamics(plan)?;
         let policy = self.policy;
         let refused = |reason: String| Event::CountermeasureRefused {
@@ -322,12 +437,17 @@ impl Defender {
                     m,
                     Some((&dynamics, Some(&current))),
                     Method::Auto,
-                    topology::countermeasure::DEFAULT_MAX_ADDED,
+                    self.trigger.add.unwrap_or(0),
+                    self.trigger
+                        .add
+                        .unwrap_or(topology::countermeasure::DEFAULT_MAX_ADDED),
                 ) {
                     Ok(cm) => cm,
                     Err(e) => return Some(refused(e.to_string())),
                 };
-                if !cm.achieved {
+                // A scripted count is carried out even when it falls short (the
+                // event says so); the automatic choice is refused instead.
+                if !cm.achieved && self.trigger.add.is_none() {
                     return Some(refused(format!(
                         "δ̄ stays below M(A) = {m:.6} after grounding {} more nodes",
                         cm.added.len()
@@ -381,9 +501,11 @@ impl Defender {
     /// 10 % of the run vary by under 1e-4 relative), and of D otherwise.
     pub fn measure_rates(&mut self) {
         let d: Vec<f64> = self.history.iter().map(|h| h.0).collect();
-        let Some(&end) = d.last() else { return };
-        let tail = &d[d.len() - d.len() / 10..];
-        let settled = end > 0.0 && tail.iter().all(|&v| ((v - end) / end).abs() < 1e-4);
+        if d.is_empty() {
+            return;
+        }
+        let settled_at = settled_value(&d);
+        let (settled, end) = (settled_at.is_some(), settled_at.unwrap_or(0.0));
         let steps: Vec<u64> = self.rates.iter().map(|r| r.step).collect();
         for r in &mut self.rates {
             let from = r.step as usize + RATE_FIT_SKIP;
@@ -420,9 +542,9 @@ impl Defender {
         let mut events = Vec::new();
         let law = *self.law.get_or_insert(plan.law);
         if let Some(prev) = prev {
-            let (mut nodes, mut residuals) = (Vec::new(), Vec::new());
+            let (mut nodes, mut residuals, mut back) = (Vec::new(), Vec::new(), Vec::new());
             for (i, x) in xs.iter().enumerate() {
-                if self.identified.iter().any(|&(v, _)| v == i) || self.is_grounded(i) {
+                if self.is_grounded(i) {
                     continue;
                 }
                 let nb = plan
@@ -431,20 +553,45 @@ impl Defender {
                     .iter()
                     .map(|&j| (&prev[j], &plan.offsets[j]));
                 let expected = dynamics::step(&law, &prev[i], &plan.offsets[i], nb);
-                if expected != *x {
-                    let r: f64 = (0..plan.dim())
-                        .map(|c| (x[c] - expected[c]).powi(2))
-                        .sum::<f64>()
-                        .sqrt();
-                    nodes.push(i);
-                    residuals.push(r);
-                    self.identified.push((i, k));
+                let deviant = self.deviant.binary_search(&i);
+                match (expected == *x, deviant) {
+                    (false, Err(at)) => {
+                        let r: f64 = (0..plan.dim())
+                            .map(|c| (x[c] - expected[c]).powi(2))
+                            .sum::<f64>()
+                            .sqrt();
+                        nodes.push(i);
+                        residuals.push(r);
+                        self.deviant.insert(at, i);
+                        if !self.identified.iter().any(|&(v, _)| v == i) {
+                            self.identified.push((i, k));
+                        }
+                    }
+                    // Bit-equal to the law again: it listens to its neighbours.
+                    (true, Ok(at)) => {
+                        self.deviant.remove(at);
+                        self.rejoined.push((i, k));
+                        back.push(i);
+                    }
+                    _ => {}
                 }
             }
             self.identified.sort_unstable();
-            if !nodes.is_empty() {
-                let all: Vec<usize> = self.identified.iter().map(|&(v, _)| v).collect();
-                if let Some(predicted) = Self::grounded_radius(plan, &law.k[..plan.dim()], &all) {
+            for &node in &back {
+                events.push(Event::Rejoined { step: k, node });
+            }
+            if !nodes.is_empty() || !back.is_empty() {
+                let k_now = &law.k[..plan.dim()];
+                if self.deviant.is_empty() {
+                    if let Some(predicted) = Self::leaderless_radius(plan, k_now) {
+                        self.rates.push(Rate {
+                            after: "rejoined",
+                            step: k,
+                            predicted,
+                            measured: None,
+                        });
+                    }
+                } else if let Some(predicted) = Self::grounded_radius(plan, k_now, &self.deviant) {
                     self.rates.push(Rate {
                         after: "grounded",
                         step: k,
@@ -452,6 +599,8 @@ impl Defender {
                         measured: None,
                     });
                 }
+            }
+            if !nodes.is_empty() {
                 events.push(Event::Identified {
                     step: k,
                     nodes,
@@ -484,14 +633,19 @@ impl Defender {
             }
         }
         // Track the first identified agent: the leader a defensive grounding follows.
-        if let Some(&(leader, _)) = self.identified.first() {
+        if let Some(&leader) = self.deviant.first() {
             let now = xs[leader];
             let relay = self.predict_leader(&law, &now);
             self.leader_last = Some(now);
             self.relay = relay;
         }
-        // Act once, on the first alarm, for the agents identified by then.
-        if self.detection_step.is_some() && !self.acted && !self.identified.is_empty() {
+        // Act once, for the agents identified by then: on the first alarm, or at
+        // the trigger's step.
+        let due = match self.trigger.at {
+            Some(at) => k >= at,
+            None => self.detection_step.is_some(),
+        };
+        if due && !self.acted && !self.deviant.is_empty() {
             self.acted = true;
             if let Some(e) = self.countermeasure(plan, k, &law) {
                 if let Some(g) = self.pending_gain {
@@ -506,6 +660,16 @@ impl Defender {
         }
         events
     }
+}
+
+/// The non-zero value D(k) settled on, if it did: the last 10 % of the run vary
+/// by under 1e-4 relative to the last value. A frozen leader under unstable A
+/// holds the followers at such a fixed point, which is not consensus, so a decay
+/// after a countermeasure shows in |D(k) − D_end|, not in D.
+pub fn settled_value(d: &[f64]) -> Option<f64> {
+    let &end = d.last()?;
+    let tail = &d[d.len() - d.len() / 10..];
+    (end > 0.0 && tail.iter().all(|&v| ((v - end) / end).abs() < 1e-4)).then_some(end)
 }
 
 /// exp of the least-squares slope of ln D: the per-step rate. D oscillates when the
@@ -534,12 +698,12 @@ impl Default for Defender {
 mod tests {
     use super::*;
     use crate::reference::simulate;
-    use crate::scenario::{DEFAULT_SCENARIO, parse};
+    use crate::scenario::{NETWORK_SCENARIO, parse};
     use std::path::Path;
 
     fn watch(text: &str) -> (Defender, Vec<Event>) {
         let plan = Plan::build(&parse(Path::new("t.toml"), text.to_string()).unwrap()).unwrap();
-        let mut def = Defender::default().with_policy(plan.policy);
+        let mut def = Defender::for_plan(&plan);
         let mut events = Vec::new();
         let mut prev: Option<Vec<State>> = None;
         simulate(&plan, &mut |k, xs| {
@@ -561,7 +725,7 @@ mod tests {
     #[test]
     fn no_false_alarm_on_the_nominal_paper_scenarios() {
         for seed in [1051, 1, 2, 3, 4] {
-            let text = DEFAULT_SCENARIO
+            let text = NETWORK_SCENARIO
                 .replace("seed = 1051", &format!("seed = {seed}"))
                 .replace("steps = 300", "steps = 600");
             let (def, events) = watch(&text);
@@ -627,7 +791,7 @@ mod tests {
     #[test]
     fn redesign_refuses_with_the_numbers_when_no_gain_exists() {
         // The section 6.2 network: after one grounding M(A) = 1.07 ≥ δ̄ ≈ 1.056.
-        let text = DEFAULT_SCENARIO.replace("steps = 300", "steps = 120")
+        let text = NETWORK_SCENARIO.replace("steps = 300", "steps = 120")
             + "\n[defence]\npolicy = \"redesign\"\n[[attack]]\nnode = 6\nat = 40\nmode = \"freeze\"\n";
         let (def, events) = watch(&text);
         assert!(def.countermeasure_steps.is_empty());
@@ -649,7 +813,7 @@ mod tests {
             "mode = \"cut-input\"",
             "mode = \"hijack\"\nk1 = [0.0448, 0.2045]\nc1 = 1.0",
         ] {
-            let text = DEFAULT_SCENARIO.replace("steps = 300", "steps = 400")
+            let text = NETWORK_SCENARIO.replace("steps = 300", "steps = 400")
                 + &format!("\n[[attack]]\nnode = 6\nat = 40\n{mode}\n");
             let (def, events) = watch(&text);
             assert_eq!(def.identified, vec![(6, 41)], "{mode}: {events:?}");

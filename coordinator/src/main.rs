@@ -36,6 +36,44 @@ enum Cmd {
     Bench(BenchArgs),
     /// Validate a scenario and print "NAME N" (or JSON): nothing is created.
     Check(CheckArgs),
+    /// Figures (PNG and SVG) and report.md of run directories; with --out, one
+    /// figure comparing them (or, with --sweep, figure 5 from `topology sweep -o`).
+    Plot(PlotArgs),
+    /// A run directory's figures as `key value` lines (or JSON): the network's
+    /// numbers, events, rates, settling times — what the scripts check.
+    Metrics(MetricsArgs),
+}
+
+#[derive(Args)]
+struct MetricsArgs {
+    /// The run directory.
+    run: PathBuf,
+    /// Print one JSON object.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Args)]
+struct PlotArgs {
+    /// Run directories: each gets states, disagreement and network figures and a
+    /// report.md.
+    runs: Vec<PathBuf>,
+    /// Also write one figure of all the runs side by side to OUT.png/OUT.svg (and
+    /// their D(k) overlaid to OUT-disagreement.*); with --sweep, figure 5.
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// A panel title per run, in order (default: the run's name).
+    #[arg(long = "label")]
+    labels: Vec<String>,
+    /// The state component of the side-by-side panels (1-based).
+    #[arg(long, default_value_t = 1)]
+    component: usize,
+    /// The side-by-side figure's title.
+    #[arg(long)]
+    title: Option<String>,
+    /// A sweep file written by `topology sweep -o` (needs --out).
+    #[arg(long)]
+    sweep: Option<PathBuf>,
 }
 
 #[derive(Args)]
@@ -245,6 +283,12 @@ fn summary_text(s: &commands::Summary) -> String {
             i.node, i.step
         );
     }
+    for i in &s.rejoined {
+        t += &format!(
+            "  rejoined    node {} (follows the law again from step {})\n",
+            i.node, i.step
+        );
+    }
     if let Some(d) = s.detection_step {
         t += &format!("  alarm       consensus loss detected at step {d}\n");
     }
@@ -308,6 +352,15 @@ fn prepare(common: &Common) -> Result<(LoadedScenario, Plan, PathBuf), ExitCode>
             PolicyArg::Redesign => coordinator::defence::Policy::Redesign,
             PolicyArg::GroundMore => coordinator::defence::Policy::GroundMore,
         };
+        // The scenario's trigger was checked against its own policy.
+        if let Err((field, why)) = plan.trigger.check(plan.policy, plan.steps, plan.n()) {
+            eprintln!(
+                "coordinator: error: {}: {field}: {why} (with --policy {})",
+                ls.path.display(),
+                plan.policy.name()
+            );
+            return Err(ExitCode::from(2));
+        }
     }
     let dir = common
         .out
@@ -324,7 +377,9 @@ fn prepare(common: &Common) -> Result<(LoadedScenario, Plan, PathBuf), ExitCode>
 fn fail(e: &CommandError) -> ExitCode {
     eprintln!("coordinator: error: {e}");
     ExitCode::from(match e {
-        CommandError::Scenario(_) => 2,
+        CommandError::Scenario(_)
+        | CommandError::Usage(_)
+        | CommandError::Plot(coordinator::plot::PlotError::Input { .. }) => 2,
         CommandError::Run(RunError::Interrupted { signal, .. }) => (128 + signal) as u8,
         _ => 1,
     })
@@ -347,6 +402,38 @@ fn main() -> ExitCode {
                     out(&json(&plan.facts()));
                 } else {
                     out(&format!("{} {}\n", plan.name, plan.n()));
+                }
+                ExitCode::SUCCESS
+            }
+            Err(e) => fail(&e),
+        },
+        Cmd::Plot(a) => match commands::plot(
+            &a.runs,
+            a.out.as_deref(),
+            &a.labels,
+            a.component,
+            a.title.as_deref(),
+            a.sweep.as_deref(),
+        ) {
+            Ok(files) => {
+                for f in files {
+                    out(&format!("{}\n", f.display()));
+                }
+                ExitCode::SUCCESS
+            }
+            Err(e) => fail(&e),
+        },
+        Cmd::Metrics(a) => match commands::metrics(&a.run) {
+            Ok(m) => {
+                if a.json {
+                    let obj: serde_json::Map<String, serde_json::Value> = m.into_iter().collect();
+                    out(&format!("{}\n", serde_json::Value::Object(obj)));
+                } else {
+                    let mut t = String::new();
+                    for (k, v) in m {
+                        t += &format!("{k} {}\n", commands::metric_text(&v));
+                    }
+                    out(&t);
                 }
                 ExitCode::SUCCESS
             }

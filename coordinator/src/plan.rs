@@ -39,6 +39,8 @@ pub struct Plan {
     pub attacks: Vec<attacker::RawAttack>,
     /// The defender's countermeasure policy.
     pub policy: crate::defence::Policy,
+    /// When (and for ground-more how many) the defender acts.
+    pub trigger: crate::defence::Trigger,
 }
 
 fn finite(ls: &LoadedScenario, field: &str, v: &[f64]) -> Result<(), ScenarioError> {
@@ -221,6 +223,13 @@ impl Plan {
         let dynamics =
             Dynamics::new(a_mat, b_mat).map_err(|e| ls.error("dynamics", e.to_string()))?;
         let policy = s.defence.as_ref().map(|d| d.policy).unwrap_or_default();
+        let trigger = crate::defence::Trigger {
+            at: s.defence.as_ref().and_then(|d| d.at),
+            add: s.defence.as_ref().and_then(|d| d.add),
+        };
+        trigger
+            .check(policy, s.steps, graph.n())
+            .map_err(|(field, why)| ls.error(field, why))?;
         let (k, gain_source) = match &s.dynamics.k {
             Some(_) if policy == crate::defence::Policy::Robust => {
                 return Err(ls.error(
@@ -265,6 +274,22 @@ impl Plan {
             }
         };
 
+        let centre = match &s.initial.centre {
+            None => vec![0.0; dim],
+            Some(_) if s.initial.states.is_some() => {
+                return Err(ls.error("initial.centre", "centres a random draw: not with states"));
+            }
+            Some(c) if c.len() != dim => {
+                return Err(ls.error(
+                    "initial.centre",
+                    format!("has {} entries; the state has {dim}", c.len()),
+                ));
+            }
+            Some(c) => {
+                finite(ls, "initial.centre", c)?;
+                c.clone()
+            }
+        };
         let x0 = match (&s.initial.states, s.initial.seed, s.initial.scale) {
             (Some(states), None, None) => rows(ls, "initial.states", states, n_agents, dim)?,
             (None, seed, scale) => {
@@ -279,8 +304,8 @@ impl Plan {
                 (0..n_agents)
                     .map(|_| {
                         let mut x = [0.0; MAX_DIM];
-                        for v in x.iter_mut().take(dim) {
-                            *v = scale * (2.0 * rng.unit() - 1.0);
+                        for (v, c) in x.iter_mut().zip(&centre) {
+                            *v = c + scale * (2.0 * rng.unit() - 1.0);
                         }
                         x
                     })
@@ -315,6 +340,7 @@ impl Plan {
             offsets,
             attacks: Vec::new(),
             policy,
+            trigger,
         };
         if s.attacks.len() > protocol::ATTACK_BUFFER {
             return Err(ls.error(
@@ -361,6 +387,7 @@ impl Plan {
             "k": self.k(),
             "gain_source": self.gain_source,
             "policy": self.policy,
+            "trigger": self.trigger,
         })
     }
 
@@ -407,7 +434,7 @@ impl Plan {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::scenario::{DEFAULT_SCENARIO, parse};
+    use crate::scenario::{NETWORK_SCENARIO, parse};
     use std::path::Path;
 
     fn plan(text: &str) -> Result<Plan, ScenarioError> {
@@ -416,7 +443,7 @@ mod tests {
 
     #[test]
     fn default_plan() {
-        let p = plan(DEFAULT_SCENARIO).unwrap();
+        let p = plan(NETWORK_SCENARIO).unwrap();
         assert_eq!(p.n(), 20);
         assert_eq!(p.gain_source, GainSource::Designed);
         let ap = p.agent_plan(3, 200);
@@ -429,6 +456,17 @@ mod tests {
                 .map(|&j| j as u64)
                 .collect::<Vec<_>>()[..]
         );
+    }
+
+    #[test]
+    fn a_scripted_defence_is_planned() {
+        let text = NETWORK_SCENARIO.replace(
+            "scale = 5.0",
+            "scale = 5.0\n[defence]\npolicy = \"ground-more\"\nat = 150\nadd = 2",
+        );
+        let p = plan(&text).unwrap();
+        assert_eq!(p.trigger.at, Some(150));
+        assert_eq!(p.trigger.add, Some(2));
     }
 
     #[test]
@@ -468,9 +506,39 @@ mod tests {
                 "dynamics.k",
                 "no gain",
             ),
+            (
+                "scale = 5.0",
+                "scale = 5.0\ncentre = [1.0]",
+                "initial.centre",
+                "has 1 entries",
+            ),
+            (
+                "scale = 5.0",
+                "scale = 5.0\n[defence]\npolicy = \"none\"\nat = 10",
+                "defence.at",
+                "never acts",
+            ),
+            (
+                "scale = 5.0",
+                "scale = 5.0\n[defence]\npolicy = \"ground-more\"\nat = 300",
+                "defence.at",
+                "past the run's last step 299",
+            ),
+            (
+                "scale = 5.0",
+                "scale = 5.0\n[defence]\npolicy = \"redesign\"\nadd = 1",
+                "defence.add",
+                "needs policy ground-more",
+            ),
+            (
+                "scale = 5.0",
+                "scale = 5.0\n[defence]\npolicy = \"ground-more\"\nadd = 19",
+                "defence.add",
+                "between 1 and 18",
+            ),
         ];
         for (from, to, field, why) in cases {
-            let e = plan(&DEFAULT_SCENARIO.replace(from, to)).unwrap_err();
+            let e = plan(&NETWORK_SCENARIO.replace(from, to)).unwrap_err();
             assert_eq!(e.field, field, "{to}: {e}");
             assert!(e.why.contains(why), "{to}: {e}");
         }

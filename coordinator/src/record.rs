@@ -87,7 +87,7 @@ impl Recorder {
             dim: plan.dim(),
             offsets: plan.offsets.clone(),
             plan: plan.clone(),
-            defender: Defender::default().with_policy(plan.policy),
+            defender: Defender::for_plan(plan),
             prev: None,
             events: BufWriter::new(File::create(dir.join("events.jsonl"))?),
             traj,

@@ -83,14 +83,14 @@ pub fn simulate_into(plan: &Plan, rec: &mut Recorder) -> std::io::Result<()> {
 mod tests {
     use super::*;
     use crate::record::disagreement;
-    use crate::scenario::{DEFAULT_SCENARIO, parse};
+    use crate::scenario::{NETWORK_SCENARIO, parse};
     use agent::dynamics::{Grounding, Order};
     use std::path::Path;
     use topology::{Dynamics, GroundSet, Method, spectrum, synthesis};
 
     /// D(k) of the default scenario (section 6.2) with node 0 attacked at step 40.
     fn run(what: Grounding, steps: u64) -> (Plan, Vec<f64>) {
-        let text = DEFAULT_SCENARIO.replace("steps = 300", &format!("steps = {steps}"));
+        let text = NETWORK_SCENARIO.replace("steps = 300", &format!("steps = {steps}"));
         let plan = Plan::build(&parse(Path::new("t.toml"), text).unwrap()).unwrap();
         let mut schedules = vec![Schedule::default(); plan.n()];
         schedules[0].push(Order { at: 40, what });
@@ -187,7 +187,7 @@ mod tests {
 
     #[test]
     fn unattacked_schedule_path_is_the_plain_law() {
-        let text = DEFAULT_SCENARIO.replace("steps = 300", "steps = 50");
+        let text = NETWORK_SCENARIO.replace("steps = 300", "steps = 50");
         let plan = Plan::build(&parse(Path::new("t.toml"), text).unwrap()).unwrap();
         let mut plain = Vec::new();
         simulate(&plan, &mut |_, xs| {

@@ -41,15 +41,44 @@ pub struct Scenario {
     /// Attacks, each handed to an attacker process the coordinator starts.
     #[serde(default, rename = "attack", skip_serializing_if = "Vec::is_empty")]
     pub attacks: Vec<AttackSpec>,
+    /// The paper's numbers for this scenario, set beside the run's in `report.md`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub paper: Option<PaperSpec>,
+}
+
+/// `[paper]`: what the paper reports for the experiment a scenario reproduces. Its
+/// graph is not published, so graph-dependent numbers are compared, not asserted.
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq, Default)]
+#[serde(deny_unknown_fields)]
+pub struct PaperSpec {
+    /// The paper's section ("6.2").
+    pub section: String,
+    /// δ of the nongrounded network.
+    pub delta: Option<f64>,
+    /// δ̄ with the attacked nodes grounded.
+    pub delta_bar: Option<f64>,
+    /// M(A).
+    pub unstable_product: Option<f64>,
+    /// λ̄1 after the countermeasure.
+    pub lambda_bar1_after: Option<f64>,
+    /// δ̄ after the countermeasure.
+    pub delta_bar_after: Option<f64>,
+    /// Anything else worth a line in the report.
+    pub note: Option<String>,
 }
 
 /// `[defence]`.
 #[derive(Debug, Clone, Deserialize, Serialize, PartialEq, Default)]
 #[serde(deny_unknown_fields)]
 pub struct DefenceSpec {
-    /// `none` (observe and report) or `redesign` (section 5, 2a).
+    /// `none` (observe and report), `redesign` (section 5, 2a), `ground-more`
+    /// (2b) or `robust` (item 1).
     #[serde(default)]
     pub policy: crate::defence::Policy,
+    /// Act at this step (once an agent is identified) instead of on the alarm.
+    pub at: Option<u64>,
+    /// ground-more: ground exactly this many more nodes.
+    pub add: Option<usize>,
 }
 
 /// `[[attack]]`: one attack, as the `attacker` command line takes it.
@@ -114,6 +143,9 @@ pub struct InitialSpec {
     pub seed: Option<u64>,
     /// Half-width of the uniform draw.
     pub scale: Option<f64>,
+    /// Centre of the uniform draw (default 0); with scale = 0 every agent starts
+    /// here (the section 6.1 platoon starts at its lead vehicle's equilibrium).
+    pub centre: Option<Vec<f64>>,
     /// Explicit x_i(0), one row per agent.
     pub states: Option<Vec<Vec<f64>>>,
 }
@@ -186,26 +218,33 @@ pub fn parse(path: &Path, text: String) -> Result<LoadedScenario, ScenarioError>
     })
 }
 
-/// The default scenario: the paper's section 6.2 network (N = 20, d = 6,
-/// A = [[1.07, 1], [0, 1]], B = [0; 1]) with a designed gain.
-pub const DEFAULT_SCENARIO: &str = include_str!("../../scenarios/demo.toml");
+/// The default scenario (what `run` and `simulate` do without a file, and the
+/// main job): the paper's section 6.3 story on the section 6.2 network — node 0
+/// frozen at step 50, the defender detecting, identifying and grounding more.
+pub const DEFAULT_SCENARIO: &str = include_str!("../../scenarios/section-6-3.toml");
+
+/// The section 6.2 network alone (N = 20, d = 6, A = [[1.07, 1], [0, 1]],
+/// B = [0; 1], gain designed, no attack): the base the tests vary.
+pub const NETWORK_SCENARIO: &str = include_str!("../../scenarios/network.toml");
 
 #[cfg(test)]
 mod tests {
     use super::*;
 
     #[test]
-    fn default_scenario_parses() {
-        let s = parse(Path::new("demo.toml"), DEFAULT_SCENARIO.to_string()).unwrap();
+    fn the_embedded_scenarios_parse() {
+        let s = parse(Path::new("default"), DEFAULT_SCENARIO.to_string()).unwrap();
+        assert_eq!(s.scenario.attacks.len(), 1);
+        let s = parse(Path::new("network.toml"), NETWORK_SCENARIO.to_string()).unwrap();
         assert_eq!(s.scenario.graph.n, Some(20));
     }
 
     #[test]
     fn unknown_keys_are_named() {
-        let text = DEFAULT_SCENARIO.replace("steps =", "stepz = 3\nsteps =");
+        let text = NETWORK_SCENARIO.replace("steps =", "stepz = 3\nsteps =");
         let e = parse(Path::new("x.toml"), text).unwrap_err().to_string();
         assert!(e.contains("stepz"), "{e}");
-        let text = DEFAULT_SCENARIO.replace("[graph]", "[graph]\ndegree = 3");
+        let text = NETWORK_SCENARIO.replace("[graph]", "[graph]\ndegree = 3");
         let e = parse(Path::new("x.toml"), text).unwrap_err().to_string();
         assert!(e.contains("degree"), "{e}");
     }

@@ -35,7 +35,7 @@ fn coordinator(args: &[&str]) -> (Option<i32>, String, String) {
     )
 }
 
-const GOOD: &str = coordinator::scenario::DEFAULT_SCENARIO;
+const GOOD: &str = coordinator::scenario::NETWORK_SCENARIO;
 
 fn nothing_created(name: &str) -> bool {
     let root = agent::protocol::swarm_root(name);
@@ -112,8 +112,11 @@ fn simulate_writes_a_complete_run_directory() {
         coordinator(&["simulate", "--out", out.to_str().expect("utf-8"), "--json"]);
     assert_eq!(code, Some(0), "{err}");
     let s: serde_json::Value = serde_json::from_str(&stdout).expect("summary json");
+    // The embedded default is the section 6.3 story.
     assert_eq!(s["n_agents"], 20);
-    assert_eq!(s["steps_completed"], 300);
+    assert_eq!(s["steps_completed"], 600);
+    assert_eq!(s["policy"], "ground-more");
+    assert_eq!(s["identified"][0]["node"], 0, "{s}");
     for f in [
         "scenario.toml",
         "graph.json",
@@ -127,7 +130,7 @@ fn simulate_writes_a_complete_run_directory() {
     let traj = std::fs::read_to_string(out.join("trajectories.csv")).expect("read");
     let mut lines = traj.lines();
     assert_eq!(lines.next(), Some("step,agent,x1,x2"));
-    assert_eq!(lines.count(), 301 * 20);
+    assert_eq!(lines.count(), 601 * 20);
     let g =
         topology::Graph::from_json(&std::fs::read_to_string(out.join("graph.json")).expect("read"))
             .expect("graph");

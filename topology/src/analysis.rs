@@ -284,6 +284,7 @@ pub fn analyze(g: &Graph, opts: &AnalyzeOptions) -> Result<Analysis> {
                 target,
                 dynamics,
                 opts.method,
+                0,
                 opts.max_added,
             )?);
         }
@@ -607,6 +608,7 @@ mod tests {
                     1.07,
                     None,
                     Method::Dense,
+                    0,
                     countermeasure::DEFAULT_MAX_ADDED,
                 )
                 .unwrap();

@@ -58,15 +58,18 @@ pub struct Countermeasure {
     pub redesigned: Option<Design>,
 }
 
-/// Grows `initial` greedily until `target` < δ̄(S), adding at most `max_added`
-/// nodes. With dynamics, also checks the current gain `k` on the result and
-/// redesigns when it fails (and the target was reached).
+/// Grows `initial` greedily until `target` < δ̄(S) and at least `min_added` nodes
+/// are added, adding at most `max_added` (`min_added` = `max_added` = m grounds
+/// exactly m more: the paper's "two more nodes" converge faster than one). With
+/// dynamics, also checks the current gain `k` on the result and redesigns when it
+/// fails (and the target was reached).
 pub fn ground_more(
     g: &Graph,
     initial: &GroundSet,
     target: f64,
     dynamics: Option<(&Dynamics, Option<&DMatrix<f64>>)>,
     method: Method,
+    min_added: usize,
     max_added: usize,
 ) -> Result<Countermeasure> {
     if !target.is_finite() {
@@ -81,7 +84,21 @@ pub fn ground_more(
     let mut spec = spectrum::grounded_spectrum(g, &set, method, false)?;
     let initial_delta = spec.delta();
     let (mut added, mut delta_history, mut lambda_min_history) = (vec![], vec![], vec![]);
-    while !consensus::consensusable(target, spec.delta()) && added.len() < max_added {
+    if min_added > max_added {
+        return Err(Error::InvalidArgument(format!(
+            "at least {min_added} and at most {max_added} nodes to add"
+        )));
+    }
+    if initial.len() + min_added >= g.n() {
+        return Err(Error::InvalidGroundSet(format!(
+            "grounding {min_added} more of {} nodes leaves no follower",
+            g.n()
+        )));
+    }
+    while (added.len() < min_added || !consensus::consensusable(target, spec.delta()))
+        && added.len() < max_added
+        && set.len() + 1 < g.n()
+    {
         let (v, s) = best_addition(g, &set, method)?;
         set = set.with(v);
         added.push(v);
@@ -213,10 +230,36 @@ mod tests {
     }
 
     #[test]
+    fn min_added_grounds_more_than_the_target_needs() {
+        let g = generate::random_regular(20, 6, 1051, RegularMethod::Auto).unwrap();
+        let s0 = GroundSet::new(20, &[0]).unwrap();
+        let one = ground_more(&g, &s0, 1.07, None, Method::Dense, 0, DEFAULT_MAX_ADDED).unwrap();
+        assert_eq!(
+            one.added.len(),
+            1,
+            "one node suffices on the paper's network"
+        );
+        let two = ground_more(&g, &s0, 1.07, None, Method::Dense, 2, 2).unwrap();
+        assert_eq!(two.added.len(), 2);
+        // Greedy: the first pick is the same; the second raises λ̄1 further.
+        assert_eq!(two.added[0], one.added[0]);
+        assert!(two.final_interval[0] > one.final_interval[0]);
+        assert!(two.achieved);
+        assert!(matches!(
+            ground_more(&g, &s0, 1.07, None, Method::Dense, 3, 2),
+            Err(Error::InvalidArgument(_))
+        ));
+        assert!(matches!(
+            ground_more(&g, &s0, 1.07, None, Method::Dense, 19, 19),
+            Err(Error::InvalidGroundSet(_))
+        ));
+    }
+
+    #[test]
     fn greedy_picks_the_best_and_stops_at_the_target() {
         let g = generate::random_regular(20, 6, 1051, RegularMethod::Auto).unwrap();
         let s0 = GroundSet::new(20, &[0]).unwrap();
-        let cm = ground_more(&g, &s0, 1.07, None, Method::Dense, DEFAULT_MAX_ADDED).unwrap();
+        let cm = ground_more(&g, &s0, 1.07, None, Method::Dense, 0, DEFAULT_MAX_ADDED).unwrap();
         assert!(*cm.delta_history.last().unwrap() > 1.07);
         assert_eq!(cm.added.len(), cm.delta_history.len());
         // Each step is the best single addition, checked by brute force.
@@ -238,10 +281,10 @@ mod tests {
         }
         assert!(cm.achieved);
         // A budget too small leaves the target unreached, and says so.
-        let short = ground_more(&g, &s0, 1.3, None, Method::Dense, 1).unwrap();
+        let short = ground_more(&g, &s0, 1.3, None, Method::Dense, 0, 1).unwrap();
         assert!(!short.achieved && short.added.len() == 1);
         // Already above the target: nothing added.
-        let none = ground_more(&g, &s0, 1.0, None, Method::Dense, DEFAULT_MAX_ADDED).unwrap();
+        let none = ground_more(&g, &s0, 1.0, None, Method::Dense, 0, DEFAULT_MAX_ADDED).unwrap();
         assert!(none.added.is_empty());
     }
 

@@ -179,6 +179,9 @@ struct CountermeasureArgs {
     /// Most nodes the countermeasure may add.
     #[arg(long, default_value_t = countermeasure::DEFAULT_MAX_ADDED)]
     max_added: usize,
+    /// Fewest nodes to add, even once δ̄ exceeds the target (more converge faster).
+    #[arg(long, default_value_t = 0)]
+    min_added: usize,
 }
 
 #[derive(Args)]
@@ -432,7 +435,8 @@ fn run(cli: Cli) -> Result<String> {
                 target,
                 Some((&d, k.as_ref())),
                 method,
-                a.max_added,
+                a.min_added,
+                a.max_added.max(a.min_added),
             )?;
             emit(a.graph.json, &cm, || analysis::render_countermeasure(&cm))
         }

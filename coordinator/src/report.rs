@@ -1,0 +1,446 @@
+//! `report.md` and `analysis.json` of a run directory: the network's numbers (from
+//! `topology`, for the graph and gain the run used, grounded at the attacked
+//! nodes), the events, the predicted against the measured rates, the paper's
+//! numbers beside this run's when the scenario has a `[paper]` table, and the
+//! figures.
+
+use crate::plot::PlotError;
+use crate::rundata::{MarkerKind, RunData};
+use nalgebra::DMatrix;
+use serde_json::Value;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use topology::analysis::{self, Analysis, AnalyzeOptions};
+use topology::{Dynamics, GroundSet};
+
+fn input(path: &Path, why: impl Into<String>) -> PlotError {
+    PlotError::Input {
+        path: path.display().to_string(),
+        why: why.into(),
+    }
+}
+
+/// The run's network analysed by `topology`: leaderless spectrum, the grounded one
+/// at the attacked nodes, M(A), the gain's radii and the greedy countermeasure.
+pub fn analyse(run: &RunData) -> Result<Analysis, PlotError> {
+    let here = run.dir.join("scenario.toml");
+    let d = &run.scenario.dynamics;
+    let n = d.a.len();
+    let a = DMatrix::from_fn(n, n, |i, j| d.a[i].get(j).copied().unwrap_or(f64::NAN));
+    let b = DMatrix::from_column_slice(d.b.len(), 1, &d.b);
+    let dynamics = Dynamics::new(a, b).map_err(|e| input(&here, e.to_string()))?;
+    let k: Vec<f64> = run.summary["k"]
+        .as_array()
+        .map(|v| v.iter().filter_map(Value::as_f64).collect())
+        .unwrap_or_default();
+    let k = dynamics
+        .gain(&k)
+        .map_err(|e| input(&run.dir.join("summary.json"), e.to_string()))?;
+    let ground = if run.attacked.is_empty() {
+        None
+    } else {
+        Some(GroundSet::new(run.n, &run.attacked).map_err(|e| input(&here, e.to_string()))?)
+    };
+    let opts = AnalyzeOptions {
+        ground,
+        dynamics: Some(dynamics),
+        k: Some(k),
+        ..AnalyzeOptions::default()
+    };
+    analysis::analyze(&run.graph, &opts)
+        .map_err(|e| input(&run.dir.join("graph.json"), e.to_string()))
+}
+
+/// A JSON array of numbers to 6 decimals, "[a, b]".
+fn fv(v: &Value) -> String {
+    let items: Vec<String> = v
+        .as_array()
+        .into_iter()
+        .flatten()
+        .map(|x| x.as_f64().map_or_else(|| x.to_string(), f6))
+        .collect();
+    format!("[{}]", items.join(", "))
+}
+
+fn f6(v: f64) -> String {
+    if v.is_infinite() {
+        "∞".into()
+    } else {
+        format!("{v:.6}")
+    }
+}
+
+fn opt_f(v: &Value) -> Option<f64> {
+    v.as_f64()
+}
+
+/// The band of the settling times: 2 % of the peak deviation.
+pub const SETTLING_BAND: f64 = 0.02;
+
+/// The step settling times count from: the first disturbance (the section 6.1
+/// platoon is hijacked at step 0 and disturbed at 10), else the last
+/// countermeasure (what settles is the countered network), else the first attack,
+/// else 0.
+pub fn settling_from(run: &RunData) -> u64 {
+    let steps = |kind: MarkerKind| {
+        run.markers
+            .iter()
+            .filter(move |m| m.kind == kind)
+            .map(|m| m.step)
+    };
+    steps(MarkerKind::Disturbance)
+        .min()
+        .or_else(|| steps(MarkerKind::Countermeasure).max())
+        .or_else(|| steps(MarkerKind::Attack).min())
+        .unwrap_or(0)
+}
+
+/// The run's figures in one flat list, for scripts (`coordinator metrics`): the
+/// network's numbers, the events, the rates and the settling times. Absent
+/// quantities are null.
+pub fn metrics(run: &RunData, a: &Analysis) -> Vec<(String, Value)> {
+    let s = &run.summary;
+    let mut m: Vec<(String, Value)> = Vec::new();
+    let mut put = |k: &str, v: Value| m.push((k.to_string(), v));
+    put("name", run.name.clone().into());
+    put("n", run.n.into());
+    put("steps", s["steps_completed"].clone());
+    put("outcome", s["outcome"].clone());
+    put("final_disagreement", s["final_disagreement"].clone());
+    put("converged", s["converged"].clone());
+    put("delta", a.laplacian.delta.into());
+    put("delta_bar", a.grounded.as_ref().map(|g| g.delta).into());
+    put(
+        "lambda_bar1",
+        a.grounded.as_ref().map(|g| g.lambda_min).into(),
+    );
+    put(
+        "unstable_product",
+        a.dynamics.as_ref().map(|d| d.unstable_product).into(),
+    );
+    put("attacked", run.attacked.clone().into());
+    put("disturbed", run.disturbed.clone().into());
+    let identified: Vec<Value> = s["identified"]
+        .as_array()
+        .into_iter()
+        .flatten()
+        .map(|i| i["node"].clone())
+        .collect();
+    put("identified", identified.into());
+    put("identified_step", s["identified"][0]["step"].clone());
+    put("detection_step", s["detection_step"].clone());
+    let cm = s["countermeasures"]
+        .as_array()
+        .and_then(|c| c.iter().rfind(|e| e["event"] == "countermeasure"));
+    put(
+        "countermeasure_step",
+        cm.map_or(Value::Null, |c| c["step"].clone()),
+    );
+    put("added", run.defended.clone().into());
+    put(
+        "lambda_bar1_after",
+        cm.map_or(Value::Null, |c| c["interval"][0].clone()),
+    );
+    put(
+        "delta_bar_after",
+        cm.map_or(Value::Null, |c| c["delta"].clone()),
+    );
+    // The first rate of each kind unsuffixed, later ones _2, _3, …
+    let mut seen: Vec<&str> = Vec::new();
+    for r in s["rates"].as_array().into_iter().flatten() {
+        let after = r["after"].as_str().unwrap_or("?");
+        seen.push(after);
+        let nth = seen.iter().filter(|&&a| a == after).count();
+        let key = if nth == 1 {
+            after.to_string()
+        } else {
+            format!("{after}_{nth}")
+        };
+        put(&format!("rate_{key}_step"), r["step"].clone());
+        put(&format!("rate_{key}_predicted"), r["predicted"].clone());
+        put(&format!("rate_{key}_measured"), r["measured"].clone());
+    }
+    put("recovered", s["recovered"].clone());
+    let from = settling_from(run);
+    put("settling_from", from.into());
+    for c in 0..run.dim {
+        put(
+            &format!("settling_x{}", c + 1),
+            run.settling_time(c, from, SETTLING_BAND).into(),
+        );
+    }
+    put("settling_slowest_mode", slowest_mode_settling(s).into());
+    m
+}
+
+/// Steps for the slowest mode of the regime after the last event to shrink to the
+/// band, ⌈ln(band) / ln ρ⌉ (ρ predicted by `topology`): the settling time of a
+/// disturbance that excites that mode as much as any. A disturbance at one agent of
+/// a large grounded network excites it little, so the measured time can be shorter.
+pub fn slowest_mode_settling(summary: &Value) -> Option<u64> {
+    let rho = summary["rates"].as_array()?.last()?["predicted"].as_f64()?;
+    (rho > 0.0 && rho < 1.0).then(|| (SETTLING_BAND.ln() / rho.ln()).ceil() as u64)
+}
+
+/// Writes `report.md` and `analysis.json` into the run directory; returns the
+/// report's path.
+pub fn write(dir: &Path) -> Result<PathBuf, PlotError> {
+    let run = RunData::load(dir)?;
+    let a = analyse(&run)?;
+    let io = |p: &Path| {
+        let path = p.display().to_string();
+        move |e: std::io::Error| PlotError::Input {
+            path,
+            why: e.to_string(),
+        }
+    };
+    let apath = dir.join("analysis.json");
+    let json = serde_json::to_string_pretty(&a).map_err(|e| input(&apath, e.to_string()))?;
+    std::fs::write(&apath, json + "\n").map_err(io(&apath))?;
+    let text = render(&run, &a);
+    let path = dir.join("report.md");
+    std::fs::write(&path, text).map_err(io(&path))?;
+    Ok(path)
+}
+
+/// The report's text.
+pub fn render(run: &RunData, a: &Analysis) -> String {
+    let s = &run.summary;
+    let mut t = String::new();
+    let _ = writeln!(t, "# {}\n", run.name);
+    let _ = writeln!(
+        t,
+        "{} run, N = {} agents ({}), state dimension {}, {} of {} steps, outcome **{}**; \
+         final disagreement {:.3e} ({}).\n",
+        s["mode"].as_str().unwrap_or("?"),
+        run.n,
+        a.graph.regular_degree.map_or_else(
+            || format!("{} edges", a.graph.edges),
+            |d| format!("{d}-regular")
+        ),
+        run.dim,
+        s["steps_completed"].as_u64().unwrap_or(0),
+        s["steps_requested"].as_u64().unwrap_or(0),
+        s["outcome"].as_str().unwrap_or("?"),
+        s["final_disagreement"].as_f64().unwrap_or(f64::NAN),
+        if s["converged"].as_bool() == Some(true) {
+            "consensus"
+        } else {
+            "no consensus"
+        }
+    );
+
+    let _ = writeln!(t, "## The network and the gain\n");
+    let _ = writeln!(t, "| quantity | value |\n|---|---|");
+    let l = &a.laplacian;
+    let _ = writeln!(t, "| λ2, λN | {}, {} |", f6(l.lambda2), f6(l.lambda_max));
+    let _ = writeln!(t, "| r = λ2/λN | {} |", f6(l.eigenratio));
+    let _ = writeln!(t, "| δ = (1 + r)/(1 − r) | {} |", f6(l.delta));
+    if let Some(g) = &a.grounded {
+        let _ = writeln!(t, "| grounded (attacked) nodes | {:?} |", g.nodes);
+        let _ = writeln!(
+            t,
+            "| λ̄1, λ̄max | {}, {} |",
+            f6(g.lambda_min),
+            f6(g.lambda_max)
+        );
+        let _ = writeln!(t, "| r̄ = λ̄1/λ̄max | {} |", f6(g.eigenratio));
+        let _ = writeln!(t, "| δ̄ | {} |", f6(g.delta));
+    }
+    if let Some(d) = &a.dynamics {
+        let _ = writeln!(t, "| M(A) = ∏ \\|λᵘ(A)\\| | {} |", f6(d.unstable_product));
+        let _ = writeln!(
+            t,
+            "| consensusable (M(A) < δ) | {} |",
+            if d.consensusable { "yes" } else { "no" }
+        );
+        if let Some(gc) = d.grounded_consensusable {
+            let _ = writeln!(
+                t,
+                "| grounded consensusable (M(A) < δ̄) | {} |",
+                if gc { "yes" } else { "no" }
+            );
+        }
+    }
+    if let Some(g) = &a.gain {
+        let _ = writeln!(
+            t,
+            "| K | [{}] |",
+            g.k.iter().map(|&v| f6(v)).collect::<Vec<_>>().join(", ")
+        );
+        let _ = writeln!(
+            t,
+            "| ρ on the disagreement subspace | {} |",
+            f6(g.spectral_radius)
+        );
+        if let Some(r) = g.grounded_spectral_radius {
+            let _ = writeln!(t, "| ρ̄ on the grounded loop | {} |", f6(r));
+        }
+    }
+
+    let _ = writeln!(t, "\n## Events\n");
+    let _ = writeln!(t, "| step | event | details |\n|---|---|---|");
+    let mut rows: Vec<(u64, String, String)> = Vec::new();
+    for m in &run.markers {
+        match m.kind {
+            MarkerKind::Attack => rows.push((m.step, "attack".into(), m.label.clone())),
+            MarkerKind::Disturbance => {
+                rows.push((m.step, "disturbance".into(), m.label.clone()));
+            }
+            // Alarm and countermeasure come with their details from the summary.
+            MarkerKind::Alarm | MarkerKind::Countermeasure => {}
+        }
+    }
+    for i in s["identified"].as_array().into_iter().flatten() {
+        rows.push((
+            i["step"].as_u64().unwrap_or(0),
+            "identified".into(),
+            format!("node {} left the consensus law", i["node"]),
+        ));
+    }
+    for r in s["rejoined"].as_array().into_iter().flatten() {
+        rows.push((
+            r["step"].as_u64().unwrap_or(0),
+            "rejoined".into(),
+            format!("node {} follows the consensus law again", r["node"]),
+        ));
+    }
+    if let Some(k) = s["detection_step"].as_u64() {
+        rows.push((k, "alarm".into(), "consensus loss detected".into()));
+    }
+    for c in s["countermeasures"].as_array().into_iter().flatten() {
+        let added = &c["added"];
+        let what = if added.as_array().is_some_and(|v| !v.is_empty()) {
+            format!("grounded {added} more")
+        } else {
+            "K redesigned".to_string()
+        };
+        rows.push((
+            c["step"].as_u64().unwrap_or(0),
+            format!("countermeasure ({})", c["policy"].as_str().unwrap_or("?")),
+            format!(
+                "{what}; set {}; λ̄1 = {}, δ̄ = {}; {}; predicted ρ̄ = {}",
+                c["nodes"],
+                c["interval"][0].as_f64().map_or("?".into(), f6),
+                c["delta"].as_f64().map_or("∞".into(), f6),
+                if c["k_old"] == c["k_new"] {
+                    format!("K = {} kept", fv(&c["k_new"]))
+                } else {
+                    format!("K {} → {}", fv(&c["k_old"]), fv(&c["k_new"]))
+                },
+                c["predicted_radius"].as_f64().map_or("?".into(), f6)
+            ),
+        ));
+    }
+    rows.sort_by_key(|r| r.0);
+    if rows.is_empty() {
+        let _ = writeln!(t, "| – | none | |");
+    }
+    for (k, e, d) in rows {
+        let _ = writeln!(t, "| {k} | {e} | {d} |");
+    }
+
+    if let Some(rates) = s["rates"].as_array().filter(|r| !r.is_empty()) {
+        let _ = writeln!(t, "\n## Rates of D(k)\n");
+        let _ = writeln!(
+            t,
+            "Measured: exp of the least-squares slope of ln D over {} steps starting {} after the event.\n",
+            crate::defence::RATE_FIT_STEPS,
+            crate::defence::RATE_FIT_SKIP
+        );
+        let _ = writeln!(
+            t,
+            "| after | step | predicted ρ | measured |\n|---|---|---|---|"
+        );
+        for r in rates {
+            let _ = writeln!(
+                t,
+                "| {} | {} | {} | {} |",
+                r["after"].as_str().unwrap_or("?"),
+                r["step"],
+                opt_f(&r["predicted"]).map_or("–".into(), f6),
+                opt_f(&r["measured"]).map_or("– (window cut short)".into(), f6)
+            );
+        }
+    }
+
+    if let Some(p) = &run.scenario.paper {
+        let _ = writeln!(t, "\n## Against the paper (section {})\n", p.section);
+        let _ = writeln!(
+            t,
+            "The paper's random graph is not published: graph-dependent numbers come from \
+             this scenario's own graph.\n"
+        );
+        let _ = writeln!(t, "| quantity | paper | this run |\n|---|---|---|");
+        let cm = s["countermeasures"].as_array().and_then(|c| c.last());
+        let ours: [(&str, Option<f64>, Option<f64>); 5] = [
+            ("δ", p.delta, Some(a.laplacian.delta)),
+            (
+                "δ̄ (attacked nodes grounded)",
+                p.delta_bar,
+                a.grounded.as_ref().map(|g| g.delta),
+            ),
+            (
+                "M(A)",
+                p.unstable_product,
+                a.dynamics.as_ref().map(|d| d.unstable_product),
+            ),
+            (
+                "λ̄1 after the countermeasure",
+                p.lambda_bar1_after,
+                cm.and_then(|c| c["interval"][0].as_f64()),
+            ),
+            (
+                "δ̄ after the countermeasure",
+                p.delta_bar_after,
+                cm.and_then(|c| c["delta"].as_f64()),
+            ),
+        ];
+        for (q, paper, mine) in ours {
+            if let Some(paper) = paper {
+                let _ = writeln!(t, "| {q} | {paper} | {} |", mine.map_or("–".into(), f6));
+            }
+        }
+        if let Some(note) = &p.note {
+            let _ = writeln!(t, "\n{note}");
+        }
+    }
+
+    let from = settling_from(run);
+    let _ = writeln!(
+        t,
+        "\n## Settling\n\nSteps from step {from} until the followers' largest deviation (from \
+         the leader in a grounded run, from the agents' mean otherwise) stays within {} % \
+         of its peak.\n",
+        SETTLING_BAND * 100.0
+    );
+    let _ = writeln!(t, "| component | settling time |\n|---|---|");
+    for c in 0..run.dim {
+        let v = run.settling_time(c, from, SETTLING_BAND);
+        let _ = writeln!(
+            t,
+            "| x{} | {} |",
+            c + 1,
+            v.map_or("not settled by the end".into(), |v| format!("{v} steps"))
+        );
+    }
+    if let Some(v) = slowest_mode_settling(s) {
+        let _ = writeln!(
+            t,
+            "| the slowest mode, ⌈ln {} / ln ρ⌉ | {v} steps |",
+            SETTLING_BAND
+        );
+    }
+    let _ = writeln!(t, "\n## Figures\n");
+    for (f, what) in [
+        ("states", "states (deviation from the agents' mean)"),
+        ("disagreement", "disagreement D(k), events marked"),
+        (
+            "network",
+            "the network, attacked and defensively grounded nodes coloured",
+        ),
+    ] {
+        let _ = writeln!(t, "- {what}: [{f}.svg]({f}.svg)\n\n  ![{f}]({f}.png)");
+    }
+    t
+}
