@@ -36,10 +36,9 @@ grep -q '"added": \[\]' "$out/analysis.json" &&
   { echo "demo.sh: expected the countermeasure to ground more nodes" >&2; exit 1; }
 
 echo
-echo "== swarm: attack, detection, identification, countermeasure (scenarios/section-6-3.toml)"
-scenario="$root/scenarios/section-6-3.toml"
-"$bin/coordinator" run "$scenario" --out "$out/swarm"
-"$bin/coordinator" simulate "$scenario" --out "$out/reference" >/dev/null
+echo "== swarm: attack, detection, identification, countermeasure (the embedded default scenario, scenarios/section-6-3.toml)"
+"$bin/coordinator" run --out "$out/swarm"
+"$bin/coordinator" simulate --out "$out/reference" >/dev/null
 if cmp -s "$out/swarm/trajectories.csv" "$out/reference/trajectories.csv"; then
   echo "multi-process trajectories equal the in-process reference bit for bit"
 else
@@ -48,5 +47,7 @@ else
 fi
 grep -q '"recovered": true' "$out/swarm/summary.json" ||
   { echo "demo.sh: expected the countermeasure to regain leader-following convergence" >&2; exit 1; }
+"$bin/coordinator" plot "$out/swarm" >/dev/null
 echo
-echo "files: $out/analysis.txt $out/swarm/ (trajectories.csv, disagreement.csv, events.jsonl, summary.json, run.log)"
+echo "figures: $out/swarm/disagreement.png (D(k), events marked), $out/swarm/states.png, $out/swarm/network.png (.svg too)"
+echo "report:  $out/swarm/report.md; analysis: $out/analysis.txt"

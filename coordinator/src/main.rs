@@ -261,6 +261,10 @@ fn summary_text(s: &commands::Summary) -> String {
         s.final_disagreement,
         if s.converged {
             "consensus"
+        } else if s.recovered == Some(true) {
+            // A frozen leader under unstable A holds the followers at a fixed
+            // point: converged, but not to agreement.
+            "settled, held apart by the leader"
         } else {
             "no consensus"
         },

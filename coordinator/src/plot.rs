@@ -72,10 +72,15 @@ fn save<F: Figure>(fig: &F, stem: &Path) -> Result<Vec<PathBuf>, PlotError> {
         move |why: String| PlotError::Draw { path, why }
     };
     {
-        let root = BitMapBackend::new(&png, fig.size()).into_drawing_area();
-        root.fill(&WHITE).map_err(de).map_err(err(&png))?;
-        fig.draw(&root).map_err(err(&png))?;
-        root.present().map_err(de).map_err(err(&png))?;
+        let (w, h) = fig.size();
+        let mut rgb = vec![0u8; w as usize * h as usize * 3];
+        {
+            let root = BitMapBackend::with_buffer(&mut rgb, (w, h)).into_drawing_area();
+            root.fill(&WHITE).map_err(de).map_err(err(&png))?;
+            fig.draw(&root).map_err(err(&png))?;
+            root.present().map_err(de).map_err(err(&png))?;
+        }
+        write_png(&png, w, h, &rgb).map_err(de).map_err(err(&png))?;
     }
     {
         let root = SVGBackend::new(&svg, fig.size()).into_drawing_area();
@@ -84,6 +89,20 @@ fn save<F: Figure>(fig: &F, stem: &Path) -> Result<Vec<PathBuf>, PlotError> {
         root.present().map_err(de).map_err(err(&svg))?;
     }
     Ok(vec![png, svg])
+}
+
+/// An RGB buffer as a PNG, compressed harder than the bitmap backend does (the
+/// figures are committed under docs/): a third of the size, same pixels.
+fn write_png(path: &Path, w: u32, h: u32, rgb: &[u8]) -> Result<(), png::EncodingError> {
+    let file = std::io::BufWriter::new(std::fs::File::create(path)?);
+    let mut enc = png::Encoder::new(file, w, h);
+    enc.set_color(png::ColorType::Rgb);
+    enc.set_depth(png::BitDepth::Eight);
+    enc.set_compression(png::Compression::Best);
+    enc.set_adaptive_filter(png::AdaptiveFilterType::Adaptive);
+    let mut writer = enc.write_header()?;
+    writer.write_image_data(rgb)?;
+    writer.finish()
 }
 
 fn font(size: u32) -> TextStyle<'static> {
@@ -95,6 +114,13 @@ const ATTACKED: RGBColor = RGBColor(205, 30, 30);
 const DEFENDED: RGBColor = RGBColor(20, 150, 60);
 const ALARM: RGBColor = RGBColor(230, 140, 0);
 const DISTURBED: RGBColor = RGBColor(120, 60, 170);
+/// Runs overlaid in one figure: none of them red or green, which mark events.
+const RUNS: [RGBColor; 4] = [
+    RGBColor(31, 119, 180),
+    RGBColor(20, 20, 20),
+    RGBColor(140, 86, 75),
+    RGBColor(23, 170, 190),
+];
 
 fn marker_color(k: MarkerKind) -> RGBColor {
     match k {
@@ -343,8 +369,7 @@ impl Figure for Disagreement<'_> {
             let color = if self.runs.len() == 1 {
                 RGBColor(20, 20, 20)
             } else {
-                let p = Palette99::pick(i).to_rgba();
-                RGBColor(p.0, p.1, p.2)
+                RUNS[i % RUNS.len()]
             };
             chart
                 .draw_series(LineSeries::new(
@@ -501,7 +526,8 @@ impl Figure for Network<'_> {
     }
 }
 
-/// Figure 5: eigenratios (left) and λ2, λ̄1 with Lemma 1's bound (right) against N.
+/// Figure 5 (labels avoid combining overbars: ab_glyph does not place them):
+/// eigenratios (left) and λ2, λ̄1 with Lemma 1's bound (right) against N.
 struct EigenratioFigure<'a> {
     sweep: &'a Sweep,
 }
@@ -540,23 +566,29 @@ impl Figure for EigenratioFigure<'_> {
         );
         let left: Vec<Curve> = vec![
             ("r = λ2/λN (nongrounded)", RGBColor(30, 90, 200), |r| r.r),
-            ("r̄ = λ̄1/λ̄max, median grounded node", ALARM, |r| {
+            ("grounded r = λ1/λmax of L_S, median node", ALARM, |r| {
                 r.r_bar
             }),
-            ("r̄, worst grounded node", ATTACKED, |r| r.r_bar_worst),
-            ("bound r̄ ≤ 1/(N−1)", RGBColor(90, 90, 90), |r| {
-                r.r_bar_bound
-            }),
+            ("grounded r, worst node", ATTACKED, |r| r.r_bar_worst),
+            (
+                "bound on grounded r: 1/(N−1)",
+                RGBColor(90, 90, 90),
+                |r| r.r_bar_bound,
+            ),
         ];
         let right: Vec<Curve> = vec![
             ("λ2 (nongrounded)", RGBColor(30, 90, 200), |r| r.lambda2),
-            ("λ̄1, median grounded node", ALARM, |r| r.lambda_bar1),
-            ("λ̄1, worst grounded node", ATTACKED, |r| {
+            ("grounded λ1 (of L_S), median node", ALARM, |r| {
+                r.lambda_bar1
+            }),
+            ("grounded λ1, worst node", ATTACKED, |r| {
                 r.lambda_bar1_worst
             }),
-            ("Lemma 1: λ̄1 ≤ d/(N−1)", RGBColor(90, 90, 90), |r| {
-                r.lambda_bar1_bound
-            }),
+            (
+                "Lemma 1: grounded λ1 ≤ d/(N−1)",
+                RGBColor(90, 90, 90),
+                |r| r.lambda_bar1_bound,
+            ),
         ];
         for (p, curves, ydesc, limit) in [
             (&panels[0], &left, "eigenratio", Some(s.r_limit)),

@@ -138,6 +138,10 @@ pub fn metrics(run: &RunData, a: &Analysis) -> Vec<(String, Value)> {
     );
     put("added", run.defended.clone().into());
     put(
+        "countermeasure_nodes",
+        cm.map_or(Value::Null, |c| c["nodes"].clone()),
+    );
+    put(
         "lambda_bar1_after",
         cm.map_or(Value::Null, |c| c["interval"][0].clone()),
     );
@@ -159,6 +163,34 @@ pub fn metrics(run: &RunData, a: &Analysis) -> Vec<(String, Value)> {
         put(&format!("rate_{key}_step"), r["step"].clone());
         put(&format!("rate_{key}_predicted"), r["predicted"].clone());
         put(&format!("rate_{key}_measured"), r["measured"].clone());
+    }
+    // D(k) at the first attack and at the last countermeasure: lost or not.
+    let d_at = |k: Option<u64>| -> Value {
+        k.and_then(|k| run.disagreement.get(k as usize).copied())
+            .into()
+    };
+    let first_attack = run
+        .markers
+        .iter()
+        .filter(|m| m.kind == MarkerKind::Attack)
+        .map(|m| m.step)
+        .min();
+    put("d_attack", d_at(first_attack));
+    put(
+        "d_countermeasure",
+        d_at(cm.and_then(|c| c["step"].as_u64())),
+    );
+    // The regime after the last event, whatever it was.
+    let last = s["rates"].as_array().and_then(|r| r.last());
+    for (k, f) in [
+        ("step", "step"),
+        ("predicted", "predicted"),
+        ("measured", "measured"),
+    ] {
+        put(
+            &format!("rate_last_{k}"),
+            last.map_or(Value::Null, |r| r[f].clone()),
+        );
     }
     put("recovered", s["recovered"].clone());
     let from = settling_from(run);

@@ -1,0 +1,81 @@
+# Shared by the paper's scripts (sourced, not run): building, running a scenario as
+# a real swarm checked against the reference, reading `coordinator metrics`, and
+# checks that fail the script with a message.
+#
+# Set GROUNDING_SWARM_BIN_DIR to use already built binaries instead of building.
+
+root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+script="$(basename "$0")"
+failures=0
+
+build() {
+  bin="${GROUNDING_SWARM_BIN_DIR:-}"
+  if [ -z "$bin" ]; then
+    cargo build --release --quiet -p topology -p agent -p coordinator -p attacker \
+      --manifest-path "$root/Cargo.toml"
+    bin="${CARGO_TARGET_DIR:-$root/target}/release"
+  fi
+}
+
+# parse_out DEFAULT "$@": sets $out from --out DIR (or DEFAULT); --help prints the
+# script's header comment; anything else left is in $rest.
+parse_out() {
+  out="$1"
+  shift
+  rest=()
+  while [ $# -gt 0 ]; do
+    case "$1" in
+      --out) out="${2:?--out needs a directory}"; shift 2 ;;
+      -h|--help) sed -n '2,/^set -/p' "$0" | sed '$d' | sed 's/^# \{0,1\}//'; exit 0 ;;
+      *) rest+=("$1"); shift ;;
+    esac
+  done
+  mkdir -p "$out"
+}
+
+# swarm SCENARIO DIR: runs the scenario as real processes (coordinator, one agent
+# per node, attacker processes) into DIR, the reference simulator into
+# DIR.reference, checks they are bit-equal, and draws the run's figures.
+swarm() {
+  local scenario="$1" dir="$2"
+  "$bin/coordinator" run "$scenario" --out "$dir" | sed 's/^/  /'
+  "$bin/coordinator" simulate "$scenario" --out "$dir.reference" >/dev/null
+  if cmp -s "$dir/trajectories.csv" "$dir.reference/trajectories.csv"; then
+    echo "  multi-process trajectories equal the in-process reference bit for bit"
+  else
+    fail "$dir: the swarm's trajectories differ from the reference simulator's"
+  fi
+  "$bin/coordinator" plot "$dir" >/dev/null
+}
+
+# metric DIR KEY: one value of `coordinator metrics DIR` (NA when absent or null).
+metric() {
+  "$bin/coordinator" metrics "$1" |
+    awk -v k="$2" '$1 == k { v = $2 } END { print (v == "" || v == "-") ? "NA" : v }'
+}
+
+fail() {
+  echo "$script: FAILED: $*" >&2
+  failures=$((failures + 1))
+}
+
+# check "DESCRIPTION" AWK-EXPRESSION: the expression (numbers substituted in by the
+# caller) must hold; a missing value (NA) fails it.
+check() {
+  local what="$1" expr="$2" missing='(^|[^A-Za-z_])NA($|[^A-Za-z_])'
+  if [[ "$expr" =~ $missing ]]; then
+    fail "$what (a value is missing: $expr)"
+  elif awk "BEGIN { exit !($expr) }"; then
+    echo "  ok: $what"
+  else
+    fail "$what ($expr)"
+  fi
+}
+
+# finish: the exit status — non-zero when any check failed.
+finish() {
+  if [ "$failures" -gt 0 ]; then
+    echo "$script: $failures check(s) failed: the run did not behave as the paper says" >&2
+    exit 1
+  fi
+}
