@@ -25,7 +25,9 @@ parse_out() {
   rest=()
   while [ $# -gt 0 ]; do
     case "$1" in
-      --out) out="${2:?--out needs a directory}"; shift 2 ;;
+      --out)
+        [ $# -ge 2 ] || { echo "$script: --out needs a directory" >&2; exit 2; }
+        out="$2"; shift 2 ;;
       -h|--help) sed -n '2,/^set -/p' "$0" | sed '$d' | sed 's/^# \{0,1\}//'; exit 0 ;;
       *) rest+=("$1"); shift ;;
     esac

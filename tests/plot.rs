@@ -234,6 +234,47 @@ fn runs_side_by_side_and_the_eigenratio_sweep() {
 }
 
 #[test]
+fn metrics_give_the_runs_numbers_for_scripts() {
+    let s = Scratch::new("metrics");
+    let dir = reference_run(&s, "ref");
+    let d = dir.to_str().expect("utf-8");
+    let text = ok("coordinator", &["metrics", d]);
+    let get = |k: &str| {
+        text.lines()
+            .find_map(|l| l.strip_prefix(&format!("{k} ")))
+            .unwrap_or_else(|| panic!("no {k} in\n{text}"))
+            .to_string()
+    };
+    // The section 6.3 story: node 0 frozen at 50, alarm at 53, node 7 grounded.
+    assert_eq!(get("identified"), "0");
+    assert_eq!(get("identified_step"), "51");
+    assert_eq!(get("countermeasure_step"), get("detection_step"));
+    assert_eq!(get("added"), "7");
+    assert_eq!(get("recovered"), "true");
+    let delta_bar: f64 = get("delta_bar").parse().expect("δ̄");
+    let m: f64 = get("unstable_product").parse().expect("M(A)");
+    assert!(delta_bar < m, "δ̄ {delta_bar} < M(A) {m}");
+    let predicted: f64 = get("rate_countermeasure_predicted").parse().expect("ρ̄");
+    let measured: f64 = get("rate_countermeasure_measured").parse().expect("rate");
+    assert!((measured - predicted).abs() < 5e-3 * predicted);
+    // Settles after the countermeasure, near its slowest mode's time.
+    let settle: f64 = get("settling_x1").parse().expect("settling");
+    let slowest: f64 = get("settling_slowest_mode").parse().expect("slowest mode");
+    assert!(
+        settle > 0.5 * slowest && settle < 1.5 * slowest,
+        "{settle} vs {slowest}"
+    );
+    let json: serde_json::Value =
+        serde_json::from_str(&ok("coordinator", &["metrics", d, "--json"])).expect("JSON");
+    assert_eq!(json["added"], serde_json::json!([7]));
+    let o = run(
+        "coordinator",
+        &["metrics", s.0.join("none").to_str().expect("utf-8")],
+    );
+    assert_eq!(o.status.code(), Some(2));
+}
+
+#[test]
 fn bad_input_is_exit_2_naming_the_path() {
     let s = Scratch::new("bad");
     let missing = s.0.join("no-such-run");

@@ -237,14 +237,7 @@ fn draw_states_panel<DB: DrawingBackend>(
     draw_markers(&mut chart, &run.markers, lo, hi, false)?;
     if legend {
         // Upper right: the markers' labels sit at the top left, near the events.
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
-            .background_style(WHITE.mix(0.85))
-            .border_style(RGBColor(160, 160, 160))
-            .label_font(font(14))
-            .draw()
-            .map_err(de)?;
+        draw_legend(&mut chart, SeriesLabelPosition::UpperRight)?;
     }
     Ok(())
 }
@@ -253,6 +246,21 @@ fn draw_states_panel<DB: DrawingBackend>(
 /// a background box (the average advance is about 0.55 em).
 fn label_width(text: &str, size: u32) -> i32 {
     (text.chars().count() as f64 * 0.55 * size as f64).ceil() as i32
+}
+
+/// The legend box, alike in every figure.
+fn draw_legend<'a, DB: DrawingBackend + 'a, CT: plotters::coord::CoordTranslate>(
+    chart: &mut ChartContext<'a, DB, CT>,
+    at: SeriesLabelPosition,
+) -> Result<(), String> {
+    chart
+        .configure_series_labels()
+        .position(at)
+        .background_style(WHITE.mix(0.85))
+        .border_style(RGBColor(160, 160, 160))
+        .label_font(font(14))
+        .draw()
+        .map_err(de)
 }
 
 /// Vertical lines at the markers' steps, labelled at the top.
@@ -421,14 +429,7 @@ impl Figure for Disagreement<'_> {
         markers.sort_by_key(|m| m.step);
         markers.dedup_by(|a, b| a.step == b.step && a.kind == b.kind && a.label == b.label);
         draw_markers(&mut chart, &markers, lo, hi, true)?;
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::LowerRight)
-            .background_style(WHITE.mix(0.85))
-            .border_style(RGBColor(160, 160, 160))
-            .label_font(font(14))
-            .draw()
-            .map_err(de)?;
+        draw_legend(&mut chart, SeriesLabelPosition::LowerRight)?;
         Ok(())
     }
 }
@@ -651,14 +652,7 @@ impl Figure for EigenratioFigure<'_> {
                     .label(format!("limit of r: {lim:.4} (Friedman)"))
                     .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], style));
             }
-            chart
-                .configure_series_labels()
-                .position(SeriesLabelPosition::LowerLeft)
-                .background_style(WHITE.mix(0.85))
-                .border_style(RGBColor(160, 160, 160))
-                .label_font(font(14))
-                .draw()
-                .map_err(de)?;
+            draw_legend(&mut chart, SeriesLabelPosition::LowerLeft)?;
         }
         Ok(())
     }

@@ -205,6 +205,12 @@ impl RunData {
 
     /// e_i,c(k) − mean_j e_j,c(k) with e = x − h: `[k][i]`.
     pub fn deviation(&self, c: usize) -> Vec<Vec<f64>> {
+        self.relative(c, None)
+    }
+
+    /// e_i,c(k) − r_c(k), `[k][i]`: r is agent `reference`'s e, or the agents'
+    /// mean when None.
+    fn relative(&self, c: usize, reference: Option<usize>) -> Vec<Vec<f64>> {
         self.states
             .iter()
             .map(|xs| {
@@ -213,8 +219,11 @@ impl RunData {
                     .zip(&self.offsets)
                     .map(|(x, h)| x[c] - h[c])
                     .collect();
-                let mean = e.iter().sum::<f64>() / e.len().max(1) as f64;
-                e.iter().map(|v| v - mean).collect()
+                let r = match reference {
+                    Some(l) => e[l],
+                    None => e.iter().sum::<f64>() / e.len().max(1) as f64,
+                };
+                e.iter().map(|v| v - r).collect()
             })
             .collect()
     }
@@ -229,22 +238,7 @@ impl RunData {
     /// band is entered only in the run's last tenth (or 20 steps), or nothing moved.
     pub fn settling_time(&self, c: usize, from: u64, frac: f64) -> Option<u64> {
         let leader = self.attacked.first().copied();
-        let rel: Vec<Vec<f64>> = self
-            .states
-            .iter()
-            .map(|xs| {
-                let e: Vec<f64> = xs
-                    .iter()
-                    .zip(&self.offsets)
-                    .map(|(x, h)| x[c] - h[c])
-                    .collect();
-                let r = match leader {
-                    Some(l) => e[l],
-                    None => e.iter().sum::<f64>() / e.len() as f64,
-                };
-                e.iter().map(|v| v - r).collect()
-            })
-            .collect();
+        let rel = self.relative(c, leader);
         let end = rel.last()?.clone();
         let dev: Vec<f64> = rel
             .iter()
