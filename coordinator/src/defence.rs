@@ -789,6 +789,32 @@ mod tests {
     }
 
     #[test]
+    fn a_disturbance_is_identified_then_rejoins_at_the_leaderless_rate() {
+        // Section 6.1, leaderless: vehicle 5 pushed during steps 10–19 leaves the
+        // law from step 11 and follows it again from step 21; what follows decays
+        // at the leaderless ρ, not at a grounded one.
+        let text = include_str!("../../scenarios/section-6-1-leaderless-20.toml")
+            .replace("steps = 1500", "steps = 400");
+        let (mut def, events) = watch(&text);
+        assert_eq!(def.identified, vec![(5, 11)]);
+        assert_eq!(def.rejoined, vec![(5, 21)]);
+        assert!(
+            events.contains(&Event::Rejoined { step: 21, node: 5 }),
+            "{events:?}"
+        );
+        def.measure_rates();
+        let last = def.rates.last().expect("a rate");
+        assert_eq!((last.after, last.step), ("rejoined", 21));
+        let measured = last.measured.expect("measured");
+        assert!(
+            (measured - last.predicted).abs() < 5e-3 * last.predicted,
+            "{last:?}"
+        );
+        // The consensus mode (λ1 = 0, where A has eigenvalue 1) is not in it.
+        assert!(last.predicted < 0.95, "{last:?}");
+    }
+
+    #[test]
     fn redesign_refuses_with_the_numbers_when_no_gain_exists() {
         // The section 6.2 network: after one grounding M(A) = 1.07 ≥ δ̄ ≈ 1.056.
         let text = NETWORK_SCENARIO.replace("steps = 300", "steps = 120")

@@ -476,3 +476,86 @@ pub fn render(run: &RunData, a: &Analysis) -> String {
     }
     t
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::commands;
+    use crate::plan::Plan;
+    use crate::scenario::parse;
+
+    /// The reference run of a shipped scenario in a scratch directory (removed on
+    /// drop), read back.
+    struct Run(PathBuf);
+    impl Run {
+        fn of(file: &str, text: &str) -> (Run, RunData, Analysis) {
+            let dir = std::env::temp_dir().join(format!("gs-report-{}-{file}", std::process::id()));
+            let ls = parse(Path::new(file), text.to_string()).unwrap();
+            let plan = Plan::build(&ls).unwrap();
+            commands::simulate(&ls, &plan, &dir).unwrap();
+            let run = RunData::load(&dir).unwrap();
+            let a = analyse(&run).unwrap();
+            (Run(dir), run, a)
+        }
+    }
+    impl Drop for Run {
+        fn drop(&mut self) {
+            let _ = std::fs::remove_dir_all(&self.0);
+        }
+    }
+
+    fn get<'a>(m: &'a [(String, Value)], k: &str) -> &'a Value {
+        &m.iter()
+            .find(|(n, _)| n == k)
+            .unwrap_or_else(|| panic!("no {k}"))
+            .1
+    }
+
+    #[test]
+    fn two_more_nodes_at_step_150_converge_faster_than_one() {
+        let (_g1, one, a1) = Run::of(
+            "one.toml",
+            include_str!("../../scenarios/section-6-3-one-more.toml"),
+        );
+        let (_g2, two, a2) = Run::of(
+            "two.toml",
+            include_str!("../../scenarios/section-6-3-two-more.toml"),
+        );
+        let (m1, m2) = (metrics(&one, &a1), metrics(&two, &a2));
+        for m in [&m1, &m2] {
+            assert_eq!(get(m, "countermeasure_step"), 150);
+            assert_eq!(get(m, "identified"), &serde_json::json!([0]));
+            assert_eq!(get(m, "recovered"), true);
+            // Diverging until the scripted step: D(150) ≫ D(50).
+            let (d50, d150) = (get(m, "d_attack"), get(m, "d_countermeasure"));
+            assert!(d150.as_f64().unwrap() > 10.0 * d50.as_f64().unwrap());
+        }
+        assert_eq!(get(&m1, "added").as_array().unwrap().len(), 1);
+        assert_eq!(get(&m2, "added").as_array().unwrap().len(), 2);
+        let f = |m: &[(String, Value)], k: &str| get(m, k).as_f64().unwrap();
+        assert!(f(&m2, "lambda_bar1_after") > f(&m1, "lambda_bar1_after"));
+        assert!(f(&m2, "rate_countermeasure_measured") < f(&m1, "rate_countermeasure_measured"));
+        assert!(f(&m2, "settling_x1") < f(&m1, "settling_x1"));
+        // Settling is counted from the countermeasure, and tracks the slowest mode.
+        assert_eq!(settling_from(&one), 150);
+        let (s, slow) = (f(&m1, "settling_x1"), f(&m1, "settling_slowest_mode"));
+        assert!(s > 0.5 * slow && s < 1.5 * slow, "{s} vs {slow}");
+        let report = render(&one, &a1);
+        assert!(
+            report.contains("| λ̄1 after the countermeasure | 0.5654 | 0.630579 |"),
+            "{report}"
+        );
+    }
+
+    #[test]
+    fn a_diverging_run_has_no_settling_time() {
+        let (_g, run, a) = Run::of(
+            "loss.toml",
+            include_str!("../../scenarios/section-6-2.toml"),
+        );
+        let m = metrics(&run, &a);
+        assert_eq!(get(&m, "settling_x1"), &Value::Null);
+        assert_eq!(get(&m, "settling_slowest_mode"), &Value::Null);
+        assert!(get(&m, "rate_grounded_measured").as_f64().unwrap() > 1.0);
+    }
+}
