@@ -127,7 +127,7 @@ const WAIT_SLICE: Duration = Duration::from_millis(500);
 /// Poll period while waiting for a swarm to appear.
 const JOIN_POLL: Duration = Duration::from_millis(20);
 
-type Ipc = ipc::Service;
+use crate::protocol::Ipc;
 
 struct Ports {
     own: [EntryHandleMut<Ipc, u64, StateSample>; 2],

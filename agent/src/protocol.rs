@@ -29,6 +29,12 @@ use iceoryx2::config::Config;
 use iceoryx2::prelude::*;
 use thiserror::Error;
 
+/// The iceoryx2 service type of every swarm service: every process of a swarm
+/// must use the same one to see the others' services. (A semaphore event in place
+/// of `ipc::Service`'s socket event was measured: a futex wake is as costly here,
+/// the context switch being the price, and its timed wait polls.)
+pub type Ipc = ipc::Service;
+
 /// Largest state dimension n (messages are fixed-size).
 pub const MAX_DIM: usize = 6;
 /// Largest node degree d.

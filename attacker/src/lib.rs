@@ -13,7 +13,7 @@ use serde::{Deserialize, Serialize};
 use std::time::{Duration, Instant};
 use thiserror::Error;
 
-type Ipc = ipc::Service;
+use agent::protocol::Ipc;
 
 /// An attack as written, before it is checked against a swarm.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

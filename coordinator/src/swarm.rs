@@ -36,7 +36,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::{Duration, Instant};
 use thiserror::Error;
 
-type Ipc = ipc::Service;
+use agent::protocol::Ipc;
 
 /// How a run is driven.
 #[derive(Debug, Clone)]
