@@ -6,7 +6,7 @@ use clap::{Args, Parser, Subcommand};
 use coordinator::commands::{self, CommandError};
 use coordinator::plan::Plan;
 use coordinator::scenario::LoadedScenario;
-use coordinator::swarm::{DEFAULT_SPIN_US, RunError, RunOptions};
+use coordinator::swarm::{RunError, RunOptions, SPIN_US_PER_AGENT, SPIN_US_RANGE};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -113,7 +113,7 @@ struct Runtime {
     /// Purely blocking waits (no spinning): no CPU burnt while waiting.
     #[arg(long, conflicts_with = "spin_us")]
     blocking: bool,
-    /// Spin budget of every wait before blocking, µs.
+    /// Spin budget of every wait before blocking, µs [default: 5 µs per agent, within 200–1,000].
     #[arg(long)]
     spin_us: Option<u64>,
     /// Seconds to wait for all agents to join.
@@ -201,11 +201,7 @@ fn options(rt: &Runtime, join: bool, rate: Option<f64>, hold: f64) -> Result<Run
     Ok(RunOptions {
         join,
         rate_hz: rate,
-        spin_us: if rt.blocking {
-            0
-        } else {
-            rt.spin_us.unwrap_or(DEFAULT_SPIN_US)
-        },
+        spin_us: if rt.blocking { Some(0) } else { rt.spin_us },
         agent_bin,
         attacker_bin,
         join_timeout: agent::cli::seconds(
@@ -522,10 +518,13 @@ fn main() -> ExitCode {
                     } else {
                         out(&format!(
                             "mode: {}\n{:>6} {:>10} {:>9} {:>9} {:>14} {:>8} {:>8} {:>12}\n",
-                            if opts.spin_us == 0 {
-                                "blocking".to_string()
-                            } else {
-                                format!("spin {} µs then block", opts.spin_us)
+                            match opts.spin_us {
+                                Some(0) => "blocking".to_string(),
+                                Some(us) => format!("spin {us} µs then block"),
+                                None => format!(
+                                    "spin about one step ({} µs per agent within {}–{} µs) then block",
+                                    SPIN_US_PER_AGENT, SPIN_US_RANGE.0, SPIN_US_RANGE.1
+                                ),
                             },
                             "N",
                             "steps/s",

@@ -45,8 +45,9 @@ pub struct RunOptions {
     pub join: bool,
     /// Pace the clock to this many steps per second.
     pub rate_hz: Option<f64>,
-    /// Spin budget of every wait, µs (0: purely blocking).
-    pub spin_us: u64,
+    /// Spin budget of every wait, µs (0: purely blocking; None: [`default_spin_us`]
+    /// for the swarm's size).
+    pub spin_us: Option<u64>,
     /// The agent binary (spawn mode).
     pub agent_bin: PathBuf,
     /// The attacker binary (scenarios with attacks).
@@ -61,8 +62,21 @@ pub struct RunOptions {
     pub keep_latencies: bool,
 }
 
-/// Default spin budget (µs): long enough to catch a running swarm's next state.
-pub const DEFAULT_SPIN_US: u64 = 200;
+/// Spin budget per agent (µs) of the default: a running swarm's step takes about
+/// 4–5 µs of CPU per agent on 2 cores, so a wait of one step's length catches
+/// the next state without the wake-up a block costs (≈ 15 µs here). Measured
+/// with `coordinator bench`: at N = 200, 200 µs gave 933–1,015 steps/s and 1,000 µs
+/// 1,237–1,452; at N = 100, 200 µs gave 2,005–2,630 and 500 µs 3,864–4,358.
+pub const SPIN_US_PER_AGENT: u64 = 5;
+/// Bounds of the default spin budget (µs).
+pub const SPIN_US_RANGE: (u64, u64) = (200, 1_000);
+
+/// The default spin budget of a swarm of `n` agents (µs): about one step's time,
+/// within [`SPIN_US_RANGE`]. Spinning yields the core at every turn, and a swarm
+/// that waits longer blocks.
+pub fn default_spin_us(n: usize) -> u64 {
+    (SPIN_US_PER_AGENT * n as u64).clamp(SPIN_US_RANGE.0, SPIN_US_RANGE.1)
+}
 /// Grace period for agents to exit after STOP before they are killed.
 pub const STOP_GRACE: Duration = Duration::from_secs(3);
 const MIN_NAP: Duration = Duration::from_micros(20);
@@ -457,9 +471,13 @@ impl<'a> Swarm<'a> {
         // Spinning pays only when the next event follows within the budget; a paced
         // clock's period is far longer, so a paced swarm never spins.
         if swarm.opts.rate_hz.is_some() {
-            swarm.opts.spin_us = 0;
+            swarm.opts.spin_us = Some(0);
         }
-        let services = create_services(&node, plan, swarm.opts.spin_us);
+        let spin_us = *swarm
+            .opts
+            .spin_us
+            .get_or_insert_with(|| default_spin_us(plan.n()));
+        let services = create_services(&node, plan, spin_us);
         swarm.node = Some(node);
         let services = services?;
         services.info.update_with_copy(SwarmInfo {
@@ -584,7 +602,7 @@ impl<'a> Swarm<'a> {
     /// Waits until every state entry holds step `target`; fills `self.xs`.
     fn collect(&mut self, target: u64, timeout: Duration, joining: bool) -> Result<(), RunError> {
         let s = slot(target) as usize;
-        let spin = Duration::from_micros(self.opts.spin_us);
+        let spin = Duration::from_micros(self.opts.spin_us.unwrap_or(0));
         // A stack of ids still due, checked from the top until the first one that
         // is not ready: each wake-up costs O(1) reads plus one per newly arrived
         // state, instead of a rescan of every pending entry.
@@ -845,5 +863,19 @@ impl<'a> Swarm<'a> {
             CallbackProgression::Continue
         });
         alive
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_default_spin_is_about_one_step_and_bounded() {
+        assert_eq!(default_spin_us(2), SPIN_US_RANGE.0);
+        assert_eq!(default_spin_us(100), 500);
+        assert_eq!(default_spin_us(200), SPIN_US_RANGE.1);
+        assert_eq!(default_spin_us(protocol::MAX_AGENTS), SPIN_US_RANGE.1);
+        assert!((1..=protocol::MAX_AGENTS).all(|n| default_spin_us(n) <= default_spin_us(n + 1)));
     }
 }
