@@ -403,8 +403,9 @@ pub fn render(run: &RunData, a: &Analysis) -> String {
             "The paper's random graph is not published: graph-dependent numbers come from \
              this scenario's own graph.\n"
         );
-        let _ = writeln!(t, "| quantity | paper | this run |\n|---|---|---|");
-        let cm = s["countermeasures"].as_array().and_then(|c| c.last());
+        let cm = s["countermeasures"]
+            .as_array()
+            .and_then(|c| c.iter().rfind(|e| e["event"] == "countermeasure"));
         let ours: [(&str, Option<f64>, Option<f64>); 5] = [
             ("δ", p.delta, Some(a.laplacian.delta)),
             (
@@ -428,9 +429,27 @@ pub fn render(run: &RunData, a: &Analysis) -> String {
                 cm.and_then(|c| c["delta"].as_f64()),
             ),
         ];
-        for (q, paper, mine) in ours {
-            if let Some(paper) = paper {
-                let _ = writeln!(t, "| {q} | {paper} | {} |", mine.map_or("–".into(), f6));
+        let mut rows: Vec<String> = ours
+            .iter()
+            .filter_map(|(q, paper, mine)| {
+                paper.map(|paper| format!("| {q} | {paper} | {} |", mine.map_or("–".into(), f6)))
+            })
+            .collect();
+        if let Some(check) = p.settling_check {
+            let c = p.settling_component.unwrap_or(run.dim).clamp(1, run.dim) - 1;
+            let measured = run.settling_time(c, settling_from(run), SETTLING_BAND);
+            rows.push(format!(
+                "| 2 % settling of x{} (steps; the paper shows it in a figure, this is an \
+                 independent check's) | ≈ {check} | {} measured; slowest mode {} |",
+                c + 1,
+                measured.map_or("not settled".into(), |v| v.to_string()),
+                slowest_mode_settling(s).map_or("–".into(), |v| v.to_string())
+            ));
+        }
+        if !rows.is_empty() {
+            let _ = writeln!(t, "| quantity | paper | this run |\n|---|---|---|");
+            for r in rows {
+                let _ = writeln!(t, "{r}");
             }
         }
         if let Some(note) = &p.note {

@@ -63,6 +63,11 @@ pub struct PaperSpec {
     pub lambda_bar1_after: Option<f64>,
     /// δ̄ after the countermeasure.
     pub delta_bar_after: Option<f64>,
+    /// A 2 % settling time (steps) that an independent check found, where the
+    /// paper shows one only in a figure (section 6.1).
+    pub settling_check: Option<f64>,
+    /// The state component (1-based) `settling_check` is of; default the last.
+    pub settling_component: Option<usize>,
     /// Anything else worth a line in the report.
     pub note: Option<String>,
 }
