@@ -3,7 +3,7 @@
 # platoon of double integrators (A = [[1, 1], [0, 1]], B = [0; 1],
 # K = [0.0157, 0.1826]) on random 6-regular graphs of N = 20 and N = 100,
 # leaderless, or grounded by an independent lead vehicle (node 0 hijacked with
-# K1 = K, c1 = 1); vehicle 5 accelerates during steps 10–19. Four runs.
+# K1 = K, c1 = 1); vehicle 5 accelerates during steps 10–20. Four runs.
 # Prints the 2 % settling time of each run, the predicted spectral radii and the
 # settling of the slowest mode they imply, writes figure 2 (velocity deviations,
 # four panels) and exits 1 when the runs do not behave as the paper says: the
@@ -55,7 +55,7 @@ done
   --out "$out/figure-2" --component 2 \
   --label "N = 20, nongrounded (leaderless)" --label "N = 20, grounded (leader-following)" \
   --label "N = 100, nongrounded (leaderless)" --label "N = 100, grounded (leader-following)" \
-  --title "Section 6.1: velocity deviation after one vehicle accelerates (steps 10–19)" >/dev/null
+  --title "Section 6.1: velocity deviation after one vehicle accelerates (steps 10–20)" >/dev/null
 echo
 echo "figure 2: $out/figure-2.png (.svg; D(k) of all four in figure-2-disagreement.png)"
 echo "files: $out/{leaderless,grounded}-{20,100}/ (report.md, states.png, disagreement.png, network.png, summary.json)"

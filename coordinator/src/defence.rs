@@ -790,21 +790,21 @@ mod tests {
 
     #[test]
     fn a_disturbance_is_identified_then_rejoins_at_the_leaderless_rate() {
-        // Section 6.1, leaderless: vehicle 5 pushed during steps 10–19 leaves the
-        // law from step 11 and follows it again from step 21; what follows decays
+        // Section 6.1, leaderless: vehicle 5 pushed during steps 10–20 leaves the
+        // law from step 11 and follows it again from step 22; what follows decays
         // at the leaderless ρ, not at a grounded one.
         let text = include_str!("../../scenarios/section-6-1-leaderless-20.toml")
             .replace("steps = 1500", "steps = 400");
         let (mut def, events) = watch(&text);
         assert_eq!(def.identified, vec![(5, 11)]);
-        assert_eq!(def.rejoined, vec![(5, 21)]);
+        assert_eq!(def.rejoined, vec![(5, 22)]);
         assert!(
-            events.contains(&Event::Rejoined { step: 21, node: 5 }),
+            events.contains(&Event::Rejoined { step: 22, node: 5 }),
             "{events:?}"
         );
         def.measure_rates();
         let last = def.rates.last().expect("a rate");
-        assert_eq!((last.after, last.step), ("rejoined", 21));
+        assert_eq!((last.after, last.step), ("rejoined", 22));
         let measured = last.measured.expect("measured");
         assert!(
             (measured - last.predicted).abs() < 5e-3 * last.predicted,
