@@ -184,16 +184,7 @@ fn draw_states_panel<DB: DrawingBackend>(
         .y_label_area_size(70)
         .build_cartesian_2d(0f64..steps, lo..hi)
         .map_err(de)?;
-    chart
-        .configure_mesh()
-        .x_desc("step k")
-        .x_label_formatter(&|v| format!("{v:.0}"))
-        .y_desc(format!("x{} − mean", c + 1))
-        .label_style(font(14))
-        .axis_desc_style(font(16))
-        .light_line_style(RGBColor(235, 235, 235))
-        .draw()
-        .map_err(de)?;
+    draw_mesh(&mut chart, "step k", &format!("x{} − mean", c + 1), false)?;
     let n = run.n;
     let mut honest_labelled = false;
     // Honest agents first, so the attacked and defended ones are drawn on top.
@@ -246,6 +237,32 @@ fn draw_states_panel<DB: DrawingBackend>(
 /// a background box (the average advance is about 0.55 em).
 fn label_width(text: &str, size: u32) -> i32 {
     (text.chars().count() as f64 * 0.55 * size as f64).ceil() as i32
+}
+
+/// Axes, grid and their labels, alike in every figure: numbers of the x axis as
+/// integers, of a log y axis in powers of ten.
+fn draw_mesh<DB, X, Y>(
+    chart: &mut ChartContext<'_, DB, Cartesian2d<X, Y>>,
+    x_desc: &str,
+    y_desc: &str,
+    y_log: bool,
+) -> Result<(), String>
+where
+    DB: DrawingBackend,
+    X: Ranged<ValueType = f64> + plotters::coord::ranged1d::ValueFormatter<f64>,
+    Y: Ranged<ValueType = f64> + plotters::coord::ranged1d::ValueFormatter<f64>,
+{
+    let mut mesh = chart.configure_mesh();
+    mesh.x_desc(x_desc)
+        .y_desc(y_desc)
+        .x_label_formatter(&|v| format!("{v:.0}"))
+        .label_style(font(14))
+        .axis_desc_style(font(16))
+        .light_line_style(RGBColor(235, 235, 235));
+    if y_log {
+        mesh.y_label_formatter(&|v| format!("{v:.0e}"));
+    }
+    mesh.draw().map_err(de)
 }
 
 /// The legend box, alike in every figure.
@@ -362,17 +379,7 @@ impl Figure for Disagreement<'_> {
             .y_label_area_size(80)
             .build_cartesian_2d(0f64..steps, (lo..hi).log_scale())
             .map_err(de)?;
-        chart
-            .configure_mesh()
-            .x_desc("step k")
-            .x_label_formatter(&|v| format!("{v:.0}"))
-            .y_desc("disagreement D(k) = ‖e − 1⊗ē‖")
-            .y_label_formatter(&|v| format!("{v:.0e}"))
-            .label_style(font(14))
-            .axis_desc_style(font(16))
-            .light_line_style(RGBColor(235, 235, 235))
-            .draw()
-            .map_err(de)?;
+        draw_mesh(&mut chart, "step k", "disagreement D(k) = ‖e − 1⊗ē‖", true)?;
         for (i, (r, label)) in self.runs.iter().enumerate() {
             let color = if self.runs.len() == 1 {
                 RGBColor(20, 20, 20)
@@ -607,17 +614,7 @@ impl Figure for EigenratioFigure<'_> {
                 .y_label_area_size(80)
                 .build_cartesian_2d((nlo..nhi).log_scale(), (ylo..yhi).log_scale())
                 .map_err(de)?;
-            chart
-                .configure_mesh()
-                .x_desc("N (nodes)")
-                .y_desc(ydesc)
-                .x_label_formatter(&|v| format!("{v:.0}"))
-                .y_label_formatter(&|v| format!("{v:.0e}"))
-                .label_style(font(14))
-                .axis_desc_style(font(16))
-                .light_line_style(RGBColor(235, 235, 235))
-                .draw()
-                .map_err(de)?;
+            draw_mesh(&mut chart, "N (nodes)", ydesc, true)?;
             for (i, (label, color, f)) in curves.iter().enumerate() {
                 let color = *color;
                 let bound = i == curves.len() - 1;
