@@ -312,3 +312,55 @@ fn read_trajectories(
     }
     Ok(states)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::commands;
+    use crate::plan::Plan;
+    use crate::scenario::{NETWORK_SCENARIO, parse};
+
+    /// Removes the scratch directory, even when the test fails.
+    struct Scratch(PathBuf);
+    impl Drop for Scratch {
+        fn drop(&mut self) {
+            let _ = std::fs::remove_dir_all(&self.0);
+        }
+    }
+
+    #[test]
+    fn a_run_reads_back_and_bad_files_are_named_with_the_line() {
+        let guard =
+            Scratch(std::env::temp_dir().join(format!("gs-rundata-{}", std::process::id())));
+        let dir = guard.0.clone();
+        let text = NETWORK_SCENARIO.replace("steps = 300", "steps = 20");
+        let ls = parse(Path::new("t.toml"), text).unwrap();
+        let plan = Plan::build(&ls).unwrap();
+        commands::simulate(&ls, &plan, &dir).unwrap();
+        let run = RunData::load(&dir).unwrap();
+        assert_eq!((run.n, run.dim, run.steps()), (20, 2, 20));
+        assert_eq!(run.states[0][3][..2], plan.x0[3][..2]);
+        assert_eq!(run.disagreement.len(), 21);
+        // Deviations from the mean sum to zero at every step.
+        for row in run.deviation(0) {
+            assert!(row.iter().sum::<f64>().abs() < 1e-9);
+        }
+        let traj = dir.join("trajectories.csv");
+        let good = std::fs::read_to_string(&traj).unwrap();
+        for (broken, says) in [
+            (good.replacen("\n0,3,", "\n0,x,", 1), "line 5: no agent"),
+            (
+                good.replacen("\n0,3,", "\n0,99,", 1),
+                "line 5: agent out of range",
+            ),
+            (
+                "step,agent\n".to_string(),
+                "does not have step, agent and 2 states",
+            ),
+        ] {
+            std::fs::write(&traj, broken).unwrap();
+            let e = RunData::load(&dir).unwrap_err().to_string();
+            assert!(e.contains("trajectories.csv") && e.contains(says), "{e}");
+        }
+    }
+}
