@@ -139,6 +139,25 @@ struct Ports {
     attack_slots: Vec<EntryHandle<Ipc, u64, protocol::AttackOrder>>,
 }
 
+/// Pins this process to its wake group's CPU among those it may run on. Only a
+/// matter of speed: when the CPUs cannot be read or set, the agent runs unpinned.
+fn pin_to_group_cpu(id: usize, group: u64) {
+    let Some(cpus) = core_affinity::get_core_ids().filter(|c| c.len() > 1) else {
+        return;
+    };
+    let cpu = cpus[protocol::pin_cpu(group, cpus.len())];
+    if core_affinity::set_for_current(cpu) {
+        tracing::debug!(id, group, cpu = cpu.id, "pinned");
+    } else {
+        tracing::warn!(
+            id,
+            group,
+            cpu = cpu.id,
+            "could not pin to a CPU; running unpinned"
+        );
+    }
+}
+
 /// Err when a join wait must end: a stop signal, or the join timeout.
 fn join_wait_over(
     opts: &AgentOptions,
@@ -367,6 +386,9 @@ pub fn run(opts: &AgentOptions, stop: &AtomicBool) -> Result<Outcome, AgentError
         .map_err(ipc("creating the agent's node"))?;
     let (ports, plan) = open_ports(&node, opts, stop, start)?;
     tracing::debug!(id = opts.id, degree = plan.degree, "joined");
+    if plan.pin != 0 {
+        pin_to_group_cpu(opts.id, plan.group);
+    }
     let mut law = Law::of_plan(&plan);
     let mut gain_epoch = 0u64;
     let degree = plan.degree as usize;

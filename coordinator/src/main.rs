@@ -116,6 +116,9 @@ struct Runtime {
     /// Spin budget of every wait before blocking, µs [default: 5 µs per agent, within 200–1,000].
     #[arg(long)]
     spin_us: Option<u64>,
+    /// Let the scheduler place the agents instead of pinning each wake group to a CPU.
+    #[arg(long)]
+    no_pin: bool,
     /// Seconds to wait for all agents to join.
     #[arg(long)]
     join_timeout: Option<f64>,
@@ -202,6 +205,7 @@ fn options(rt: &Runtime, join: bool, rate: Option<f64>, hold: f64) -> Result<Run
         join,
         rate_hz: rate,
         spin_us: if rt.blocking { Some(0) } else { rt.spin_us },
+        pin: !rt.no_pin,
         agent_bin,
         attacker_bin,
         join_timeout: agent::cli::seconds(
@@ -517,7 +521,7 @@ fn main() -> ExitCode {
                         out(&json(&rows));
                     } else {
                         out(&format!(
-                            "mode: {}\n{:>6} {:>10} {:>9} {:>9} {:>14} {:>8} {:>8} {:>12}\n",
+                            "mode: {}, {}\n{:>6} {:>10} {:>9} {:>9} {:>14} {:>8} {:>8} {:>12}\n",
                             match opts.spin_us {
                                 Some(0) => "blocking".to_string(),
                                 Some(us) => format!("spin {us} µs then block"),
@@ -525,6 +529,11 @@ fn main() -> ExitCode {
                                     "spin about one step ({} µs per agent within {}–{} µs) then block",
                                     SPIN_US_PER_AGENT, SPIN_US_RANGE.0, SPIN_US_RANGE.1
                                 ),
+                            },
+                            if opts.pin {
+                                "agents pinned by wake group"
+                            } else {
+                                "agents unpinned"
                             },
                             "N",
                             "steps/s",

@@ -48,6 +48,8 @@ pub struct RunOptions {
     /// Spin budget of every wait, µs (0: purely blocking; None: [`default_spin_us`]
     /// for the swarm's size).
     pub spin_us: Option<u64>,
+    /// Agents pin themselves to a CPU by wake group ([`protocol::pin_cpu`]).
+    pub pin: bool,
     /// The agent binary (spawn mode).
     pub agent_bin: PathBuf,
     /// The attacker binary (scenarios with attacks).
@@ -238,7 +240,12 @@ pub struct Swarm<'a> {
     xs: Vec<State>,
 }
 
-fn create_services(node: &Node<Ipc>, plan: &Plan, spin_us: u64) -> Result<Services, RunError> {
+fn create_services(
+    node: &Node<Ipc>,
+    plan: &Plan,
+    spin_us: u64,
+    pin: bool,
+) -> Result<Services, RunError> {
     let swarm = &plan.name;
     let n = plan.n();
     let limits = Limits {
@@ -259,7 +266,7 @@ fn create_services(node: &Node<Ipc>, plan: &Plan, spin_us: u64) -> Result<Servic
             },
         );
     for i in 0..n {
-        builder = builder.add::<protocol::AgentPlan>(i as u64, plan.agent_plan(i, spin_us));
+        builder = builder.add::<protocol::AgentPlan>(i as u64, plan.agent_plan(i, spin_us, pin));
     }
     let plan_svc = builder.create().map_err(ipc("creating the plan board"))?;
     let info = plan_svc
@@ -477,7 +484,7 @@ impl<'a> Swarm<'a> {
             .opts
             .spin_us
             .get_or_insert_with(|| default_spin_us(plan.n()));
-        let services = create_services(&node, plan, spin_us);
+        let services = create_services(&node, plan, spin_us, swarm.opts.pin);
         swarm.node = Some(node);
         let services = services?;
         services.info.update_with_copy(SwarmInfo {
