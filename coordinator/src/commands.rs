@@ -68,10 +68,15 @@ pub fn plot(
     if sweep.is_some() && out.is_none() {
         return Err(CommandError::Usage("--sweep needs --out STEM".into()));
     }
+    // Each directory is read once, for its figures, its report and the comparison.
+    let data: Vec<crate::rundata::RunData> = runs
+        .iter()
+        .map(|d| crate::rundata::RunData::load(d))
+        .collect::<Result<_, _>>()?;
     let mut files = Vec::new();
-    for dir in runs {
-        files.extend(crate::plot::plot_run(dir)?);
-        files.push(crate::report::write(dir)?);
+    for run in &data {
+        files.extend(crate::plot::plot_run(run)?);
+        files.push(crate::report::write(run)?);
     }
     if let Some(stem) = out {
         if let Some(parent) = stem.parent().filter(|p| !p.as_os_str().is_empty()) {
@@ -84,15 +89,16 @@ pub fn plot(
             files.extend(crate::plot::plot_eigenratio(sweep, stem)?);
         }
         if !runs.is_empty() {
-            let named: Vec<(PathBuf, String)> = runs
+            let named: Vec<(&crate::rundata::RunData, String)> = data
                 .iter()
+                .zip(runs)
                 .enumerate()
-                .map(|(i, d)| {
+                .map(|(i, (run, d))| {
                     let label = labels.get(i).cloned().unwrap_or_else(|| {
                         d.file_name()
                             .map_or_else(|| d.display().to_string(), |f| f.to_string_lossy().into())
                     });
-                    (d.clone(), label)
+                    (run, label)
                 })
                 .collect();
             let title = title.map_or_else(

@@ -353,31 +353,20 @@ impl Defender {
         Dynamics::new(a, b).ok()
     }
 
-    /// ρ of gain `k` on the leaderless disagreement subspace.
-    fn leaderless_radius(plan: &Plan, k: &[f64]) -> Option<f64> {
+    /// The spectral radius of gain `k`'s disagreement dynamics with `nodes` out
+    /// of the law: ρ̄ on L̄(S), or with none, ρ on L's λ2..λN (the consensus mode
+    /// λ1 = 0 is not disagreement).
+    fn loop_radius(plan: &Plan, k: &[f64], nodes: &[usize]) -> Option<f64> {
         let d = Self::dynamics(plan)?;
-        let s = spectrum::laplacian_spectrum(
-            &plan.graph,
-            Method::Auto,
-            plan.n() <= spectrum::DENSE_MAX_N,
-        )
+        let dense = plan.n() <= spectrum::DENSE_MAX_N;
+        let s = if nodes.is_empty() {
+            spectrum::laplacian_spectrum(&plan.graph, Method::Auto, dense)
+        } else {
+            let set = GroundSet::new(plan.n(), nodes).ok()?;
+            spectrum::grounded_spectrum(&plan.graph, &set, Method::Auto, dense)
+        }
         .ok()?;
-        // λ2..λN: the consensus mode λ1 = 0 is not disagreement.
-        Some(synthesis::loop_radius(&d, &d.gain(k).ok()?, &s, true).radius)
-    }
-
-    /// ρ̄ of gain `k` on L̄(S).
-    fn grounded_radius(plan: &Plan, k: &[f64], nodes: &[usize]) -> Option<f64> {
-        let d = Self::dynamics(plan)?;
-        let set = GroundSet::new(plan.n(), nodes).ok()?;
-        let s = spectrum::grounded_spectrum(
-            &plan.graph,
-            &set,
-            Method::Auto,
-            plan.n() <= spectrum::DENSE_MAX_N,
-        )
-        .ok()?;
-        Some(synthesis::loop_radius(&d, &d.gain(k).ok()?, &s, false).radius)
+        Some(synthesis::loop_radius(&d, &d.gain(k).ok()?, &s, nodes.is_empty()).radius)
     }
 
     fn countermeasure(&mut self, plan: &Plan, k: u64, law: &Law) -> Option<Event> {
@@ -582,18 +571,13 @@ impl Defender {
             }
             if !nodes.is_empty() || !back.is_empty() {
                 let k_now = &law.k[..plan.dim()];
-                if self.deviant.is_empty() {
-                    if let Some(predicted) = Self::leaderless_radius(plan, k_now) {
-                        self.rates.push(Rate {
-                            after: "rejoined",
-                            step: k,
-                            predicted,
-                            measured: None,
-                        });
-                    }
-                } else if let Some(predicted) = Self::grounded_radius(plan, k_now, &self.deviant) {
+                if let Some(predicted) = Self::loop_radius(plan, k_now, &self.deviant) {
                     self.rates.push(Rate {
-                        after: "grounded",
+                        after: if self.deviant.is_empty() {
+                            "rejoined"
+                        } else {
+                            "grounded"
+                        },
                         step: k,
                         predicted,
                         measured: None,

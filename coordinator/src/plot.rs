@@ -43,6 +43,16 @@ pub enum PlotError {
     Font,
 }
 
+impl PlotError {
+    /// A missing or malformed input file, and what is wrong with it.
+    pub fn input(path: &Path, why: impl Into<String>) -> PlotError {
+        PlotError::Input {
+            path: path.display().to_string(),
+            why: why.into(),
+        }
+    }
+}
+
 fn register_font() -> Result<(), PlotError> {
     static DONE: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
     let ok = *DONE
@@ -682,12 +692,12 @@ impl Figure for Panels<'_> {
 
 /// The figures of one run directory, written into it: `states`, `disagreement` and
 /// `network`, each as PNG and SVG. Returns the files written.
-pub fn plot_run(dir: &Path) -> Result<Vec<PathBuf>, PlotError> {
-    let run = RunData::load(dir)?;
+pub fn plot_run(run: &RunData) -> Result<Vec<PathBuf>, PlotError> {
+    let dir = run.dir.as_path();
     let mut out = Vec::new();
     out.extend(save(
         &States {
-            run: &run,
+            run,
             components: (0..run.dim).collect(),
             title: format!(
                 "{}: N = {}, deviation from the agents' mean",
@@ -698,14 +708,14 @@ pub fn plot_run(dir: &Path) -> Result<Vec<PathBuf>, PlotError> {
     )?);
     out.extend(save(
         &Disagreement {
-            runs: vec![(&run, format!("{} (N = {})", run.name, run.n))],
+            runs: vec![(run, format!("{} (N = {})", run.name, run.n))],
             title: format!("{}: disagreement", run.name),
         },
         &dir.join("disagreement"),
     )?);
     out.extend(save(
         &Network {
-            run: &run,
+            run,
             title: format!(
                 "{}: the network (N = {}, {} edges)",
                 run.name,
@@ -721,35 +731,24 @@ pub fn plot_run(dir: &Path) -> Result<Vec<PathBuf>, PlotError> {
 /// Several runs in one figure: `<stem>` has one panel of state component
 /// `component` (0-based) per run, `<stem>-disagreement` their D(k) overlaid.
 pub fn plot_compare(
-    runs: &[(PathBuf, String)],
+    runs: &[(&RunData, String)],
     component: usize,
     title: &str,
     stem: &Path,
 ) -> Result<Vec<PathBuf>, PlotError> {
-    let data: Vec<RunData> = runs
-        .iter()
-        .map(|(d, _)| RunData::load(d))
-        .collect::<Result<_, _>>()?;
-    for (r, (d, _)) in data.iter().zip(runs) {
-        if component >= r.dim {
-            return Err(PlotError::Input {
-                path: d.display().to_string(),
-                why: format!(
-                    "state component {} asked for, the run has {}",
-                    component + 1,
-                    r.dim
-                ),
-            });
-        }
+    if let Some((r, _)) = runs.iter().find(|(r, _)| component >= r.dim) {
+        return Err(PlotError::input(
+            &r.dir,
+            format!(
+                "state component {} asked for, the run has {}",
+                component + 1,
+                r.dim
+            ),
+        ));
     }
-    let labelled: Vec<(&RunData, String)> = data
-        .iter()
-        .zip(runs)
-        .map(|(r, (_, l))| (r, l.clone()))
-        .collect();
     let mut out = save(
         &Panels {
-            runs: labelled.clone(),
+            runs: runs.to_vec(),
             component,
             title: title.to_string(),
         },
@@ -757,7 +756,7 @@ pub fn plot_compare(
     )?;
     out.extend(save(
         &Disagreement {
-            runs: labelled,
+            runs: runs.to_vec(),
             title: format!("{title}: disagreement"),
         },
         &PathBuf::from(format!("{}-disagreement", stem.display())),
@@ -767,19 +766,16 @@ pub fn plot_compare(
 
 /// Figure 5 from a sweep file written by `topology sweep -o`.
 pub fn plot_eigenratio(sweep_json: &Path, stem: &Path) -> Result<Vec<PathBuf>, PlotError> {
-    let text = std::fs::read_to_string(sweep_json).map_err(|e| PlotError::Input {
-        path: sweep_json.display().to_string(),
-        why: e.to_string(),
-    })?;
-    let sweep: Sweep = serde_json::from_str(&text).map_err(|e| PlotError::Input {
-        path: sweep_json.display().to_string(),
-        why: format!("not a sweep written by `topology sweep`: {e}"),
+    let text = std::fs::read_to_string(sweep_json)
+        .map_err(|e| PlotError::input(sweep_json, e.to_string()))?;
+    let sweep: Sweep = serde_json::from_str(&text).map_err(|e| {
+        PlotError::input(
+            sweep_json,
+            format!("not a sweep written by `topology sweep`: {e}"),
+        )
     })?;
     if sweep.rows.is_empty() {
-        return Err(PlotError::Input {
-            path: sweep_json.display().to_string(),
-            why: "the sweep has no rows".into(),
-        });
+        return Err(PlotError::input(sweep_json, "the sweep has no rows"));
     }
     save(&EigenratioFigure { sweep: &sweep }, stem)
 }

@@ -9,16 +9,9 @@ use crate::rundata::{MarkerKind, RunData};
 use nalgebra::DMatrix;
 use serde_json::Value;
 use std::fmt::Write as _;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use topology::analysis::{self, Analysis, AnalyzeOptions};
 use topology::{Dynamics, GroundSet};
-
-fn input(path: &Path, why: impl Into<String>) -> PlotError {
-    PlotError::Input {
-        path: path.display().to_string(),
-        why: why.into(),
-    }
-}
 
 /// The run's network analysed by `topology`: leaderless spectrum, the grounded one
 /// at the attacked nodes, M(A), the gain's radii and the greedy countermeasure.
@@ -28,18 +21,21 @@ pub fn analyse(run: &RunData) -> Result<Analysis, PlotError> {
     let n = d.a.len();
     let a = DMatrix::from_fn(n, n, |i, j| d.a[i].get(j).copied().unwrap_or(f64::NAN));
     let b = DMatrix::from_column_slice(d.b.len(), 1, &d.b);
-    let dynamics = Dynamics::new(a, b).map_err(|e| input(&here, e.to_string()))?;
+    let dynamics = Dynamics::new(a, b).map_err(|e| PlotError::input(&here, e.to_string()))?;
     let k: Vec<f64> = run.summary["k"]
         .as_array()
         .map(|v| v.iter().filter_map(Value::as_f64).collect())
         .unwrap_or_default();
     let k = dynamics
         .gain(&k)
-        .map_err(|e| input(&run.dir.join("summary.json"), e.to_string()))?;
+        .map_err(|e| PlotError::input(&run.dir.join("summary.json"), e.to_string()))?;
     let ground = if run.attacked.is_empty() {
         None
     } else {
-        Some(GroundSet::new(run.n, &run.attacked).map_err(|e| input(&here, e.to_string()))?)
+        Some(
+            GroundSet::new(run.n, &run.attacked)
+                .map_err(|e| PlotError::input(&here, e.to_string()))?,
+        )
     };
     let opts = AnalyzeOptions {
         ground,
@@ -48,7 +44,7 @@ pub fn analyse(run: &RunData) -> Result<Analysis, PlotError> {
         ..AnalyzeOptions::default()
     };
     analysis::analyze(&run.graph, &opts)
-        .map_err(|e| input(&run.dir.join("graph.json"), e.to_string()))
+        .map_err(|e| PlotError::input(&run.dir.join("graph.json"), e.to_string()))
 }
 
 /// A JSON array of numbers to 6 decimals, "[a, b]".
@@ -129,9 +125,7 @@ pub fn metrics(run: &RunData, a: &Analysis) -> Vec<(String, Value)> {
     put("identified", identified.into());
     put("identified_step", s["identified"][0]["step"].clone());
     put("detection_step", s["detection_step"].clone());
-    let cm = s["countermeasures"]
-        .as_array()
-        .and_then(|c| c.iter().rfind(|e| e["event"] == "countermeasure"));
+    let cm = last_countermeasure(s);
     put(
         "countermeasure_step",
         cm.map_or(Value::Null, |c| c["step"].clone()),
@@ -216,23 +210,23 @@ pub fn slowest_mode_settling(summary: &Value) -> Option<u64> {
 
 /// Writes `report.md` and `analysis.json` into the run directory; returns the
 /// report's path.
-pub fn write(dir: &Path) -> Result<PathBuf, PlotError> {
-    let run = RunData::load(dir)?;
-    let a = analyse(&run)?;
-    let io = |p: &Path| {
-        let path = p.display().to_string();
-        move |e: std::io::Error| PlotError::Input {
-            path,
-            why: e.to_string(),
-        }
-    };
-    let apath = dir.join("analysis.json");
-    let json = serde_json::to_string_pretty(&a).map_err(|e| input(&apath, e.to_string()))?;
-    std::fs::write(&apath, json + "\n").map_err(io(&apath))?;
-    let text = render(&run, &a);
-    let path = dir.join("report.md");
-    std::fs::write(&path, text).map_err(io(&path))?;
+pub fn write(run: &RunData) -> Result<PathBuf, PlotError> {
+    let a = analyse(run)?;
+    let apath = run.dir.join("analysis.json");
+    let json =
+        serde_json::to_string_pretty(&a).map_err(|e| PlotError::input(&apath, e.to_string()))?;
+    std::fs::write(&apath, json + "\n").map_err(|e| PlotError::input(&apath, e.to_string()))?;
+    let path = run.dir.join("report.md");
+    std::fs::write(&path, render(run, &a)).map_err(|e| PlotError::input(&path, e.to_string()))?;
     Ok(path)
+}
+
+/// The last countermeasure applied (not refused), from `summary.json`.
+fn last_countermeasure(summary: &Value) -> Option<&Value> {
+    summary["countermeasures"]
+        .as_array()?
+        .iter()
+        .rfind(|e| e["event"] == "countermeasure")
 }
 
 /// The report's text.
@@ -403,9 +397,7 @@ pub fn render(run: &RunData, a: &Analysis) -> String {
             "The paper's random graph is not published: graph-dependent numbers come from \
              this scenario's own graph.\n"
         );
-        let cm = s["countermeasures"]
-            .as_array()
-            .and_then(|c| c.iter().rfind(|e| e["event"] == "countermeasure"));
+        let cm = last_countermeasure(s);
         let ours: [(&str, Option<f64>, Option<f64>); 5] = [
             ("δ", p.delta, Some(a.laplacian.delta)),
             (
@@ -502,6 +494,7 @@ mod tests {
     use crate::commands;
     use crate::plan::Plan;
     use crate::scenario::parse;
+    use std::path::Path;
 
     /// The reference run of a shipped scenario in a scratch directory (removed on
     /// drop), read back.

@@ -66,15 +66,8 @@ pub struct RunData {
     pub scenario: Scenario,
 }
 
-fn input(path: &Path, why: impl Into<String>) -> PlotError {
-    PlotError::Input {
-        path: path.display().to_string(),
-        why: why.into(),
-    }
-}
-
 fn read(path: &Path) -> Result<String, PlotError> {
-    std::fs::read_to_string(path).map_err(|e| input(path, e.to_string()))
+    std::fs::read_to_string(path).map_err(|e| PlotError::input(path, e.to_string()))
 }
 
 fn nodes_of(v: &Value) -> Vec<usize> {
@@ -92,24 +85,24 @@ impl RunData {
     /// Loads `dir` (a directory written by `coordinator run` or `simulate`).
     pub fn load(dir: &Path) -> Result<RunData, PlotError> {
         if !dir.is_dir() {
-            return Err(input(dir, "not a run directory"));
+            return Err(PlotError::input(dir, "not a run directory"));
         }
         let summary_path = dir.join("summary.json");
         let summary: Value = serde_json::from_str(&read(&summary_path)?)
-            .map_err(|e| input(&summary_path, e.to_string()))?;
+            .map_err(|e| PlotError::input(&summary_path, e.to_string()))?;
         let graph_path = dir.join("graph.json");
-        let graph =
-            Graph::from_json(&read(&graph_path)?).map_err(|e| input(&graph_path, e.to_string()))?;
+        let graph = Graph::from_json(&read(&graph_path)?)
+            .map_err(|e| PlotError::input(&graph_path, e.to_string()))?;
         let scenario_path = dir.join("scenario.toml");
         let scenario = scenario::parse(&scenario_path, read(&scenario_path)?)
-            .map_err(|e| input(&scenario_path, e.to_string()))?
+            .map_err(|e| PlotError::input(&scenario_path, e.to_string()))?
             .scenario;
         let n = graph.n();
         let dim = summary["dim"]
             .as_u64()
             .map(|d| d as usize)
             .filter(|&d| (1..=MAX_DIM).contains(&d))
-            .ok_or_else(|| input(&summary_path, "no valid \"dim\""))?;
+            .ok_or_else(|| PlotError::input(&summary_path, "no valid \"dim\""))?;
         let mut offsets = vec![[0.0; MAX_DIM]; n];
         if let Some(f) = &scenario.formation {
             for (o, h) in offsets.iter_mut().zip(&f.offsets) {
@@ -126,7 +119,9 @@ impl RunData {
                 .split(',')
                 .nth(1)
                 .and_then(|s| s.trim().parse::<f64>().ok())
-                .ok_or_else(|| input(&dis_path, format!("line {}: not `step,D`", l + 1)))?;
+                .ok_or_else(|| {
+                    PlotError::input(&dis_path, format!("line {}: not `step,D`", l + 1))
+                })?;
             disagreement.push(v);
         }
         let mut markers = Vec::new();
@@ -273,16 +268,18 @@ fn read_trajectories(
 ) -> Result<Vec<Vec<[f64; MAX_DIM]>>, PlotError> {
     let text = read(path)?;
     let mut lines = text.lines();
-    let header = lines.next().ok_or_else(|| input(path, "empty"))?;
+    let header = lines
+        .next()
+        .ok_or_else(|| PlotError::input(path, "empty"))?;
     if header.split(',').count() != 2 + dim {
-        return Err(input(
+        return Err(PlotError::input(
             path,
             format!("header {header:?} does not have step, agent and {dim} states"),
         ));
     }
     let mut states: Vec<Vec<[f64; MAX_DIM]>> = Vec::new();
     for (l, line) in lines.enumerate() {
-        let bad = |why: &str| input(path, format!("line {}: {why}", l + 2));
+        let bad = |why: &str| PlotError::input(path, format!("line {}: {why}", l + 2));
         let mut f = line.split(',');
         let k: usize = f
             .next()
@@ -308,7 +305,7 @@ fn read_trajectories(
         }
     }
     if states.is_empty() {
-        return Err(input(path, "no states recorded"));
+        return Err(PlotError::input(path, "no states recorded"));
     }
     Ok(states)
 }
