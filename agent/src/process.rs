@@ -93,10 +93,11 @@ pub enum AgentError {
     },
 }
 
+/// The error of a failed iceoryx2 call. `what` becomes a `String` only on failure:
+/// this runs on every step's hot path.
 fn ipc<E: std::fmt::Debug>(what: impl Into<String>) -> impl FnOnce(E) -> AgentError {
-    let what = what.into();
     move |e| AgentError::Ipc {
-        what,
+        what: what.into(),
         detail: format!("{e:?}"),
     }
 }
@@ -139,22 +140,17 @@ struct Ports {
     attack_slots: Vec<EntryHandle<Ipc, u64, protocol::AttackOrder>>,
 }
 
-/// Pins this process to its wake group's CPU among those it may run on. Only a
-/// matter of speed: when the CPUs cannot be read or set, the agent runs unpinned.
-fn pin_to_group_cpu(id: usize, group: u64) {
-    let Some(cpus) = core_affinity::get_core_ids().filter(|c| c.len() > 1) else {
-        return;
-    };
-    let cpu = cpus[protocol::pin_cpu(group, cpus.len())];
+/// Pins this process to the CPU that [`protocol::pin_cpu`] chooses among those it
+/// may run on; returns that CPU's id. Only a matter of speed: when the CPUs cannot
+/// be read or set (or there is only one), the process runs unpinned.
+pub fn pin_self(pin: u64, group: u64) -> Option<usize> {
+    let cpus = core_affinity::get_core_ids().filter(|c| c.len() > 1)?;
+    let cpu = cpus[protocol::pin_cpu(pin, group, cpus.len())?];
     if core_affinity::set_for_current(cpu) {
-        tracing::debug!(id, group, cpu = cpu.id, "pinned");
+        Some(cpu.id)
     } else {
-        tracing::warn!(
-            id,
-            group,
-            cpu = cpu.id,
-            "could not pin to a CPU; running unpinned"
-        );
+        tracing::warn!(cpu = cpu.id, "could not pin to a CPU; running unpinned");
+        None
     }
 }
 
@@ -386,8 +382,8 @@ pub fn run(opts: &AgentOptions, stop: &AtomicBool) -> Result<Outcome, AgentError
         .map_err(ipc("creating the agent's node"))?;
     let (ports, plan) = open_ports(&node, opts, stop, start)?;
     tracing::debug!(id = opts.id, degree = plan.degree, "joined");
-    if plan.pin != 0 {
-        pin_to_group_cpu(opts.id, plan.group);
+    if let Some(cpu) = pin_self(plan.pin, plan.group) {
+        tracing::debug!(id = opts.id, group = plan.group, cpu, "pinned");
     }
     let mut law = Law::of_plan(&plan);
     let mut gain_epoch = 0u64;
@@ -449,7 +445,7 @@ pub fn run(opts: &AgentOptions, stop: &AtomicBool) -> Result<Outcome, AgentError
                     step: k,
                 });
             }
-            if waiting.elapsed() < spin {
+            if !spin.is_zero() && waiting.elapsed() < spin {
                 // Yield, not a bare spin: N processes share 2 cores, and the one
                 // a spinner waits for must get to run.
                 std::thread::yield_now();

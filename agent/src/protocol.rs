@@ -182,8 +182,8 @@ pub struct AgentPlan {
     pub group: u64,
     /// Whether this agent leads its group (listens on `S/go`, relays to `S/go/<g>`).
     pub leader: u64,
-    /// Whether the agent pins itself to one CPU chosen by its group (1) or lets
-    /// the scheduler place it (0): see [`pin_cpu`].
+    /// Where the agent runs: [`PIN_NONE`], [`PIN_BY_GROUP`] or [`PIN_PACKED`]
+    /// (see [`pin_cpu`]).
     pub pin: u64,
     /// A, row-major n×n in the top-left of a MAX_DIM×MAX_DIM block.
     pub a: [f64; MAX_DIM * MAX_DIM],
@@ -316,14 +316,29 @@ pub fn go_group_service(swarm: &str, g: usize) -> Result<ServiceName, ProtocolEr
 /// `AgentPlan::relay_group` of an agent that relays nothing.
 pub const NO_GROUP: u64 = u64::MAX;
 
-/// The CPU (an index into the CPUs an agent may run on, `cpus` of them) that
-/// wake group `group` is pinned to: groups round-robin over the CPUs, so a
-/// leader and the members it wakes share one, and a wake-up is a local one
-/// instead of an inter-processor interrupt (expensive on a virtual machine:
-/// `coordinator bench --blocking` ran 15–35 % faster pinned, and the default
-/// mode's p99 halved).
-pub fn pin_cpu(group: u64, cpus: usize) -> usize {
-    (group % cpus.max(1) as u64) as usize
+/// [`AgentPlan::pin`]: the scheduler places the agent.
+pub const PIN_NONE: u64 = 0;
+/// [`AgentPlan::pin`]: the agent runs on its wake group's CPU; groups round-robin
+/// over the CPUs, so a leader and the members it wakes share one, and a wake-up is
+/// a local one instead of an inter-processor interrupt (expensive on a virtual
+/// machine: `coordinator bench --blocking` ran 15–35 % faster pinned, and the
+/// default mode's p99 halved).
+pub const PIN_BY_GROUP: u64 = 1;
+/// [`AgentPlan::pin`]: every agent, and the coordinator, runs on the first CPU —
+/// for a paced swarm whose steps fill a small part of the period: the whole
+/// step's cascade of wake-ups stays on one warm CPU and the other one sleeps
+/// (`scripts/bench-idle.sh`: a fifth less CPU at N = 20, `--rate 50`).
+pub const PIN_PACKED: u64 = 2;
+
+/// The CPU (an index into the CPUs a process may run on, `cpus` of them) that an
+/// agent of wake group `group` placed by `pin` runs on; `None`: wherever the
+/// scheduler puts it.
+pub fn pin_cpu(pin: u64, group: u64, cpus: usize) -> Option<usize> {
+    match pin {
+        PIN_BY_GROUP => Some((group % cpus.max(1) as u64) as usize),
+        PIN_PACKED => Some(0),
+        _ => None,
+    }
 }
 
 /// The wake groups of N agents: contiguous id ranges of ⌈√N⌉; the first id of each
@@ -526,10 +541,17 @@ mod tests {
     fn wake_groups_round_robin_over_the_cpus() {
         // Groups alternate over 2 CPUs; a single CPU takes every group.
         let groups = wake_groups(200).len() as u64;
-        let on_first = (0..groups).filter(|&g| pin_cpu(g, 2) == 0).count() as u64;
+        let on_first = (0..groups)
+            .filter(|&g| pin_cpu(PIN_BY_GROUP, g, 2) == Some(0))
+            .count() as u64;
         assert_eq!(on_first, groups.div_ceil(2));
-        assert!((0..groups).all(|g| pin_cpu(g, 1) == 0 && pin_cpu(g, 0) == 0));
-        assert_eq!(pin_cpu(5, 4), 1);
+        assert!((0..groups).all(|g| {
+            pin_cpu(PIN_BY_GROUP, g, 1) == Some(0) && pin_cpu(PIN_BY_GROUP, g, 0) == Some(0)
+        }));
+        assert_eq!(pin_cpu(PIN_BY_GROUP, 5, 4), Some(1));
+        // Packed: all on the first; unpinned: nowhere in particular.
+        assert!((0..groups).all(|g| pin_cpu(PIN_PACKED, g, 2) == Some(0)));
+        assert!((0..groups).all(|g| pin_cpu(PIN_NONE, g, 2).is_none()));
     }
 
     #[test]

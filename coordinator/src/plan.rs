@@ -355,7 +355,7 @@ impl Plan {
         for (i, spec) in s.attacks.iter().enumerate() {
             let field = format!("attack[{i}]");
             let raw = raw_attack(spec).map_err(|why| ls.error(&field, why))?;
-            attacker::resolve(&raw, plan.n(), &plan.agent_plan(0, 0, false))
+            attacker::resolve(&raw, plan.n(), &plan.agent_plan(0, 0, protocol::PIN_NONE))
                 .map_err(|e| ls.error(&field, e.to_string()))?;
             plan.attacks.push(raw);
         }
@@ -397,7 +397,9 @@ impl Plan {
         let mut s = vec![agent::dynamics::Schedule::default(); self.n()];
         for raw in &self.attacks {
             // Checked when the plan was built.
-            if let Ok(r) = attacker::resolve(raw, self.n(), &self.agent_plan(0, 0, false)) {
+            if let Ok(r) =
+                attacker::resolve(raw, self.n(), &self.agent_plan(0, 0, protocol::PIN_NONE))
+            {
                 for &v in &r.nodes {
                     s[v].push(r.order);
                 }
@@ -407,7 +409,7 @@ impl Plan {
     }
 
     /// Agent `id`'s share of the plan.
-    pub fn agent_plan(&self, id: usize, spin_us: u64, pin: bool) -> AgentPlan {
+    pub fn agent_plan(&self, id: usize, spin_us: u64, pin: u64) -> AgentPlan {
         let mut p = AgentPlan::EMPTY;
         p.id = id as u64;
         p.dim = self.dim() as u64;
@@ -418,7 +420,7 @@ impl Plan {
         let g = groups.iter().position(|r| r.contains(&id)).unwrap_or(0);
         p.group = g as u64;
         p.leader = u64::from(groups.get(g).is_some_and(|r| r.start == id));
-        p.pin = u64::from(pin);
+        p.pin = pin;
         p.a = self.law.a;
         p.b = self.law.b;
         p.k = self.law.k;
@@ -447,9 +449,9 @@ mod tests {
         let p = plan(NETWORK_SCENARIO).unwrap();
         assert_eq!(p.n(), 20);
         assert_eq!(p.gain_source, GainSource::Designed);
-        let ap = p.agent_plan(3, 200, true);
+        let ap = p.agent_plan(3, 200, protocol::PIN_BY_GROUP);
         assert_eq!(ap.degree, 6);
-        assert_eq!((ap.spin_us, ap.pin), (200, 1));
+        assert_eq!((ap.spin_us, ap.pin), (200, protocol::PIN_BY_GROUP));
         assert_eq!(
             &ap.neighbors[..6],
             &p.graph

@@ -12,8 +12,11 @@
 //! running swarm usually arrive within that), then sleeps in naps of 1/8 of the time
 //! already waited (20 µs to 5 ms), so a step's end is seen at most ~12 % late, a
 //! step costs O(log) wake-ups and no per-agent notification, and a stalled swarm
-//! costs next to nothing. Every 100 ms of waiting refreshes the heartbeat and
-//! checks the agents' health. With `spin_us = 0` nothing spins.
+//! costs next to nothing. With `spin_us = 0` nothing spins, and the first nap is
+//! 7/8 of the shortest of the last steps ([`StepClock`]): a blocking or paced step
+//! then costs the coordinator about two wake-ups instead of one per nap from 20 µs
+//! up. Every 100 ms of waiting refreshes the heartbeat and checks the agents'
+//! health.
 //!
 //! **Cleanup.** Stop the agents (STOP tick), reap the children (kill after a grace
 //! period), remove dead nodes' resources, drop every service, then remove the
@@ -48,7 +51,8 @@ pub struct RunOptions {
     /// Spin budget of every wait, µs (0: purely blocking; None: [`default_spin_us`]
     /// for the swarm's size).
     pub spin_us: Option<u64>,
-    /// Agents pin themselves to a CPU by wake group ([`protocol::pin_cpu`]).
+    /// Agents pin themselves to CPUs ([`placement`]); false: the scheduler places
+    /// them.
     pub pin: bool,
     /// The agent binary (spawn mode).
     pub agent_bin: PathBuf,
@@ -62,6 +66,25 @@ pub struct RunOptions {
     pub hold: Duration,
     /// Keep per-step latencies (benchmarks).
     pub keep_latencies: bool,
+}
+
+/// What one agent-step of a paced swarm costs at most, all processes counted, for
+/// [`placement`]'s purposes: about 40 µs were measured at `--rate 50` on a 2-core
+/// virtual machine, nearly all of it waking a process that slept.
+const PACKED_AGENT_STEP: Duration = Duration::from_micros(50);
+
+/// Where the agents of a swarm of `n` run ([`protocol::pin_cpu`]): unpinned when
+/// `pin` is off; all on one CPU with the coordinator when the clock is paced and
+/// the steps, at [`PACKED_AGENT_STEP`] per agent, fill at most half the period
+/// (the swarm then idles in bursts, and a burst is cheapest on one warm CPU); by
+/// wake group otherwise.
+pub fn placement(pin: bool, rate_hz: Option<f64>, n: usize) -> u64 {
+    let packed = rate_hz.is_some_and(|r| PACKED_AGENT_STEP.as_secs_f64() * n as f64 <= 0.5 / r);
+    match (pin, packed) {
+        (false, _) => protocol::PIN_NONE,
+        (true, true) => protocol::PIN_PACKED,
+        (true, false) => protocol::PIN_BY_GROUP,
+    }
 }
 
 /// Spin budget per agent (µs) of the default: a running swarm's step takes about
@@ -84,8 +107,51 @@ pub const STOP_GRACE: Duration = Duration::from_secs(3);
 const MIN_NAP: Duration = Duration::from_micros(20);
 const MAX_NAP: Duration = Duration::from_millis(5);
 const NAP_DIVISOR: u32 = 8;
+/// Steps the [`StepClock`] remembers.
+const STEP_WINDOW: usize = 8;
+
+/// The durations of the last [`STEP_WINDOW`] steps (tick to the last state), from
+/// which a wait that does not spin takes its first nap.
+#[derive(Debug, Default)]
+struct StepClock {
+    recent: [Duration; STEP_WINDOW],
+    next: usize,
+    filled: usize,
+}
+
+impl StepClock {
+    fn push(&mut self, d: Duration) {
+        self.recent[self.next] = d;
+        self.next = (self.next + 1) % STEP_WINDOW;
+        self.filled = (self.filled + 1).min(STEP_WINDOW);
+    }
+
+    /// 7/8 of the shortest recent step (zero before the first): a step as fast as
+    /// the fastest of late is seen one nap after it ends, and a faster one, late by
+    /// at most that nap.
+    fn first_nap(&self) -> Duration {
+        self.recent[..self.filled]
+            .iter()
+            .min()
+            .map_or(Duration::ZERO, |d| (*d * 7 / 8).min(MAX_NAP))
+    }
+}
+
+/// How long a wait that has lasted `waited` sleeps next: up to `first`, then 1/8
+/// of the time waited, within [`MIN_NAP`]..[`MAX_NAP`].
+fn next_nap(waited: Duration, first: Duration) -> Duration {
+    if waited < first {
+        first - waited
+    } else {
+        (waited / NAP_DIVISOR).clamp(MIN_NAP, MAX_NAP)
+    }
+}
 const HEALTH_PERIOD: Duration = Duration::from_millis(protocol::HEARTBEAT_PERIOD_MS);
-const NODE_SCAN_PERIOD: Duration = Duration::from_millis(500);
+/// How often the agents' liveness is checked (a `waitpid` per spawned agent, or a
+/// listing of the swarm's nodes in join mode): often enough to name a dead agent
+/// well within the 5 s a user waits, rarely enough that a paced swarm's
+/// coordinator does not pay N system calls at every step.
+const SCAN_PERIOD: Duration = Duration::from_millis(500);
 
 /// Why a run did not complete.
 #[derive(Debug, Error)]
@@ -238,13 +304,14 @@ pub struct Swarm<'a> {
     current: Tick,
     last_scan: Instant,
     xs: Vec<State>,
+    steps: StepClock,
 }
 
 fn create_services(
     node: &Node<Ipc>,
     plan: &Plan,
     spin_us: u64,
-    pin: bool,
+    pin: u64,
 ) -> Result<Services, RunError> {
     let swarm = &plan.name;
     let n = plan.n();
@@ -473,6 +540,7 @@ impl<'a> Swarm<'a> {
             heartbeat: 0,
             current: Tick::INITIAL,
             last_scan: Instant::now(),
+            steps: StepClock::default(),
             xs: vec![[0.0; protocol::MAX_DIM]; plan.n()],
         };
         // Spinning pays only when the next event follows within the budget; a paced
@@ -484,7 +552,14 @@ impl<'a> Swarm<'a> {
             .opts
             .spin_us
             .get_or_insert_with(|| default_spin_us(plan.n()));
-        let services = create_services(&node, plan, spin_us, swarm.opts.pin);
+        let pin = placement(swarm.opts.pin, swarm.opts.rate_hz, plan.n());
+        if pin == protocol::PIN_PACKED {
+            // The coordinator wakes the leaders: on their CPU, locally.
+            if let Some(cpu) = agent::process::pin_self(pin, 0) {
+                tracing::debug!(cpu, "paced swarm packed onto one CPU");
+            }
+        }
+        let services = create_services(&node, plan, spin_us, pin);
         swarm.node = Some(node);
         let services = services?;
         services.info.update_with_copy(SwarmInfo {
@@ -563,11 +638,15 @@ impl<'a> Swarm<'a> {
         }
     }
 
-    /// Heartbeat, signals, and whether any agent died.
+    /// Heartbeat, signals, and (every [`SCAN_PERIOD`]) whether any agent died.
     fn health(&mut self, step: u64) -> Result<(), RunError> {
         let t = self.current;
         self.publish_tick(t);
         self.check_signal(step)?;
+        if self.last_scan.elapsed() < SCAN_PERIOD {
+            return Ok(());
+        }
+        self.last_scan = Instant::now();
         for (id, c) in self.children.iter_mut().enumerate() {
             if let Some(child) = c
                 && let Ok(Some(status)) = child.try_wait()
@@ -580,8 +659,7 @@ impl<'a> Swarm<'a> {
                 });
             }
         }
-        if self.opts.join && self.last_scan.elapsed() >= NODE_SCAN_PERIOD {
-            self.last_scan = Instant::now();
+        if self.opts.join {
             let mut dead = None;
             let _ = Node::<Ipc>::list(&self.cfg, |state| {
                 if let NodeState::Dead(view) = &state
@@ -610,6 +688,11 @@ impl<'a> Swarm<'a> {
     fn collect(&mut self, target: u64, timeout: Duration, joining: bool) -> Result<(), RunError> {
         let s = slot(target) as usize;
         let spin = Duration::from_micros(self.opts.spin_us.unwrap_or(0));
+        let first_nap = if spin.is_zero() && !joining {
+            self.steps.first_nap()
+        } else {
+            Duration::ZERO
+        };
         // A stack of ids still due, checked from the top until the first one that
         // is not ready: each wake-up costs O(1) reads plus one per newly arrived
         // state, instead of a rescan of every pending entry.
@@ -634,6 +717,9 @@ impl<'a> Swarm<'a> {
                 }
             }
             if pending.is_empty() {
+                if !joining {
+                    self.steps.push(t0.elapsed());
+                }
                 return Ok(());
             }
             let waited = t0.elapsed();
@@ -646,7 +732,7 @@ impl<'a> Swarm<'a> {
             // Back off in naps proportional to the time already waited: the step's
             // end is seen at most ~1/8 of its duration late, a step takes O(log)
             // wake-ups, and a stalled swarm costs almost nothing while it is named.
-            std::thread::sleep((waited / NAP_DIVISOR).clamp(MIN_NAP, MAX_NAP));
+            std::thread::sleep(next_nap(waited, first_nap));
             self.check_signal(target.saturating_sub(1))?;
             if last_health.elapsed() >= HEALTH_PERIOD {
                 last_health = Instant::now();
@@ -876,6 +962,52 @@ impl<'a> Swarm<'a> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_paced_swarm_is_packed_onto_one_cpu_while_its_steps_fit() {
+        use protocol::{PIN_BY_GROUP, PIN_NONE, PIN_PACKED};
+        assert_eq!(placement(true, None, 20), PIN_BY_GROUP);
+        assert_eq!(placement(true, Some(50.0), 20), PIN_PACKED);
+        // 200 agents at 50 µs fill 10 ms, half of 50 Hz's period; 201 do not.
+        assert_eq!(placement(true, Some(50.0), 200), PIN_PACKED);
+        assert_eq!(placement(true, Some(50.0), 201), PIN_BY_GROUP);
+        assert_eq!(placement(true, Some(1000.0), 20), PIN_BY_GROUP);
+        assert_eq!(placement(false, Some(50.0), 20), PIN_NONE);
+        assert_eq!(placement(false, None, 20), PIN_NONE);
+    }
+
+    #[test]
+    fn a_wait_first_sleeps_most_of_the_fastest_recent_step_then_backs_off() {
+        let mut clock = StepClock::default();
+        assert_eq!(clock.first_nap(), Duration::ZERO, "nothing known yet");
+        for us in [900, 800, 1000] {
+            clock.push(Duration::from_micros(us));
+        }
+        assert_eq!(clock.first_nap(), Duration::from_micros(700));
+        // The window forgets: eight slow steps later the fast one is gone.
+        for _ in 0..STEP_WINDOW {
+            clock.push(Duration::from_millis(2));
+        }
+        assert_eq!(clock.first_nap(), Duration::from_micros(1750));
+        // A stalled swarm never makes the first nap longer than the longest nap.
+        for _ in 0..STEP_WINDOW {
+            clock.push(Duration::from_secs(1));
+        }
+        assert_eq!(clock.first_nap(), MAX_NAP);
+
+        let first = Duration::from_micros(700);
+        assert_eq!(next_nap(Duration::ZERO, first), first);
+        assert_eq!(
+            next_nap(Duration::from_micros(300), first),
+            Duration::from_micros(400)
+        );
+        assert_eq!(
+            next_nap(Duration::from_micros(800), first),
+            Duration::from_micros(100)
+        );
+        assert_eq!(next_nap(Duration::from_micros(10), Duration::ZERO), MIN_NAP);
+        assert_eq!(next_nap(Duration::from_secs(10), first), MAX_NAP);
+    }
 
     #[test]
     fn the_default_spin_is_about_one_step_and_bounded() {
