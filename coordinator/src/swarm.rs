@@ -12,11 +12,12 @@
 //! running swarm usually arrive within that), then sleeps in naps of 1/8 of the time
 //! already waited (20 µs to 5 ms), so a step's end is seen at most ~12 % late, a
 //! step costs O(log) wake-ups and no per-agent notification, and a stalled swarm
-//! costs next to nothing. With `spin_us = 0` nothing spins, and the first nap is
-//! 7/8 of the shortest of the last steps ([`StepClock`]): a blocking or paced step
-//! then costs the coordinator about two wake-ups instead of one per nap from 20 µs
-//! up. Every 100 ms of waiting refreshes the heartbeat and checks the agents'
-//! health.
+//! costs next to nothing. With `spin_us = 0` nothing spins. A paced swarm's first
+//! nap is 7/8 of the shortest of the last steps ([`StepClock`]), so a step costs
+//! the coordinator about two wake-ups instead of one per nap from 20 µs up; not
+//! a free-running one, whose throughput that first, long nap cost (N = 100
+//! blocking: 1,017–1,117 steps/s against 1,289–1,446). Every 100 ms of waiting
+//! refreshes the heartbeat and checks the agents' health.
 //!
 //! **Cleanup.** Stop the agents (STOP tick), reap the children (kill after a grace
 //! period), remove dead nodes' resources, drop every service, then remove the
@@ -111,7 +112,7 @@ const NAP_DIVISOR: u32 = 8;
 const STEP_WINDOW: usize = 8;
 
 /// The durations of the last [`STEP_WINDOW`] steps (tick to the last state), from
-/// which a wait that does not spin takes its first nap.
+/// which a paced swarm's wait takes its first nap.
 #[derive(Debug, Default)]
 struct StepClock {
     recent: [Duration; STEP_WINDOW],
@@ -688,7 +689,7 @@ impl<'a> Swarm<'a> {
     fn collect(&mut self, target: u64, timeout: Duration, joining: bool) -> Result<(), RunError> {
         let s = slot(target) as usize;
         let spin = Duration::from_micros(self.opts.spin_us.unwrap_or(0));
-        let first_nap = if spin.is_zero() && !joining {
+        let first_nap = if self.opts.rate_hz.is_some() && !joining {
             self.steps.first_nap()
         } else {
             Duration::ZERO
