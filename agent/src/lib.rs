@@ -9,3 +9,4 @@ pub mod cli;
 pub mod dynamics;
 pub mod process;
 pub mod protocol;
+pub mod wake;

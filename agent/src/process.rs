@@ -3,18 +3,17 @@
 //!
 //! Waiting: an agent spins on the control entry for at most the plan's `spin_us`
 //! (the next tick usually arrives within that while the swarm runs), then blocks on
-//! the `go` event in bounded slices. It never waits without a timeout, and exits by
+//! its wake socket (`wake`) in bounded slices. It never waits without a timeout, and exits by
 //! itself when the coordinator's heartbeat stops.
 
 use crate::dynamics::{self, Law, State};
 use crate::protocol::{self, AgentPlan, Command, StateSample, SwarmInfo, Tick, slot};
-use iceoryx2::port::listener::{Listener, ListenerWaitError};
-use iceoryx2::port::notifier::Notifier;
+use crate::wake::{WakeListener, WakeNotifier, Woken};
 use iceoryx2::port::reader::EntryHandle;
 use iceoryx2::port::writer::EntryHandleMut;
 use iceoryx2::prelude::*;
 use iceoryx2::service::builder::blackboard::BlackboardOpenError;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, Ordering, fence};
 use std::time::{Duration, Instant};
 use thiserror::Error;
 
@@ -120,7 +119,7 @@ pub struct Outcome {
     pub steps: u64,
 }
 
-/// Slice of a blocking wait. Every slice costs a wake-up (≈ 7 syscalls), so an idle
+/// Slice of a blocking wait. Every slice costs a wake-up (one `recv`), so an idle
 /// swarm of N agents pays N/slice wake-ups per second; 500 ms keeps 200 idle agents
 /// near 2 % of one core, and adds at most 0.5 s to noticing a dead coordinator
 /// (signals interrupt the wait at once).
@@ -134,10 +133,17 @@ struct Ports {
     own: [EntryHandleMut<Ipc, u64, StateSample>; 2],
     neighbors: Vec<[EntryHandle<Ipc, u64, StateSample>; 2]>,
     tick: EntryHandle<Ipc, u64, Tick>,
-    go: Listener<Ipc>,
-    relay: Option<Notifier<Ipc>>,
+    armed: EntryHandleMut<Ipc, u64, u64>,
+    wake: WakeListener,
+    relay: Option<Relay>,
     attack_count: EntryHandle<Ipc, u64, u64>,
     attack_slots: Vec<EntryHandle<Ipc, u64, protocol::AttackOrder>>,
+}
+
+/// A leader's: its followers' wake sockets and armed entries, in one order.
+struct Relay {
+    followers: WakeNotifier,
+    armed: Vec<EntryHandle<Ipc, u64, u64>>,
 }
 
 /// Pins this process to the CPU that [`protocol::pin_cpu`] chooses among those it
@@ -269,6 +275,9 @@ fn open_ports(
             .entry::<StateSample>(&1)
             .map_err(ipc("own state slot 1"))?,
     ];
+    let armed = writer
+        .entry::<u64>(&protocol::ARMED_KEY)
+        .map_err(ipc("own armed entry"))?;
     let mut neighbors = Vec::with_capacity(plan.degree as usize);
     for &j in &plan.neighbors[..plan.degree as usize] {
         let svc = node
@@ -302,36 +311,34 @@ fn open_ports(
         .map_err(ipc("control reader"))?
         .entry::<Tick>(&protocol::TICK_KEY)
         .map_err(ipc("tick entry"))?;
-    let leader = plan.leader != 0;
-    let listen = if leader {
-        protocol::go_service(swarm)?
-    } else {
-        protocol::go_group_service(swarm, plan.group as usize)?
-    };
-    let go = node
-        .service_builder(&listen)
-        .event()
-        .max_listeners(1)
-        .max_notifiers(1)
-        .max_nodes(1)
-        .open()
-        .map_err(ipc("opening the go event"))?
-        .listener_builder()
-        .create()
-        .map_err(ipc("go listener"))?;
-    let relay = if leader {
-        Some(
-            node.service_builder(&protocol::go_group_service(swarm, plan.group as usize)?)
-                .event()
-                .max_listeners(1)
-                .max_notifiers(1)
-                .max_nodes(1)
-                .open()
-                .map_err(ipc("opening the group's go event"))?
-                .notifier_builder()
-                .create()
-                .map_err(ipc("group go notifier"))?,
-        )
+    // Bound before x(0) is published, so the join barrier implies every wake
+    // socket exists; the id is ours (we hold its state writer), so a file left by a
+    // dead agent of the same id may be replaced.
+    let wake = WakeListener::bind(protocol::wake_socket(swarm, opts.id), WAIT_SLICE)
+        .map_err(ipc("binding the wake socket"))?;
+    let relay = if plan.leader != 0 {
+        let followers = protocol::group_followers(n, plan.group as usize);
+        let mut armed = Vec::with_capacity(followers.len());
+        for &m in &followers {
+            armed.push(
+                node.service_builder(&protocol::state_service(swarm, m)?)
+                    .blackboard_opener::<u64>()
+                    .max_readers(1)
+                    .max_nodes(1)
+                    .open()
+                    .map_err(ipc(format!("opening follower {m}'s state")))?
+                    .reader_builder()
+                    .create()
+                    .map_err(ipc(format!("follower {m} reader")))?
+                    .entry::<u64>(&protocol::ARMED_KEY)
+                    .map_err(ipc(format!("follower {m}'s armed entry")))?,
+            );
+        }
+        let sockets = followers.iter().map(|&m| protocol::wake_socket(swarm, m));
+        Some(Relay {
+            followers: WakeNotifier::new(sockets),
+            armed,
+        })
     } else {
         None
     };
@@ -358,7 +365,8 @@ fn open_ports(
             own,
             neighbors,
             tick,
-            go,
+            armed,
+            wake,
             relay,
             attack_count,
             attack_slots,
@@ -380,7 +388,7 @@ pub fn run(opts: &AgentOptions, stop: &AtomicBool) -> Result<Outcome, AgentError
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<Ipc>()
         .map_err(ipc("creating the agent's node"))?;
-    let (ports, plan) = open_ports(&node, opts, stop, start)?;
+    let (mut ports, plan) = open_ports(&node, opts, stop, start)?;
     tracing::debug!(id = opts.id, degree = plan.degree, "joined");
     if let Some(cpu) = pin_self(plan.pin, plan.group) {
         tracing::debug!(id = opts.id, group = plan.group, cpu, "pinned");
@@ -407,6 +415,7 @@ pub fn run(opts: &AgentOptions, stop: &AtomicBool) -> Result<Outcome, AgentError
     // attacks are injected before step 0, possibly before a late agent joins.
     let mut orders_seen: u64 = 0;
     let mut relayed = (u64::MAX, Command::WAIT);
+    let mut armed_for = protocol::NO_STEP;
     let mut last_heartbeat = u64::MAX;
     let mut heard = Instant::now();
     let mut xs: Vec<State> = vec![[0.0; protocol::MAX_DIM]; degree];
@@ -415,13 +424,16 @@ pub fn run(opts: &AgentOptions, stop: &AtomicBool) -> Result<Outcome, AgentError
         let waiting = Instant::now();
         let tick = loop {
             let t = *ports.tick.get();
-            // A leader passes every new tick on to its group before doing its own work.
-            if let Some(relay) = &ports.relay
+            // A leader passes every new tick on to the followers that sleep for it
+            // before doing its own work; everyone for STOP.
+            if let Some(Relay { followers, armed }) = &mut ports.relay
                 && (t.step, t.command) != relayed
                 && t.command != Command::WAIT
             {
                 relayed = (t.step, t.command);
-                relay.notify().map_err(ipc("relaying go"))?;
+                // The tick read before the armed entries (see `wake`).
+                fence(Ordering::SeqCst);
+                followers.notify(|m| t.command == Command::STOP || *armed[m].get() == t.step);
             }
             if t.command == Command::STOP {
                 return Ok(Outcome { steps: k });
@@ -451,11 +463,19 @@ pub fn run(opts: &AgentOptions, stop: &AtomicBool) -> Result<Outcome, AgentError
                 std::thread::yield_now();
                 continue;
             }
-            match ports.go.timed_wait(|_| {}, WAIT_SLICE) {
-                // A signal interrupted the wait: the stop flag decides, above.
-                Ok(_) | Err(ListenerWaitError::InterruptSignal) => {}
-                Err(e) => return Err(ipc("waiting for the go event")(e)),
+            if armed_for != k {
+                // Say what we sleep for, then look at the tick once more before
+                // sleeping: whoever writes it next sees this (see `wake`).
+                ports.armed.update_with_copy(k);
+                armed_for = k;
+                fence(Ordering::SeqCst);
+                continue;
             }
+            // However it ended (a signal: the stop flag decides, above), look again.
+            let _: Woken = ports
+                .wake
+                .wait()
+                .map_err(ipc("waiting on the wake socket"))?;
         };
         last_heartbeat = tick.heartbeat;
         heard = Instant::now();

@@ -7,14 +7,14 @@
 //! | service | pattern | writer → readers | value |
 //! |---|---|---|---|
 //! | `S/plan` | blackboard, keys 0..N and [`INFO_KEY`] | coordinator → agents | [`AgentPlan`] per id, [`SwarmInfo`] |
-//! | `S/agent/<i>/state` | blackboard, keys 0, 1 (step parity) | agent i (or a bridge) → neighbours, coordinator | [`StateSample`] |
+//! | `S/agent/<i>/state` | blackboard, keys 0, 1 (step parity), [`ARMED_KEY`] | agent i (or a bridge) → neighbours, coordinator, its group's leader | [`StateSample`]; the step it blocks for |
 //! | `S/control` | blackboard, key 0 | coordinator → agents | [`Tick`] |
-//! | `S/go` | event | coordinator → group leaders | "a new tick is written" |
-//! | `S/go/<g>` | event | leader of group g → the group's other members | the same, relayed |
 //! | `S/attack` | blackboard, keys 0..[`ATTACK_SLOTS`] and [`ATTACK_COUNT_KEY`] | attackers (one at a time) → agents (never the coordinator) | [`AttackOrder`] ring, order count |
 //!
-//! The wake-up is a two-level tree ([`wake_groups`]): one notification costs the
-//! sender a `sendto` per listener, and waking a blocked process is the expensive
+//! Besides the services, each agent waits for a new tick on its own wake socket,
+//! `<root>/wake/<i>` ([`wake_socket`], the mechanics in [`crate::wake`]). The
+//! wake-up is a two-level tree ([`wake_groups`]): one notification costs the
+//! sender a `send` per listener, and waking a blocked process is the expensive
 //! part, so the coordinator wakes √N leaders and each leader wakes its √N members,
 //! spreading the wake-ups over both cores instead of serialising N on one.
 //!
@@ -30,9 +30,9 @@ use iceoryx2::prelude::*;
 use thiserror::Error;
 
 /// The iceoryx2 service type of every swarm service: every process of a swarm
-/// must use the same one to see the others' services. (A semaphore event in place
-/// of `ipc::Service`'s socket event was measured: a futex wake is as costly here,
-/// the context switch being the price, and its timed wait polls.)
+/// must use the same one to see the others' services. (No event service is used:
+/// the wake-up is [`crate::wake`]'s, one system call where iceoryx2's socket event
+/// makes seven.)
 pub type Ipc = ipc::Service;
 
 /// Largest state dimension n (messages are fixed-size).
@@ -47,11 +47,16 @@ pub const INFO_KEY: u64 = u64::MAX;
 pub const TICK_KEY: u64 = 0;
 /// `StateSample::step` of a slot nobody has written yet.
 pub const NO_STEP: u64 = u64::MAX;
-/// Largest event id used: a small value keeps every wait from scanning 256 slots.
-pub const EVENT_ID_MAX: usize = 7;
-/// Readers of one agent's state beyond its neighbours: the coordinator and one
-/// observer (an attacker or a recorder).
-pub const EXTRA_STATE_READERS: usize = 2;
+/// Directory of the wake sockets inside a swarm root.
+pub const WAKE_DIR: &str = "wake";
+/// Readers of one agent's state beyond its neighbours: the coordinator, its wake
+/// group's leader (for [`ARMED_KEY`]) and one observer (an attacker or a recorder).
+pub const EXTRA_STATE_READERS: usize = 3;
+/// Key of the "armed" entry (a `u64`) of an agent's state board: the step whose
+/// tick the agent is about to block for ([`NO_STEP`]: none yet). Whoever wakes the
+/// agent sends it a datagram only when it is armed for the tick just written
+/// (see [`crate::wake`]).
+pub const ARMED_KEY: u64 = 2;
 /// Where swarm roots live: tmpfs, so that node files cost no disk syncs.
 pub const SHM_BASE: &str = "/dev/shm";
 /// Directory under [`SHM_BASE`] that holds one root per swarm.
@@ -180,7 +185,8 @@ pub struct AgentPlan {
     pub spin_us: u64,
     /// The wake group this agent belongs to.
     pub group: u64,
-    /// Whether this agent leads its group (listens on `S/go`, relays to `S/go/<g>`).
+    /// Whether this agent leads its group (the coordinator wakes it, it wakes the
+    /// group's other members).
     pub leader: u64,
     /// Where the agent runs: [`PIN_NONE`], [`PIN_BY_GROUP`] or [`PIN_PACKED`]
     /// (see [`pin_cpu`]).
@@ -303,14 +309,29 @@ pub fn control_service(swarm: &str) -> Result<ServiceName, ProtocolError> {
     service(swarm, "control")
 }
 
-/// `S/go`.
-pub fn go_service(swarm: &str) -> Result<ServiceName, ProtocolError> {
-    service(swarm, "go")
+/// The directory of the swarm's wake sockets (created by the coordinator, inside
+/// the swarm root so that it goes with it).
+pub fn wake_dir(swarm: &str) -> String {
+    format!("{}/{WAKE_DIR}", swarm_root(swarm))
 }
 
-/// `S/go/<g>`: the relay event of wake group `g`.
-pub fn go_group_service(swarm: &str, g: usize) -> Result<ServiceName, ProtocolError> {
-    service(swarm, &format!("go/{g}"))
+/// `<root>/wake/<i>`: the socket agent i waits on for a new tick (see [`crate::wake`]).
+pub fn wake_socket(swarm: &str, id: usize) -> std::path::PathBuf {
+    std::path::PathBuf::from(format!("{}/{id}", wake_dir(swarm)))
+}
+
+/// The agents the coordinator wakes: every wake group's leader.
+pub fn group_leaders(n: usize) -> Vec<usize> {
+    wake_groups(n).into_iter().map(|g| g.start).collect()
+}
+
+/// The agents the leader of wake group `group` of N agents wakes: the group's
+/// other members.
+pub fn group_followers(n: usize, group: usize) -> Vec<usize> {
+    wake_groups(n)
+        .get(group)
+        .map(|g| g.clone().skip(1).collect())
+        .unwrap_or_default()
 }
 
 /// `AgentPlan::relay_group` of an agent that relays nothing.

@@ -2,7 +2,8 @@
 //! agents, drive the lockstep clock, supervise, and leave nothing behind.
 //!
 //! **Lockstep.** At step k the coordinator holds all N states of step k. It writes
-//! `Tick { step: k, RUN }` and fires `go`; each agent reads its neighbours' step-k
+//! `Tick { step: k, RUN }` and wakes the sleeping group leaders, who wake their
+//! sleeping followers (`agent::wake`); each agent reads its neighbours' step-k
 //! states (slot k mod 2, step number checked) and writes x(k+1) into slot
 //! (k+1) mod 2; the coordinator issues k+1 only once every state entry holds
 //! step k+1. The barrier counts *states*, not processes: whoever writes agent i's
@@ -27,16 +28,16 @@ use crate::plan::Plan;
 use crate::record::Recorder;
 use agent::dynamics::State;
 use agent::protocol::{self, Command, Limits, StateSample, SwarmInfo, Tick, slot};
+use agent::wake::WakeNotifier;
 use iceoryx2::node::NodeView;
-use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::reader::EntryHandle;
 use iceoryx2::port::writer::EntryHandleMut;
 use iceoryx2::prelude::*;
-use iceoryx2::service::port_factory::{blackboard, event};
+use iceoryx2::service::port_factory::blackboard;
 use std::os::unix::process::CommandExt;
 use std::path::PathBuf;
 use std::process::{Child, Stdio};
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicUsize, Ordering, fence};
 use std::time::{Duration, Instant};
 use thiserror::Error;
 
@@ -286,9 +287,9 @@ struct Services {
     states: Vec<[EntryHandle<Ipc, u64, StateSample>; 2]>,
     _control: blackboard::PortFactory<Ipc, u64>,
     tick: EntryHandleMut<Ipc, u64, Tick>,
-    _go: event::PortFactory<Ipc>,
-    go: Notifier<Ipc>,
-    _go_groups: Vec<event::PortFactory<Ipc>>,
+    /// The group leaders' wake sockets and armed entries, in one order.
+    go: WakeNotifier,
+    leaders_armed: Vec<EntryHandle<Ipc, u64, u64>>,
     _attack: blackboard::PortFactory<Ipc, u64>,
 }
 
@@ -345,6 +346,8 @@ fn create_services(
         .map_err(ipc("plan info entry"))?;
     let mut state_svcs = Vec::with_capacity(n);
     let mut states = Vec::with_capacity(n);
+    let leaders = protocol::group_leaders(n);
+    let mut leaders_armed = Vec::with_capacity(leaders.len());
     for i in 0..n {
         let d = plan.graph.degree(i);
         let l = Limits { n, d };
@@ -355,9 +358,16 @@ fn create_services(
             .max_nodes(l.state_nodes())
             .add::<StateSample>(0, StateSample::EMPTY)
             .add::<StateSample>(1, StateSample::EMPTY)
+            .add::<u64>(protocol::ARMED_KEY, protocol::NO_STEP)
             .create()
             .map_err(ipc(format!("creating agent {i}'s state board")))?;
         let r = svc.reader_builder().create().map_err(ipc("state reader"))?;
+        if leaders.contains(&i) {
+            leaders_armed.push(
+                r.entry::<u64>(&protocol::ARMED_KEY)
+                    .map_err(ipc("armed entry"))?,
+            );
+        }
         states.push([
             r.entry::<StateSample>(&0).map_err(ipc("state slot 0"))?,
             r.entry::<StateSample>(&1).map_err(ipc("state slot 1"))?,
@@ -378,35 +388,13 @@ fn create_services(
         .map_err(ipc("control writer"))?
         .entry::<Tick>(&protocol::TICK_KEY)
         .map_err(ipc("tick entry"))?;
-    let groups = protocol::wake_groups(n);
-    let go_svc = node
-        .service_builder(&protocol::go_service(swarm).map_err(ipc("go name"))?)
-        .event()
-        .max_listeners(groups.len() + 2)
-        .max_notifiers(2)
-        .max_nodes(wide)
-        .event_id_max_value(protocol::EVENT_ID_MAX)
-        .create()
-        .map_err(ipc("creating the go event"))?;
-    let go = go_svc
-        .notifier_builder()
-        .create()
-        .map_err(ipc("go notifier"))?;
-    let mut go_groups = Vec::with_capacity(groups.len());
-    for (g, members) in groups.iter().enumerate() {
-        go_groups.push(
-            node.service_builder(
-                &protocol::go_group_service(swarm, g).map_err(ipc("group go name"))?,
-            )
-            .event()
-            .max_listeners(members.len() + 1)
-            .max_notifiers(2)
-            .max_nodes(members.len() + 3)
-            .event_id_max_value(protocol::EVENT_ID_MAX)
-            .create()
-            .map_err(ipc(format!("creating wake group {g}'s go event")))?,
-        );
-    }
+    // The agents bind their wake sockets in here when they join.
+    let wake_dir = protocol::wake_dir(swarm);
+    std::fs::create_dir_all(&wake_dir).map_err(|e| RunError::Ipc {
+        what: format!("creating {wake_dir}"),
+        detail: e.to_string(),
+    })?;
+    let go = WakeNotifier::new(leaders.iter().map(|&i| protocol::wake_socket(swarm, i)));
     // The fault-injection port. The coordinator only creates it (sized for every
     // agent and a few attackers) and never reads it: the defender is not told.
     let mut attack = node
@@ -426,9 +414,8 @@ fn create_services(
         states,
         _control: control,
         tick,
-        _go: go_svc,
         go,
-        _go_groups: go_groups,
+        leaders_armed,
         _attack: attack,
     })
 }
@@ -591,12 +578,18 @@ impl<'a> Swarm<'a> {
         self.svc().tick.update_with_copy(self.current);
     }
 
-    fn fire_go(&self) -> Result<(), RunError> {
-        self.svc()
-            .go
-            .notify()
-            .map(|_| ())
-            .map_err(ipc("notifying go"))
+    /// Wakes the group leaders that sleep for the tick just written (all of them
+    /// for STOP); they wake their followers.
+    fn fire_go(&mut self) {
+        let tick = self.current;
+        if let Some(Services {
+            go, leaders_armed, ..
+        }) = self.services.as_mut()
+        {
+            // The tick written before the armed entries are read (see `agent::wake`).
+            fence(Ordering::SeqCst);
+            go.notify(|l| tick.command == Command::STOP || *leaders_armed[l].get() == tick.step);
+        }
     }
 
     /// Spawns the N agent processes (spawn mode).
@@ -860,7 +853,7 @@ impl<'a> Swarm<'a> {
                 command: Command::RUN,
                 ..Tick::INITIAL
             });
-            self.fire_go()?;
+            self.fire_go();
             self.collect(k + 1, self.opts.step_timeout, false)?;
             if self.opts.keep_latencies {
                 stats.latencies_ns.push(t_step.elapsed().as_nanos() as u64);
@@ -905,7 +898,7 @@ impl<'a> Swarm<'a> {
                 command: Command::STOP,
                 ..Tick::INITIAL
             });
-            let _ = self.fire_go();
+            self.fire_go();
         }
         let deadline = Instant::now() + STOP_GRACE;
         for c in self.children.iter_mut() {
