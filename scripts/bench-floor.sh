@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
-# The floor under the runtime's speed on this machine: bare processes that only
-# wake up, in the runtime's wake tree (coordinator/examples/wake_floor.rs), paced at
-# 50 Hz and free-running. A swarm with one process per agent cannot do better;
-# compare with scripts/bench-idle.sh and `coordinator bench`.
+# The floor under a paced swarm's CPU on this machine: bare processes that only
+# wake up once per step, in the runtime's wake tree, at 50 Hz
+# (coordinator/examples/wake_floor.rs). A paced swarm with one process per agent
+# cannot use less; compare with scripts/bench-idle.sh.
 #
 # Usage: scripts/bench-floor.sh [N ...]      (default: 20 100 200)
 set -euo pipefail
@@ -11,6 +11,5 @@ cargo build --release --quiet -p coordinator --example wake_floor --manifest-pat
 floor="${CARGO_TARGET_DIR:-$root/target}/release/examples/wake_floor"
 sizes=("$@")
 [ ${#sizes[@]} -gt 0 ] || sizes=(20 100 200)
-# Placed as `coordinator run` places a swarm of that size at that rate.
+# Placed as `coordinator run --rate 50` places a swarm of that size.
 for n in "${sizes[@]}"; do "$floor" --n "$n" --rate 50; done
-for n in "${sizes[@]}"; do "$floor" --n "$n" --rate 0; done

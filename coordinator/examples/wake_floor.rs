@@ -1,20 +1,20 @@
-//! The floor under the runtime's speed on this machine: N processes that do
-//! nothing but wake up, in the runtime's two-level tree ([`wake_groups`]: a driver
-//! wakes the leaders, each leader its members), with one `recv` per wake-up and
-//! one `send` per notification over Unix datagram sockets, and no state, no
-//! shared memory, no iceoryx2. A swarm with one OS process per agent cannot wake
-//! for less, so this tells which speed aims a machine can meet at all.
+//! The floor under a paced swarm's CPU on this machine: N processes that do
+//! nothing but wake up once per step, in the runtime's two-level tree
+//! ([`wake_groups`]: a driver wakes the leaders, each leader its members), with
+//! one `recv` per wake-up and one `send` per notification over Unix datagram
+//! sockets, and no state, no shared memory, no iceoryx2, no barrier. A paced
+//! swarm with one OS process per agent must wake every agent once per step, so
+//! it cannot use less CPU than this: it tells which `--rate` aims a machine can
+//! meet at all.
 //!
 //! ```text
 //! cargo run --release -p coordinator --example wake_floor -- [--n 200] [--rate 50] [--secs 3] [--pin auto|packed|group|none]
 //! ```
 //!
-//! `--rate HZ` paces the driver (like `coordinator run --rate`) and prints the CPU
-//! the processes use, in % of one core and µs per agent-step; `--rate 0` runs
-//! free, each agent answering the driver once per step (the barrier), and prints
-//! steps/s too. `--pin auto` (the default) places the processes as
-//! `coordinator run` would place a swarm of that size at that rate. CPU is read
-//! from `/proc/<pid>/schedstat` after a warm-up.
+//! Prints the CPU the agents and the driver use, in % of one core and µs per
+//! agent-step, read from `/proc/<pid>/schedstat` after a warm-up. `--pin auto`
+//! (the default) places the processes as `coordinator run --rate` would place a
+//! swarm of that size.
 
 use agent::protocol::{self, wake_groups};
 use coordinator::swarm::placement;
@@ -76,8 +76,8 @@ fn parse() -> Result<Args, String> {
     if !(1..=protocol::MAX_AGENTS).contains(&a.n) {
         return Err(format!("--n must be within 1..={}", protocol::MAX_AGENTS));
     }
-    if !(a.rate.is_finite() && a.rate >= 0.0 && a.secs.is_finite() && a.secs > 0.0) {
-        return Err("--rate must be ≥ 0 and --secs > 0".into());
+    if !(a.rate.is_finite() && a.rate > 0.0 && a.secs.is_finite() && a.secs > 0.0) {
+        return Err("--rate and --secs must be positive".into());
     }
     if let (Some(id), Some(dir)) = (id, dir) {
         a.child = Some((id, dir));
@@ -88,7 +88,7 @@ fn parse() -> Result<Args, String> {
 impl Args {
     fn pin(&self) -> u64 {
         self.pin
-            .unwrap_or_else(|| placement(true, (self.rate > 0.0).then_some(self.rate), self.n))
+            .unwrap_or_else(|| placement(true, Some(self.rate), self.n))
     }
 }
 
@@ -117,14 +117,14 @@ fn connect_all(dir: &Path, ids: impl Iterator<Item = usize>) -> std::io::Result<
 
 fn send_all(socks: &[UnixDatagram], byte: u8) {
     for s in socks {
-        // A full queue of a non-blocking socket means wake-ups are pending already;
-        // a gone peer is the driver's business.
+        // A full queue means wake-ups are pending already; a gone peer is the
+        // driver's business.
         let _ = s.send(&[byte]);
     }
 }
 
-/// One agent: wait, relay (a leader), answer (free-running), until STOP.
-fn child(n: usize, id: usize, dir: &Path, pin: u64, answer: bool) -> std::io::Result<()> {
+/// One agent: wait, relay (a leader), until STOP or until the driver is gone.
+fn child(n: usize, id: usize, dir: &Path, pin: u64) -> std::io::Result<()> {
     let groups = wake_groups(n);
     let g = groups.iter().position(|r| r.contains(&id)).unwrap_or(0);
     agent::process::pin_self(pin, g as u64);
@@ -135,16 +135,6 @@ fn child(n: usize, id: usize, dir: &Path, pin: u64, answer: bool) -> std::io::Re
     } else {
         Vec::new()
     };
-    let driver = if answer {
-        // Blocking: the driver's queue holds only `net.unix.max_dgram_qlen` answers.
-        let d = connect_all(dir, std::iter::once(n))?;
-        for s in &d {
-            s.set_nonblocking(false)?;
-        }
-        d
-    } else {
-        Vec::new()
-    };
     let mut buf = [0u8; 8];
     loop {
         match me.recv(&mut buf) {
@@ -152,10 +142,7 @@ fn child(n: usize, id: usize, dir: &Path, pin: u64, answer: bool) -> std::io::Re
                 send_all(&members, STOP);
                 return Ok(());
             }
-            Ok(_) => {
-                send_all(&members, TICK);
-                send_all(&driver, TICK);
-            }
+            Ok(_) => send_all(&members, TICK),
             Err(e) if matches!(e.kind(), ErrorKind::WouldBlock | ErrorKind::TimedOut) => {
                 if std::os::unix::process::parent_id() == 1 {
                     return Ok(());
@@ -200,95 +187,56 @@ fn drive(a: &Args) -> Result<(), String> {
         children: Vec::new(),
         dir: dir.clone(),
     };
-    let free = a.rate == 0.0;
-    let done = if free {
-        let s = UnixDatagram::bind(socket(&dir, a.n)).map_err(err("binding the driver"))?;
-        s.set_read_timeout(Some(Duration::from_secs(5)))
-            .map_err(err("driver timeout"))?;
-        Some(s)
-    } else {
-        None
-    };
+    let pin = a.pin();
     let exe = std::env::current_exe().map_err(err("finding this program"))?;
     for id in 0..a.n {
         let mut cmd = Command::new(&exe);
         cmd.args(["--child", &id.to_string(), "--n", &a.n.to_string()])
-            .args(["--rate", &a.rate.to_string()])
             .arg("--dir")
             .arg(&dir)
-            .args([
-                "--pin",
-                match a.pin() {
-                    protocol::PIN_PACKED => "packed",
-                    protocol::PIN_BY_GROUP => "group",
-                    _ => "none",
-                },
-            ]);
+            .args(["--pin", pin_name(pin)]);
         swarm
             .children
             .push(cmd.spawn().map_err(err("spawning a child"))?);
     }
-    agent::process::pin_self(a.pin(), 0);
+    agent::process::pin_self(pin, 0);
     let leaders = connect_all(&dir, wake_groups(a.n).into_iter().map(|g| g.start))
         .map_err(err("connecting to the leaders"))?;
-    if !free {
-        // The members bind before their leader could relay to them.
-        connect_all(&dir, 0..a.n).map_err(err("waiting for every child"))?;
-    }
+    // Every member binds before its leader could relay to it.
+    connect_all(&dir, 0..a.n).map_err(err("waiting for every child"))?;
     let pids: Vec<u32> = swarm.children.iter().map(Child::id).collect();
-    let period = (!free).then(|| Duration::from_secs_f64(1.0 / a.rate));
-    let mut buf = [0u8; 8];
-    let mut step = |k: u64, t0: Instant| -> Result<(), String> {
-        if let Some(p) = period {
-            let due = t0 + p.mul_f64(k as f64);
-            if let Some(wait) = due.checked_duration_since(Instant::now()) {
-                std::thread::sleep(wait);
-            }
+    let period = Duration::from_secs_f64(1.0 / a.rate);
+    let tick = |k: u64, t0: Instant| {
+        if let Some(wait) = (t0 + period.mul_f64(k as f64)).checked_duration_since(Instant::now()) {
+            std::thread::sleep(wait);
         }
         send_all(&leaders, TICK);
-        if let Some(done) = &done {
-            for _ in 0..a.n {
-                done.recv(&mut buf)
-                    .map_err(err("waiting for the answers"))?;
-            }
-        }
-        Ok(())
     };
     let t_warm = Instant::now();
     let mut k = 0;
     while t_warm.elapsed() < WARM_UP {
-        step(k, t_warm)?;
+        tick(k, t_warm);
         k += 1;
     }
-    let c0: u64 = pids.iter().map(|&p| cpu_ns(p)).sum();
-    let d0 = cpu_ns(std::process::id());
+    let agents_cpu = || pids.iter().map(|&p| cpu_ns(p)).sum::<u64>();
+    let (c0, d0) = (agents_cpu(), cpu_ns(std::process::id()));
     let t0 = Instant::now();
     let mut steps = 0u64;
     while t0.elapsed().as_secs_f64() < a.secs {
-        step(steps, t0)?;
+        tick(steps, t0);
         steps += 1;
     }
     let wall = t0.elapsed().as_secs_f64();
-    let agents = (pids.iter().map(|&p| cpu_ns(p)).sum::<u64>() - c0) as f64 * 1e-9;
-    let driver = (cpu_ns(std::process::id()) - d0) as f64 * 1e-9;
+    let agents = agents_cpu().saturating_sub(c0) as f64 * 1e-9;
+    let driver = cpu_ns(std::process::id()).saturating_sub(d0) as f64 * 1e-9;
     send_all(&leaders, STOP);
-    let agent_steps = (steps * a.n as u64) as f64;
-    let pinned = match a.pin() {
-        protocol::PIN_PACKED => "packed",
-        protocol::PIN_BY_GROUP => "by group",
-        _ => "unpinned",
-    };
     println!(
-        "N {:>5}  {}  {pinned:<8}  steps/s {:>8.0}  agents {:>6.2} % of a core ({:>5.1} µs per agent-step)  driver {:>5.2} %",
+        "N {:>5}  --rate {:<6} {:<8}  agents {:>6.2} % of a core ({:>5.1} µs per agent-step)  driver {:>5.2} %",
         a.n,
-        if free {
-            "free-running".to_string()
-        } else {
-            format!("--rate {:<5}", a.rate)
-        },
-        steps as f64 / wall,
+        a.rate,
+        pin_name(pin),
         100.0 * agents / wall,
-        1e6 * agents / agent_steps,
+        1e6 * agents / (steps * a.n as u64) as f64,
         100.0 * driver / wall,
     );
     let deadline = Instant::now() + Duration::from_secs(3);
@@ -300,6 +248,14 @@ fn drive(a: &Args) -> Result<(), String> {
     Ok(())
 }
 
+fn pin_name(pin: u64) -> &'static str {
+    match pin {
+        protocol::PIN_PACKED => "packed",
+        protocol::PIN_BY_GROUP => "group",
+        _ => "none",
+    }
+}
+
 fn main() -> ExitCode {
     let a = match parse() {
         Ok(a) => a,
@@ -309,7 +265,7 @@ fn main() -> ExitCode {
         }
     };
     let result = match &a.child {
-        Some((id, dir)) => child(a.n, *id, dir, a.pin(), a.rate == 0.0).map_err(|e| e.to_string()),
+        Some((id, dir)) => child(a.n, *id, dir, a.pin()).map_err(|e| e.to_string()),
         None => drive(&a),
     };
     match result {
