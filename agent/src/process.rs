@@ -8,12 +8,12 @@
 
 use crate::dynamics::{self, Law, State};
 use crate::protocol::{self, AgentPlan, Command, StateSample, SwarmInfo, Tick, slot};
-use crate::wake::{WakeListener, WakeNotifier, Woken};
+use crate::wake::{self, WakeListener, WakeNotifier, Woken};
 use iceoryx2::port::reader::EntryHandle;
 use iceoryx2::port::writer::EntryHandleMut;
 use iceoryx2::prelude::*;
 use iceoryx2::service::builder::blackboard::BlackboardOpenError;
-use std::sync::atomic::{AtomicBool, Ordering, fence};
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 use thiserror::Error;
 
@@ -431,8 +431,6 @@ pub fn run(opts: &AgentOptions, stop: &AtomicBool) -> Result<Outcome, AgentError
                 && t.command != Command::WAIT
             {
                 relayed = (t.step, t.command);
-                // The tick read before the armed entries (see `wake`).
-                fence(Ordering::SeqCst);
                 followers.notify(|m| t.command == Command::STOP || *armed[m].get() == t.step);
             }
             if t.command == Command::STOP {
@@ -466,9 +464,8 @@ pub fn run(opts: &AgentOptions, stop: &AtomicBool) -> Result<Outcome, AgentError
             if armed_for != k {
                 // Say what we sleep for, then look at the tick once more before
                 // sleeping: whoever writes it next sees this (see `wake`).
-                ports.armed.update_with_copy(k);
+                wake::arm(|| ports.armed.update_with_copy(k));
                 armed_for = k;
-                fence(Ordering::SeqCst);
                 continue;
             }
             // However it ended (a signal: the stop flag decides, above), look again.

@@ -7,13 +7,14 @@
 //! wake-up (set the timeout, receive, then switch the socket to non-blocking and
 //! back around a draining receive); here a wake-up is one `recv` and a
 //! notification one `send`. That is what a blocked swarm pays per agent-step
-//! (`coordinator bench --blocking`: 9.4–11.7 µs of CPU per agent-step against
-//! 11.8–14.2 with the event, in alternating runs).
+//! (`coordinator bench --blocking`, N = 100 and 200, alternating runs: 9.2–12.5
+//! µs of CPU per agent-step against 11.3–16.8 with the event).
 //!
 //! Only sleepers are sent anything. Before it blocks for the tick of step k an
-//! agent writes k into its state board's [`ARMED_KEY`] entry, fences, and reads
-//! the tick once more; a notifier writes the tick (the coordinator) or reads it
-//! (a relaying leader), fences, and sends only to the targets armed for k. With a
+//! agent writes k into its state board's [`ARMED_KEY`] entry, fences ([`arm`]),
+//! and reads the tick once more; a notifier writes the tick (the coordinator) or
+//! reads it (a relaying leader), fences, and sends only to the targets armed for
+//! k ([`WakeNotifier::notify`]). With a
 //! sequentially consistent fence on each side, one of them sees the other's
 //! write: the agent sees the tick and does not block, or the notifier sees the
 //! agent armed and sends — a wake-up is never lost, and a spinning swarm makes no
@@ -33,7 +34,15 @@
 use std::io::{self, ErrorKind};
 use std::os::unix::net::UnixDatagram;
 use std::path::PathBuf;
+use std::sync::atomic::{Ordering, fence};
 use std::time::Duration;
+
+/// The sleeper's half of the handshake: `announce` publishes "armed for step k",
+/// then a fence orders it before the sleeper's next look at the tick.
+pub fn arm(announce: impl FnOnce()) {
+    announce();
+    fence(Ordering::SeqCst);
+}
 
 /// How a wait ended.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -107,10 +116,13 @@ impl WakeNotifier {
         }
     }
 
-    /// Wakes the targets (by index, in the order given to [`WakeNotifier::new`])
-    /// for which `asleep` holds; returns how many could be reached (a target that
-    /// has not bound its socket yet, or has gone, is skipped and retried next time).
+    /// The waker's half of the handshake, called once the tick is written (or,
+    /// relaying, read): a fence, then a wake-up for the targets (by index, in the
+    /// order given to [`WakeNotifier::new`]) that `asleep` finds armed for it.
+    /// Returns how many could be reached (a target that has not bound its socket
+    /// yet, or has gone, is skipped and retried next time).
     pub fn notify(&mut self, mut asleep: impl FnMut(usize) -> bool) -> usize {
+        fence(Ordering::SeqCst);
         let mut reached = 0;
         for (t, (path, conn)) in self.targets.iter_mut().enumerate() {
             if !asleep(t) {
@@ -165,6 +177,62 @@ mod tests {
             !d.join("0").exists(),
             "the socket file goes with its listener"
         );
+        let _ = std::fs::remove_dir_all(&d);
+    }
+
+    #[test]
+    fn every_armed_sleeper_is_woken_through_arm_and_notify() {
+        use std::sync::Arc;
+        use std::sync::atomic::AtomicU64;
+        // The handshake end to end, through `arm` and `notify`: a ticker advances
+        // the tick and wakes the sleeper if armed for it; the sleeper spins a
+        // little, arms, looks once more, and sleeps, thousands of times with the
+        // moments shifted. A sleeper not armed, not re-checking, or not woken shows
+        // as a wait that times out. (The nanosecond window the fences close is too
+        // narrow to hit from here: that part rests on the argument in the module
+        // docs.)
+        const ROUNDS: u64 = 3_000;
+        let d = dir("race");
+        let l = WakeListener::bind(d.join("0"), Duration::from_secs(2)).expect("bind");
+        let tick = Arc::new(AtomicU64::new(0));
+        let armed = Arc::new(AtomicU64::new(u64::MAX));
+        let seen = Arc::new(AtomicU64::new(0));
+        let ticker = {
+            let (tick, armed, seen) = (tick.clone(), armed.clone(), seen.clone());
+            let path = d.join("0");
+            std::thread::spawn(move || {
+                let mut n = WakeNotifier::new([path]);
+                for k in 1..=ROUNDS {
+                    // Vary the moment of the write across the sleeper's arming.
+                    let until = std::time::Instant::now() + Duration::from_micros(k % 40);
+                    while std::time::Instant::now() < until {}
+                    tick.store(k, Ordering::Relaxed);
+                    n.notify(|_| armed.load(Ordering::Relaxed) == k);
+                    while seen.load(Ordering::Relaxed) < k {
+                        std::thread::yield_now();
+                    }
+                }
+            })
+        };
+        for k in 1..=ROUNDS {
+            let spin_until = std::time::Instant::now() + Duration::from_micros(k % 23);
+            let mut armed_for = u64::MAX;
+            while tick.load(Ordering::Relaxed) < k {
+                if std::time::Instant::now() < spin_until {
+                    continue;
+                }
+                if armed_for != k {
+                    arm(|| armed.store(k, Ordering::Relaxed));
+                    armed_for = k;
+                    continue;
+                }
+                // A lost wake-up fails at once (the ticker is left behind).
+                assert_ne!(l.wait().expect("wait"), Woken::TimedOut, "wake-up {k} lost");
+            }
+            seen.store(k, Ordering::Relaxed);
+        }
+        ticker.join().expect("ticker");
+        drop(l);
         let _ = std::fs::remove_dir_all(&d);
     }
 

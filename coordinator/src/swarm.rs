@@ -37,7 +37,7 @@ use iceoryx2::service::port_factory::blackboard;
 use std::os::unix::process::CommandExt;
 use std::path::PathBuf;
 use std::process::{Child, Stdio};
-use std::sync::atomic::{AtomicUsize, Ordering, fence};
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::{Duration, Instant};
 use thiserror::Error;
 
@@ -586,8 +586,6 @@ impl<'a> Swarm<'a> {
             go, leaders_armed, ..
         }) = self.services.as_mut()
         {
-            // The tick written before the armed entries are read (see `agent::wake`).
-            fence(Ordering::SeqCst);
             go.notify(|l| tick.command == Command::STOP || *leaders_armed[l].get() == tick.step);
         }
     }
