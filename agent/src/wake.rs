@@ -33,7 +33,7 @@
 
 use std::io::{self, ErrorKind};
 use std::os::unix::net::UnixDatagram;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::sync::atomic::{Ordering, fence};
 use std::time::Duration;
 
@@ -133,8 +133,8 @@ impl WakeNotifier {
             }
             let Some(sock) = conn else { continue };
             match sock.send(&[1]) {
-                // A full queue: the target has wake-ups pending already.
                 Ok(_) => reached += 1,
+                // A full queue: the target has wake-ups pending already.
                 Err(e) if e.kind() == ErrorKind::WouldBlock => reached += 1,
                 // Gone (or replaced): reconnect next time.
                 Err(_) => *conn = None,
@@ -144,7 +144,7 @@ impl WakeNotifier {
     }
 }
 
-fn connect(path: &PathBuf) -> io::Result<UnixDatagram> {
+fn connect(path: &Path) -> io::Result<UnixDatagram> {
     let sock = UnixDatagram::unbound()?;
     sock.connect(path)?;
     sock.set_nonblocking(true)?;
