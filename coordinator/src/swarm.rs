@@ -509,6 +509,13 @@ impl<'a> Swarm<'a> {
         signal: &'a AtomicUsize,
     ) -> Result<Swarm<'a>, RunError> {
         let cfg = protocol::swarm_config(&plan.name).map_err(ipc("swarm config"))?;
+        // Before anything exists: the longest wake-socket path must fit a Unix
+        // socket address, or every agent would fail to join.
+        let longest = protocol::wake_socket(&plan.name, plan.n().saturating_sub(1));
+        std::os::unix::net::SocketAddr::from_pathname(&longest).map_err(|e| RunError::Ipc {
+            what: format!("the wake socket path {}", longest.display()),
+            detail: format!("{e}; set {} to a shorter directory", protocol::SHM_BASE_ENV),
+        })?;
         clean_stale(&plan.name)?;
         let name = NodeName::new(protocol::COORDINATOR_NODE).map_err(ipc("node name"))?;
         let node = NodeBuilder::new()
