@@ -1,8 +1,8 @@
 //! The floor under a paced swarm's CPU on this machine: N processes that do
 //! nothing but wake up once per step, in the runtime's two-level tree
-//! ([`wake_groups`]: a driver wakes the leaders, each leader its members), with
-//! one `recv` per wake-up and one `send` per notification over Unix datagram
-//! sockets, and no state, no shared memory, no iceoryx2, no barrier. A paced
+//! ([`wake_groups`]: a driver wakes the leaders, each leader its members), over
+//! the runtime's own wake channel ([`agent::wake`]: one `recv` per wake-up, one
+//! `send` per notification), and no state, no iceoryx2, no barrier. A paced
 //! swarm with one OS process per agent must wake every agent once per step, so
 //! it cannot use less CPU than this: it tells which `--rate` aims a machine can
 //! meet at all.
@@ -17,15 +17,12 @@
 //! swarm of that size.
 
 use agent::protocol::{self, wake_groups};
+use agent::wake::{WakeListener, WakeNotifier, Woken};
 use coordinator::swarm::placement;
-use std::io::ErrorKind;
-use std::os::unix::net::UnixDatagram;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitCode};
 use std::time::{Duration, Instant};
 
-const TICK: u8 = 1;
-const STOP: u8 = 0;
 const WARM_UP: Duration = Duration::from_millis(500);
 /// A child whose driver went quiet this long checks whether it still has one.
 const QUIET: Duration = Duration::from_secs(1);
@@ -96,60 +93,35 @@ fn socket(dir: &Path, id: usize) -> PathBuf {
     dir.join(id.to_string())
 }
 
-/// Connected, non-blocking senders to `ids`, waiting until each has bound.
-fn connect_all(dir: &Path, ids: impl Iterator<Item = usize>) -> std::io::Result<Vec<UnixDatagram>> {
+/// Waits until every one of `ids` has bound its socket.
+fn wait_bound(dir: &Path, ids: std::ops::Range<usize>) -> Result<(), String> {
     let deadline = Instant::now() + Duration::from_secs(10);
-    ids.map(|i| {
-        loop {
-            let s = UnixDatagram::unbound()?;
-            match s.connect(socket(dir, i)) {
-                Ok(()) => {
-                    s.set_nonblocking(true)?;
-                    return Ok(s);
-                }
-                Err(_) if Instant::now() < deadline => std::thread::sleep(Duration::from_millis(5)),
-                Err(e) => return Err(e),
-            }
+    while !ids.clone().all(|i| socket(dir, i).exists()) {
+        if Instant::now() >= deadline {
+            return Err("the children did not bind their sockets within 10 s".into());
         }
-    })
-    .collect()
-}
-
-fn send_all(socks: &[UnixDatagram], byte: u8) {
-    for s in socks {
-        // A full queue means wake-ups are pending already; a gone peer is the
-        // driver's business.
-        let _ = s.send(&[byte]);
+        std::thread::sleep(Duration::from_millis(5));
     }
+    Ok(())
 }
 
-/// One agent: wait, relay (a leader), until STOP or until the driver is gone.
+/// One agent: wait, relay (a leader), until killed or the driver is gone.
 fn child(n: usize, id: usize, dir: &Path, pin: u64) -> std::io::Result<()> {
     let groups = wake_groups(n);
     let g = groups.iter().position(|r| r.contains(&id)).unwrap_or(0);
     agent::process::pin_self(pin, g as u64);
-    let me = UnixDatagram::bind(socket(dir, id))?;
-    me.set_read_timeout(Some(QUIET))?;
-    let members = if groups[g].start == id {
-        connect_all(dir, groups[g].clone().skip(1))?
-    } else {
-        Vec::new()
-    };
-    let mut buf = [0u8; 8];
+    let me = WakeListener::bind(socket(dir, id), QUIET)?;
+    let mut members = (groups[g].start == id)
+        .then(|| WakeNotifier::new(groups[g].clone().skip(1).map(|m| socket(dir, m))));
     loop {
-        match me.recv(&mut buf) {
-            Ok(_) if buf[0] == STOP => {
-                send_all(&members, STOP);
-                return Ok(());
-            }
-            Ok(_) => send_all(&members, TICK),
-            Err(e) if matches!(e.kind(), ErrorKind::WouldBlock | ErrorKind::TimedOut) => {
-                if std::os::unix::process::parent_id() == 1 {
-                    return Ok(());
+        match me.wait()? {
+            Woken::Notified => {
+                if let Some(m) = &mut members {
+                    m.notify(|_| true);
                 }
             }
-            Err(e) if e.kind() == ErrorKind::Interrupted => {}
-            Err(e) => return Err(e),
+            Woken::TimedOut if std::os::unix::process::parent_id() == 1 => return Ok(()),
+            Woken::TimedOut | Woken::Interrupted => {}
         }
     }
 }
@@ -200,17 +172,17 @@ fn drive(a: &Args) -> Result<(), String> {
             .push(cmd.spawn().map_err(err("spawning a child"))?);
     }
     agent::process::pin_self(pin, 0);
-    let leaders = connect_all(&dir, wake_groups(a.n).into_iter().map(|g| g.start))
-        .map_err(err("connecting to the leaders"))?;
     // Every member binds before its leader could relay to it.
-    connect_all(&dir, 0..a.n).map_err(err("waiting for every child"))?;
+    wait_bound(&dir, 0..a.n)?;
+    let mut leaders =
+        WakeNotifier::new(wake_groups(a.n).into_iter().map(|g| socket(&dir, g.start)));
     let pids: Vec<u32> = swarm.children.iter().map(Child::id).collect();
     let period = Duration::from_secs_f64(1.0 / a.rate);
-    let tick = |k: u64, t0: Instant| {
+    let mut tick = |k: u64, t0: Instant| {
         if let Some(wait) = (t0 + period.mul_f64(k as f64)).checked_duration_since(Instant::now()) {
             std::thread::sleep(wait);
         }
-        send_all(&leaders, TICK);
+        leaders.notify(|_| true);
     };
     let t_warm = Instant::now();
     let mut k = 0;
@@ -229,7 +201,6 @@ fn drive(a: &Args) -> Result<(), String> {
     let wall = t0.elapsed().as_secs_f64();
     let agents = agents_cpu().saturating_sub(c0) as f64 * 1e-9;
     let driver = cpu_ns(std::process::id()).saturating_sub(d0) as f64 * 1e-9;
-    send_all(&leaders, STOP);
     println!(
         "N {:>5}  --rate {:<6} {:<8}  agents {:>6.2} % of a core ({:>5.1} µs per agent-step)  driver {:>5.2} %",
         a.n,
@@ -239,12 +210,8 @@ fn drive(a: &Args) -> Result<(), String> {
         1e6 * agents / (steps * a.n as u64) as f64,
         100.0 * driver / wall,
     );
-    let deadline = Instant::now() + Duration::from_secs(3);
-    for c in &mut swarm.children {
-        while c.try_wait().ok().flatten().is_none() && Instant::now() < deadline {
-            std::thread::sleep(Duration::from_millis(5));
-        }
-    }
+    // Dropping the swarm kills and reaps the children and removes the sockets.
+    drop(swarm);
     Ok(())
 }
 
