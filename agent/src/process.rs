@@ -6,13 +6,13 @@
 //! its wake socket (`wake`) in bounded slices. It never waits without a timeout, and exits by
 //! itself when the coordinator's heartbeat stops.
 
-use crate::dynamics::{self, Law, State};
 use crate::protocol::{self, AgentPlan, Command, StateSample, SwarmInfo, Tick, slot};
 use crate::wake::{self, WakeListener, WakeNotifier, Woken};
 use iceoryx2::port::reader::EntryHandle;
 use iceoryx2::port::writer::EntryHandleMut;
 use iceoryx2::prelude::*;
 use iceoryx2::service::builder::blackboard::BlackboardOpenError;
+use law::{AgentStepper, State};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 use thiserror::Error;
@@ -58,6 +58,9 @@ pub enum AgentError {
         /// iceoryx2's error.
         detail: String,
     },
+    /// Occurs when the plan read from the swarm is not one a stepper can follow.
+    #[error("the plan of this agent is malformed: {0}")]
+    Plan(law::StepperError),
     /// Occurs when a neighbour's state is not of the step being computed.
     #[error("agent {id}: neighbour {neighbor} holds step {found} where step {expected} was due")]
     StaleNeighbor {
@@ -375,6 +378,18 @@ fn open_ports(
     ))
 }
 
+/// The stepper of an agent's plan: its law, offset and neighbours (with their
+/// offsets) as the coordinator laid them out.
+pub fn stepper_of(plan: &AgentPlan) -> Result<AgentStepper, AgentError> {
+    let degree = (plan.degree as usize).min(protocol::MAX_DEGREE);
+    let neighbors = (0..degree).map(|j| {
+        let mut h = [0.0; protocol::MAX_DIM];
+        h.copy_from_slice(&plan.neighbor_h[j * protocol::MAX_DIM..(j + 1) * protocol::MAX_DIM]);
+        (plan.neighbors[j] as usize, h)
+    });
+    AgentStepper::new(plan.id as usize, plan.law(), plan.h, neighbors).map_err(AgentError::Plan)
+}
+
 /// Joins the swarm and runs until the coordinator says stop. `stop` is set by the
 /// binary's signal handler.
 pub fn run(opts: &AgentOptions, stop: &AtomicBool) -> Result<Outcome, AgentError> {
@@ -393,16 +408,8 @@ pub fn run(opts: &AgentOptions, stop: &AtomicBool) -> Result<Outcome, AgentError
     if let Some(cpu) = pin_self(plan.pin, plan.group) {
         tracing::debug!(id = opts.id, group = plan.group, cpu, "pinned");
     }
-    let mut law = Law::of_plan(&plan);
-    let mut gain_epoch = 0u64;
     let degree = plan.degree as usize;
-    let neighbor_h: Vec<State> = (0..degree)
-        .map(|j| {
-            let mut h = [0.0; protocol::MAX_DIM];
-            h.copy_from_slice(&plan.neighbor_h[j * protocol::MAX_DIM..(j + 1) * protocol::MAX_DIM]);
-            h
-        })
-        .collect();
+    let mut stepper = stepper_of(&plan)?;
     let spin = Duration::from_micros(plan.spin_us);
 
     // Joining is publishing x(0): the coordinator's barrier counts states.
@@ -410,7 +417,6 @@ pub fn run(opts: &AgentOptions, stop: &AtomicBool) -> Result<Outcome, AgentError
     let mut k: u64 = 0;
     ports.own[0].update_with_copy(StateSample { step: 0, x });
 
-    let mut schedule = dynamics::Schedule::default();
     // Orders already in the ring when this agent joined are for it too: a scenario's
     // attacks are injected before step 0, possibly before a late agent joins.
     let mut orders_seen: u64 = 0;
@@ -476,18 +482,6 @@ pub fn run(opts: &AgentOptions, stop: &AtomicBool) -> Result<Outcome, AgentError
         };
         last_heartbeat = tick.heartbeat;
         heard = Instant::now();
-        // A redesigned K takes effect for every agent at the same step.
-        if tick.gain_epoch != gain_epoch {
-            gain_epoch = tick.gain_epoch;
-            law.k = tick.gain;
-            tracing::info!(
-                id = opts.id,
-                step = k,
-                epoch = gain_epoch,
-                "switched to a new gain"
-            );
-        }
-
         // Read the neighbours' step-k states, checking every step number.
         let s = slot(k) as usize;
         for (j, entry) in ports.neighbors.iter().enumerate() {
@@ -529,15 +523,20 @@ pub fn run(opts: &AgentOptions, stop: &AtomicBool) -> Result<Outcome, AgentError
                     );
                 }
                 tracing::info!(id = opts.id, at = order.at, "attack order received");
-                schedule.push(order);
+                stepper.push(order);
             }
         }
-        let mut mode = schedule.mode_at(&law, k, &x);
-        if tick.grounds(opts.id) {
-            // Grounded by the defender (countermeasure 2b): follow the leader.
-            mode = dynamics::Mode::Freeze { c: tick.relay };
+        let epoch = stepper.gain_epoch();
+        x = stepper.step(k, &x, &tick.control(), |n| &xs[n.slot]);
+        if stepper.gain_epoch() != epoch {
+            // A redesigned K takes effect for every agent at the same step.
+            tracing::info!(
+                id = opts.id,
+                step = k,
+                epoch = stepper.gain_epoch(),
+                "switched to a new gain"
+            );
         }
-        x = dynamics::step_mode(&law, &mode, &x, &plan.h, xs.iter().zip(neighbor_h.iter()));
         k += 1;
         ports.own[slot(k) as usize].update_with_copy(StateSample { step: k, x });
     }

@@ -27,6 +27,7 @@
 
 use iceoryx2::config::Config;
 use iceoryx2::prelude::*;
+use law::{AgentSet, Control, Law, Order};
 use thiserror::Error;
 
 /// The iceoryx2 service type of every swarm service: every process of a swarm
@@ -35,12 +36,9 @@ use thiserror::Error;
 /// makes seven.)
 pub type Ipc = ipc::Service;
 
-/// Largest state dimension n (messages are fixed-size).
-pub const MAX_DIM: usize = 6;
+pub use law::{MAX_AGENTS, MAX_DIM};
 /// Largest node degree d.
 pub const MAX_DEGREE: usize = 32;
-/// Largest swarm.
-pub const MAX_AGENTS: usize = 1024;
 /// Key of the [`SwarmInfo`] entry in the plan blackboard.
 pub const INFO_KEY: u64 = u64::MAX;
 /// Key of the [`Tick`] entry in the control blackboard.
@@ -109,9 +107,25 @@ pub struct Tick {
 }
 
 impl Tick {
-    /// Whether the defender has grounded agent `id`.
-    pub fn grounds(&self, id: usize) -> bool {
-        id < MAX_AGENTS && self.grounded[id / 64] & (1 << (id % 64)) != 0
+    /// The control this tick carries (decoded: the grounded set as a set).
+    pub fn control(&self) -> Control {
+        Control {
+            gain_epoch: self.gain_epoch,
+            gain: self.gain,
+            grounded: AgentSet::from_words(self.grounded),
+            relay: self.relay,
+        }
+    }
+
+    /// This tick carrying `control`.
+    pub fn with_control(self, control: &Control) -> Tick {
+        Tick {
+            gain_epoch: control.gain_epoch,
+            gain: control.gain,
+            grounded: control.grounded.words(),
+            relay: control.relay,
+            ..self
+        }
     }
 }
 
@@ -208,6 +222,16 @@ pub struct AgentPlan {
 }
 
 impl AgentPlan {
+    /// The law this plan lays out: its dimension, A, B and K.
+    pub fn law(&self) -> Law {
+        Law {
+            dim: (self.dim as usize).min(MAX_DIM),
+            a: self.a,
+            b: self.b,
+            k: self.k,
+        }
+    }
+
     /// An empty plan (dimension 0).
     pub const EMPTY: AgentPlan = AgentPlan {
         id: 0,
@@ -334,9 +358,6 @@ pub fn group_followers(n: usize, group: usize) -> Vec<usize> {
         .unwrap_or_default()
 }
 
-/// `AgentPlan::relay_group` of an agent that relays nothing.
-pub const NO_GROUP: u64 = u64::MAX;
-
 /// [`AgentPlan::pin`]: the scheduler places the agent.
 pub const PIN_NONE: u64 = 0;
 /// [`AgentPlan::pin`]: the agent runs on its wake group's CPU; groups round-robin
@@ -389,8 +410,8 @@ pub const ATTACK_COUNT_KEY: u64 = u64::MAX;
 pub const ATTACK_EXTRA_READERS: usize = 8;
 /// Orders a scenario may list (they are injected before step 0).
 pub const ATTACK_BUFFER: usize = ATTACK_SLOTS / 2;
-/// Words of the target bit set (MAX_AGENTS bits).
-pub const TARGET_WORDS: usize = MAX_AGENTS / 64;
+/// Words of a bit set of agents on the wire ([`AgentSet::words`]).
+pub const TARGET_WORDS: usize = AgentSet::WORDS;
 
 /// One attack order: which agents, from which step, doing what. One sample carries
 /// every target of one attacker invocation.
@@ -447,15 +468,13 @@ impl AttackOrder {
     };
 
     /// Encodes an order for `targets`.
-    pub fn new(targets: &[usize], order: &crate::dynamics::Order) -> AttackOrder {
-        use crate::dynamics::Grounding as G;
+    pub fn new(targets: &AgentSet, order: &Order) -> AttackOrder {
+        use law::Grounding as G;
         let mut o = AttackOrder {
             at: order.at,
+            targets: targets.words(),
             ..AttackOrder::NONE
         };
-        for &t in targets {
-            o.targets[t / 64] |= 1 << (t % 64);
-        }
         match order.what {
             G::Freeze { c } => {
                 o.kind = Self::FREEZE;
@@ -488,12 +507,12 @@ impl AttackOrder {
 
     /// Whether agent `id` is targeted.
     pub fn targets(&self, id: usize) -> bool {
-        id < MAX_AGENTS && self.targets[id / 64] & (1 << (id % 64)) != 0
+        AgentSet::from_words(self.targets).contains(id)
     }
 
     /// Decodes the order (None for an unknown kind: ignored, never guessed).
-    pub fn order(&self) -> Option<crate::dynamics::Order> {
-        use crate::dynamics::Grounding as G;
+    pub fn order(&self) -> Option<Order> {
+        use law::Grounding as G;
         let what = match self.kind {
             Self::FREEZE => G::Freeze {
                 c: (self.flags & 1 != 0).then_some(self.c),
@@ -512,7 +531,7 @@ impl AttackOrder {
             Self::RELEASE => G::Release,
             _ => return None,
         };
-        Some(crate::dynamics::Order { at: self.at, what })
+        Some(Order { at: self.at, what })
     }
 }
 
@@ -592,14 +611,14 @@ mod tests {
         assert_eq!(g.iter().map(|r| r.len()).sum::<usize>(), 20);
         assert_eq!(wake_groups(2), vec![0..2]);
         assert_eq!(wake_groups(1), vec![0..1]);
-        let order = crate::dynamics::Order {
+        let order = Order {
             at: 50,
-            what: crate::dynamics::Grounding::Hijack {
+            what: law::Grounding::Hijack {
                 k1: [0.5; MAX_DIM],
                 c1: 1.0,
             },
         };
-        let wire = AttackOrder::new(&[6, 10, 700], &order);
+        let wire = AttackOrder::new(&AgentSet::from_ids(&[6, 10, 700]).unwrap(), &order);
         assert!(wire.targets(6) && wire.targets(10) && wire.targets(700) && !wire.targets(7));
         assert_eq!(wire.order(), Some(order));
     }

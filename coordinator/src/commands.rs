@@ -182,7 +182,7 @@ pub struct AttackSummary {
     /// First step.
     pub at: u64,
     /// The mode and its parameters.
-    pub mode: attacker::RawMode,
+    pub mode: law::AttackMode,
 }
 
 /// An identified agent.

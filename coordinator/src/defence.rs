@@ -12,10 +12,10 @@
 //!   function the agents run: an honest agent's x_i(k+1) matches bit for bit, so any
 //!   difference names a grounded agent, from the first step it deviates.
 
-use crate::plan::Plan;
+use crate::plan::Network;
 use crate::record::disagreement;
-use agent::dynamics::{self, Law, State};
-use agent::protocol::MAX_DIM;
+use law::step::step_mode;
+use law::{AgentSet, AgentStepper, Control, Law, MAX_DIM, Mode, State};
 use serde::{Deserialize, Serialize};
 use topology::{Dynamics, GroundSet, Method, spectrum, synthesis};
 
@@ -227,16 +227,15 @@ pub struct Defender {
     history: Vec<(f64, f64)>,
     policy: Policy,
     trigger: Trigger,
-    /// The law the defender expects honest agents to follow (K changes with
-    /// countermeasures).
-    law: Option<Law>,
-    pending_gain: Option<State>,
+    /// One honest stepper per agent: the law the defender expects every agent to
+    /// follow, under the control it issued (built at the first observation).
+    honest: Vec<AgentStepper>,
+    /// The control the defender wants in force from the next step: the gain
+    /// (its epoch counts redesigns) and ground-more's grounded set and relay.
+    control: Control,
     acted: bool,
-    /// ground-more: the defensively grounded agents (bit set) and the leader they follow.
-    grounded: Option<([u64; agent::protocol::TARGET_WORDS], usize)>,
     /// The leader's previous state, to predict its next one.
     leader_last: Option<State>,
-    relay: State,
     /// Identified agents, ascending, with the step each was first seen.
     pub identified: Vec<(usize, u64)>,
     /// Agents out of the law now (ascending): the identified ones that have not
@@ -265,12 +264,10 @@ impl Defender {
             history: Vec::new(),
             policy: Policy::None,
             trigger: Trigger::default(),
-            law: None,
-            pending_gain: None,
+            honest: Vec::new(),
+            control: Control::INITIAL,
             acted: false,
-            grounded: None,
             leader_last: None,
-            relay: [0.0; MAX_DIM],
             identified: Vec::new(),
             deviant: Vec::new(),
             rejoined: Vec::new(),
@@ -294,21 +291,35 @@ impl Defender {
     }
 
     /// The default defender with the plan's policy and trigger.
-    pub fn for_plan(plan: &Plan) -> Defender {
+    pub fn for_plan(plan: &Network) -> Defender {
         Defender::default()
             .with_policy(plan.policy)
             .with_trigger(plan.trigger)
     }
 
-    /// ground-more: the defensively grounded set and the relayed leader state for
-    /// the next step (None before the countermeasure).
-    pub fn grounding(&self) -> Option<([u64; agent::protocol::TARGET_WORDS], State)> {
-        self.grounded.map(|(set, _)| (set, self.relay))
+    /// The control the next step is computed under: the gain in force (its epoch
+    /// counts the redesigns) and, after a ground-more, the defensively grounded
+    /// set with the relayed leader state. A countermeasure decided on the states
+    /// of step k is in it from then on: agents apply it when computing x(k + 1).
+    pub fn control(&self) -> Control {
+        self.control
     }
 
-    fn is_grounded(&self, i: usize) -> bool {
-        self.grounded
-            .is_some_and(|(set, _)| set[i / 64] & (1 << (i % 64)) != 0)
+    /// The law honest agents follow now: the plan's, with the gain in force.
+    fn law_in_force(&self, plan: &Network) -> Law {
+        let mut law = plan.law;
+        if self.control.gain_epoch != 0 {
+            law.k = self.control.gain;
+        }
+        law
+    }
+
+    /// A new gain for every agent from the next step on.
+    fn switch_gain(&mut self, k: &[f64]) {
+        let mut gain = [0.0; MAX_DIM];
+        gain[..k.len()].copy_from_slice(k);
+        self.control.gain_epoch += 1;
+        self.control.gain = gain;
     }
 
     /// Predicts the leader's next state from its last two (the previous one kept in
@@ -321,17 +332,17 @@ impl Defender {
             if last == now {
                 return *now;
             }
-            let cut = dynamics::step_mode(
+            let cut = step_mode(
                 law,
-                &dynamics::Mode::CutInput { abar: law.a },
+                &Mode::CutInput { abar: law.a },
                 last,
                 &[0.0; MAX_DIM],
                 std::iter::empty(),
             );
             if cut == *now {
-                return dynamics::step_mode(
+                return step_mode(
                     law,
-                    &dynamics::Mode::CutInput { abar: law.a },
+                    &Mode::CutInput { abar: law.a },
                     now,
                     &[0.0; MAX_DIM],
                     std::iter::empty(),
@@ -341,12 +352,7 @@ impl Defender {
         *now
     }
 
-    /// A gain decided by a countermeasure, to be sent with the next tick (taken once).
-    pub fn take_gain(&mut self) -> Option<State> {
-        self.pending_gain.take()
-    }
-
-    fn dynamics(plan: &Plan) -> Option<Dynamics> {
+    fn dynamics(plan: &Network) -> Option<Dynamics> {
         let n = plan.dim();
         let a = nalgebra::DMatrix::from_fn(n, n, |i, j| plan.law.a[i * MAX_DIM + j]);
         let b = nalgebra::DMatrix::from_column_slice(n, 1, &plan.law.b[..n]);
@@ -356,7 +362,7 @@ impl Defender {
     /// The spectral radius of gain `k`'s disagreement dynamics with `nodes` out
     /// of the law: ρ̄ on L̄(S), or with none, ρ on L's λ2..λN (the consensus mode
     /// λ1 = 0 is not disagreement).
-    fn loop_radius(plan: &Plan, k: &[f64], nodes: &[usize]) -> Option<f64> {
+    fn loop_radius(plan: &Network, k: &[f64], nodes: &[usize]) -> Option<f64> {
         let d = Self::dynamics(plan)?;
         let dense = plan.n() <= spectrum::DENSE_MAX_N;
         let s = if nodes.is_empty() {
@@ -369,7 +375,7 @@ impl Defender {
         Some(synthesis::loop_radius(&d, &d.gain(k).ok()?, &s, nodes.is_empty()).radius)
     }
 
-    fn countermeasure(&mut self, plan: &Plan, k: u64, law: &Law) -> Option<Event> {
+    fn countermeasure(&mut self, plan: &Network, k: u64, law: &Law) -> Option<Event> {
         if matches!(self.policy, Policy::None | Policy::Robust) {
             return None;
         }
@@ -390,9 +396,7 @@ impl Defender {
             Policy::Redesign => {
                 match synthesis::grounded(&plan.graph, &set, &dynamics, None, Method::Auto) {
                     Ok(design) => {
-                        let mut gain = [0.0; MAX_DIM];
-                        gain[..plan.dim()].copy_from_slice(&design.k);
-                        self.pending_gain = Some(gain);
+                        self.switch_gain(&design.k);
                         self.countermeasure_steps.push(k);
                         self.rates.push(Rate {
                             after: "countermeasure",
@@ -442,16 +446,13 @@ impl Defender {
                         cm.added.len()
                     )));
                 }
-                let mut bits = [0u64; agent::protocol::TARGET_WORDS];
-                for &v in &cm.added {
-                    bits[v / 64] |= 1 << (v % 64);
+                match AgentSet::from_ids(&cm.added) {
+                    Ok(set) => self.control.grounded = set,
+                    Err(e) => return Some(refused(e.to_string())),
                 }
-                self.grounded = Some((bits, nodes[0]));
                 let (k_new, predicted) = match &cm.redesigned {
                     Some(d) => {
-                        let mut gain = [0.0; MAX_DIM];
-                        gain[..plan.dim()].copy_from_slice(&d.k);
-                        self.pending_gain = Some(gain);
+                        self.switch_gain(&d.k);
                         (d.k.clone(), d.spectral_radius.radius)
                     }
                     None => (
@@ -523,25 +524,25 @@ impl Defender {
     /// None at k = 0). Returns what it noticed at this step.
     pub fn observe(
         &mut self,
-        plan: &Plan,
+        plan: &Network,
         k: u64,
         prev: Option<&[State]>,
         xs: &[State],
     ) -> Vec<Event> {
         let mut events = Vec::new();
-        let law = *self.law.get_or_insert(plan.law);
+        if self.honest.is_empty() {
+            self.honest = plan.honest_steppers();
+        }
+        // The control in force for the step just observed: what was issued after
+        // the previous observation.
+        let issued = self.control;
+        let law = self.law_in_force(plan);
         if let Some(prev) = prev {
             let (mut nodes, mut residuals, mut back) = (Vec::new(), Vec::new(), Vec::new());
             for (i, x) in xs.iter().enumerate() {
-                if self.is_grounded(i) {
-                    continue;
-                }
-                let nb = plan
-                    .graph
-                    .neighbors(i)
-                    .iter()
-                    .map(|&j| (&prev[j], &plan.offsets[j]));
-                let expected = dynamics::step(&law, &prev[i], &plan.offsets[i], nb);
+                // What agent i computes if it follows the law (the defender's own
+                // grounding included: a grounded agent publishes the relay).
+                let expected = self.honest[i].step(k - 1, &prev[i], &issued, |n| &prev[n.id]);
                 let deviant = self.deviant.binary_search(&i);
                 match (expected == *x, deviant) {
                     (false, Err(at)) => {
@@ -621,7 +622,8 @@ impl Defender {
             let now = xs[leader];
             let relay = self.predict_leader(&law, &now);
             self.leader_last = Some(now);
-            self.relay = relay;
+            // Carried in every control; only the agents the defender grounds use it.
+            self.control.relay = relay;
         }
         // Act once, for the agents identified by then: on the first alarm, or at
         // the trigger's step.
@@ -632,12 +634,6 @@ impl Defender {
         if due && !self.acted && !self.deviant.is_empty() {
             self.acted = true;
             if let Some(e) = self.countermeasure(plan, k, &law) {
-                if let Some(g) = self.pending_gain {
-                    // Honest agents follow the new K from the next step on.
-                    let mut next = law;
-                    next.k = g;
-                    self.law = Some(next);
-                }
                 self.decisions.push(e.clone());
                 events.push(e);
             }
@@ -681,7 +677,8 @@ impl Default for Defender {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::reference::simulate;
+    use crate::plan::Plan;
+    use crate::reference::{run_steps, simulate};
     use crate::scenario::{NETWORK_SCENARIO, parse};
     use std::path::Path;
 
@@ -732,28 +729,14 @@ mod tests {
         let plan = Plan::build(&parse(Path::new("t.toml"), text).unwrap()).unwrap();
         let mut def = Defender::default().with_policy(Policy::Redesign);
         let mut events = Vec::new();
-        let mut law = plan.law;
-        let mut x = plan.x0.clone();
-        let mut schedules = plan.schedules();
-        events.extend(def.observe(&plan, 0, None, &x));
-        for k in 0..plan.steps {
-            if let Some(g) = def.take_gain() {
-                law.k = g;
-            }
-            let next: Vec<State> = (0..plan.n())
-                .map(|i| {
-                    let mode = schedules[i].mode_at(&law, k, &x[i]);
-                    let nb = plan
-                        .graph
-                        .neighbors(i)
-                        .iter()
-                        .map(|&j| (&x[j], &plan.offsets[j]));
-                    dynamics::step_mode(&law, &mode, &x[i], &plan.offsets[i], nb)
-                })
-                .collect();
-            events.extend(def.observe(&plan, k + 1, Some(&x), &next));
-            x = next;
-        }
+        let mut steppers = plan.steppers();
+        let mut prev: Option<Vec<State>> = None;
+        run_steps(&plan, &mut steppers, |k, xs| {
+            events.extend(def.observe(&plan, k, prev.as_deref(), xs));
+            prev = Some(xs.to_vec());
+            Ok(def.control())
+        })
+        .unwrap();
         def.measure_rates();
         assert_eq!(def.identified, vec![(6, 41)], "{events:?}");
         assert!(

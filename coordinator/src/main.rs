@@ -351,7 +351,7 @@ fn summary_text(s: &commands::Summary) -> String {
 fn prepare(common: &Common) -> Result<(LoadedScenario, Plan, PathBuf), ExitCode> {
     let (ls, mut plan) = commands::load_plan(common.scenario.as_deref()).map_err(|e| fail(&e))?;
     if let Some(p) = common.policy {
-        plan.policy = match p {
+        plan.network.policy = match p {
             PolicyArg::None => coordinator::defence::Policy::None,
             PolicyArg::Redesign => coordinator::defence::Policy::Redesign,
             PolicyArg::GroundMore => coordinator::defence::Policy::GroundMore,

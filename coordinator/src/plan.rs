@@ -2,8 +2,8 @@
 //! graph's edge list, A, B, K, x(0), offsets — and each agent's share of it.
 
 use crate::scenario::{LoadedScenario, ScenarioError};
-use agent::dynamics::{Law, State};
 use agent::protocol::{self, AgentPlan, MAX_AGENTS, MAX_DEGREE, MAX_DIM};
+use law::{AgentStepper, Attack, AttackMode, Law, State};
 use serde::Serialize;
 use topology::generate::{self, RegularMethod};
 use topology::{Dynamics, Graph, Method, synthesis};
@@ -18,9 +18,11 @@ pub enum GainSource {
     Designed,
 }
 
-/// What the swarm runs.
+/// The network as the defender knows it: everything the swarm runs except the
+/// scenario's attacks. The defender is handed this, never a [`Plan`], so "the
+/// defender is not told of attacks" holds by type.
 #[derive(Debug, Clone)]
-pub struct Plan {
+pub struct Network {
     /// Swarm name.
     pub name: String,
     /// Steps to run.
@@ -35,12 +37,27 @@ pub struct Plan {
     pub x0: Vec<State>,
     /// h_i.
     pub offsets: Vec<State>,
-    /// The scenario's attacks, checked against the plan, in scenario order.
-    pub attacks: Vec<attacker::RawAttack>,
     /// The defender's countermeasure policy.
     pub policy: crate::defence::Policy,
     /// When (and for ground-more how many) the defender acts.
     pub trigger: crate::defence::Trigger,
+}
+
+/// What the swarm runs: the network and the scenario's attacks. A plan reads as
+/// its network (`plan.graph`, `plan.n()`): it *is* a network with attacks added.
+#[derive(Debug, Clone)]
+pub struct Plan {
+    /// Everything but the attacks.
+    pub network: Network,
+    /// The scenario's attacks, checked against the network, in scenario order.
+    pub attacks: Vec<Attack>,
+}
+
+impl std::ops::Deref for Plan {
+    type Target = Network;
+    fn deref(&self) -> &Network {
+        &self.network
+    }
 }
 
 fn finite(ls: &LoadedScenario, field: &str, v: &[f64]) -> Result<(), ScenarioError> {
@@ -119,70 +136,17 @@ fn build_graph(ls: &LoadedScenario) -> Result<Graph, ScenarioError> {
     Ok(graph)
 }
 
-/// A scenario's `[[attack]]` as an attacker's raw attack (fields checked for the mode).
-fn raw_attack(spec: &crate::scenario::AttackSpec) -> Result<attacker::RawAttack, String> {
-    use attacker::RawMode;
+/// A scenario's `[[attack]]` as an [`Attack`] (the mode parsed by its one type).
+fn attack_of(spec: &crate::scenario::AttackSpec) -> Result<Attack, String> {
     let nodes = match (&spec.node, &spec.nodes) {
         (Some(n), None) => vec![*n],
         (None, Some(v)) => v.clone(),
         _ => return Err("give node = N or nodes = [..]".into()),
     };
-    let only = |allowed: &[&str]| -> Result<(), String> {
-        let given = [
-            ("value", spec.value.is_some()),
-            ("abar", spec.abar.is_some()),
-            ("k1", spec.k1.is_some()),
-            ("c1", spec.c1.is_some()),
-            ("input", spec.input.is_some()),
-            ("until", spec.until.is_some()),
-        ];
-        match given
-            .iter()
-            .find(|(name, set)| *set && !allowed.contains(name))
-        {
-            Some((name, _)) => Err(format!("{name} does not apply to mode {:?}", spec.mode)),
-            None => Ok(()),
-        }
-    };
-    let missing = |what: &str| format!("mode {:?} needs {what}", spec.mode);
-    let mode = match spec.mode.as_str() {
-        "freeze" => {
-            only(&["value"])?;
-            RawMode::Freeze {
-                value: spec.value.clone(),
-            }
-        }
-        "cut-input" => {
-            only(&["abar"])?;
-            RawMode::CutInput {
-                abar: spec.abar.clone(),
-            }
-        }
-        "hijack" => {
-            only(&["k1", "c1"])?;
-            RawMode::Hijack {
-                k1: spec.k1.clone().ok_or_else(|| missing("k1"))?,
-                c1: spec.c1.ok_or_else(|| missing("c1"))?,
-            }
-        }
-        "disturb" => {
-            only(&["input", "until"])?;
-            RawMode::Disturb {
-                input: spec.input.ok_or_else(|| missing("input"))?,
-                until: spec.until.ok_or_else(|| missing("until"))?,
-            }
-        }
-        "release" => {
-            only(&[])?;
-            RawMode::Release
-        }
-        other => {
-            return Err(format!(
-                "unknown mode {other:?} (freeze, cut-input, hijack, disturb, release)"
-            ));
-        }
-    };
-    Ok(attacker::RawAttack {
+    let mode: AttackMode = toml::Value::Table(spec.mode.clone())
+        .try_into()
+        .map_err(|e: toml::de::Error| e.message().to_string())?;
+    Ok(Attack {
         nodes,
         at: spec.at,
         mode,
@@ -330,7 +294,7 @@ impl Plan {
         b[..dim].copy_from_slice(&s.dynamics.b);
         let mut kk = [0.0; MAX_DIM];
         kk[..dim].copy_from_slice(&k);
-        let mut plan = Plan {
+        let network = Network {
             name: s.name.clone(),
             steps: s.steps,
             graph,
@@ -338,10 +302,10 @@ impl Plan {
             gain_source,
             x0,
             offsets,
-            attacks: Vec::new(),
             policy,
             trigger,
         };
+        let mut attacks = Vec::with_capacity(s.attacks.len());
         if s.attacks.len() > protocol::ATTACK_BUFFER {
             return Err(ls.error(
                 "attack",
@@ -354,14 +318,33 @@ impl Plan {
         }
         for (i, spec) in s.attacks.iter().enumerate() {
             let field = format!("attack[{i}]");
-            let raw = raw_attack(spec).map_err(|why| ls.error(&field, why))?;
-            attacker::resolve(&raw, plan.n(), &plan.agent_plan(0, 0, protocol::PIN_NONE))
+            let attack = attack_of(spec).map_err(|why| ls.error(&field, why))?;
+            attack
+                .resolve(network.n(), &network.law)
                 .map_err(|e| ls.error(&field, e.to_string()))?;
-            plan.attacks.push(raw);
+            attacks.push(attack);
         }
-        Ok(plan)
+        Ok(Plan { network, attacks })
     }
 
+    /// Every agent's stepper, each holding the orders of the scenario's attacks
+    /// that target it, in the order the attacker processes deliver them (scenario
+    /// order): what the reference simulator runs.
+    pub fn steppers(&self) -> Vec<AgentStepper> {
+        let mut s = self.network.honest_steppers();
+        for attack in &self.attacks {
+            // Checked when the plan was built.
+            if let Ok(r) = attack.resolve(self.n(), &self.law) {
+                for &v in &r.nodes {
+                    s[v].push(r.order);
+                }
+            }
+        }
+        s
+    }
+}
+
+impl Network {
     /// Number of agents N.
     pub fn n(&self) -> usize {
         self.graph.n()
@@ -391,21 +374,21 @@ impl Plan {
         })
     }
 
-    /// Every agent's schedule of the scenario's attacks, in the order the attacker
-    /// processes deliver them (scenario order), for the reference simulator.
-    pub fn schedules(&self) -> Vec<agent::dynamics::Schedule> {
-        let mut s = vec![agent::dynamics::Schedule::default(); self.n()];
-        for raw in &self.attacks {
-            // Checked when the plan was built.
-            if let Ok(r) =
-                attacker::resolve(raw, self.n(), &self.agent_plan(0, 0, protocol::PIN_NONE))
-            {
-                for &v in &r.nodes {
-                    s[v].push(r.order);
-                }
-            }
-        }
-        s
+    /// Every agent's stepper with no order: the law as honest agents follow it
+    /// (what the defender recomputes to identify the ones that do not).
+    pub fn honest_steppers(&self) -> Vec<AgentStepper> {
+        (0..self.n())
+            .map(|i| {
+                let nb = self
+                    .graph
+                    .neighbors(i)
+                    .iter()
+                    .map(|&j| (j, self.offsets[j]));
+                // A graph's adjacency is sorted and loop-free (topology::Graph).
+                AgentStepper::new(i, self.law, self.offsets[i], nb)
+                    .expect("a Graph's neighbours are ascending and exclude the node")
+            })
+            .collect()
     }
 
     /// Agent `id`'s share of the plan.

@@ -12,8 +12,8 @@
 //! | `run.log` | the coordinator's log |
 
 use crate::defence::Defender;
-use crate::plan::Plan;
-use agent::dynamics::State;
+use crate::plan::{Network, Plan};
+use law::State;
 use serde::Serialize;
 use std::fs::File;
 use std::io::{BufWriter, Write};
@@ -27,7 +27,7 @@ pub struct Recorder {
     dir: PathBuf,
     dim: usize,
     offsets: Vec<State>,
-    plan: Plan,
+    network: Network,
     /// The defender watching every recorded step.
     pub defender: Defender,
     prev: Option<Vec<State>>,
@@ -46,7 +46,7 @@ pub struct Recorder {
 /// D = ‖e − 1⊗ē‖ and ‖ē‖ with e_i = x_i − h_i.
 pub fn disagreement(xs: &[State], offsets: &[State], dim: usize) -> (f64, f64) {
     let n = xs.len() as f64;
-    let mut mean = [0.0f64; agent::protocol::MAX_DIM];
+    let mut mean = [0.0f64; law::MAX_DIM];
     for (x, h) in xs.iter().zip(offsets) {
         for c in 0..dim {
             mean[c] += x[c] - h[c];
@@ -86,7 +86,7 @@ impl Recorder {
             dir: dir.to_path_buf(),
             dim: plan.dim(),
             offsets: plan.offsets.clone(),
-            plan: plan.clone(),
+            network: plan.network.clone(),
             defender: Defender::for_plan(plan),
             prev: None,
             events: BufWriter::new(File::create(dir.join("events.jsonl"))?),
@@ -121,7 +121,7 @@ impl Recorder {
         writeln!(self.dis, "{k},{d}")?;
         for e in self
             .defender
-            .observe(&self.plan, k, self.prev.as_deref(), xs)
+            .observe(&self.network, k, self.prev.as_deref(), xs)
         {
             tracing::info!(step = k, event = ?e, "defender");
             writeln!(self.events, "{}", serde_json::to_string(&e)?)?;
@@ -164,7 +164,7 @@ mod tests {
 
     #[test]
     fn disagreement_of_a_formation() {
-        let mut a = [0.0; agent::protocol::MAX_DIM];
+        let mut a = [0.0; law::MAX_DIM];
         let mut b = a;
         a[0] = 1.0;
         b[0] = 3.0;

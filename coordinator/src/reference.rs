@@ -1,82 +1,55 @@
-//! The in-process reference simulator: the same plan, the same step law
-//! ([`agent::dynamics::step_mode`] through each agent's [`Schedule`]), one process.
-//! The multi-process run must equal it bit for bit.
+//! The in-process reference simulator: the same plan, the same stepper
+//! ([`law::AgentStepper`], one per agent, holding the scenario's attack orders),
+//! one process. The multi-process run must equal it bit for bit.
 
 use crate::plan::Plan;
 use crate::record::Recorder;
-use agent::dynamics::{self, Schedule, State};
+use law::{AgentStepper, Control, State};
 
-/// Runs the plan in-process with every agent following its schedule (attack
-/// orders; empty schedules follow the consensus law), handing every step's states
-/// to `record`.
-pub fn simulate_with(
+/// Runs `steppers` (one per agent) over the plan's steps from x(0). `on_step`
+/// gets the states of every step k and returns the control under which x(k + 1)
+/// is computed — as the swarm's coordinator gets them and answers with a tick.
+pub fn run_steps(
     plan: &Plan,
-    schedules: &mut [Schedule],
-    record: &mut dyn FnMut(u64, &[State]) -> std::io::Result<()>,
+    steppers: &mut [AgentStepper],
+    mut on_step: impl FnMut(u64, &[State]) -> std::io::Result<Control>,
 ) -> std::io::Result<()> {
-    let n = plan.n();
-    assert_eq!(schedules.len(), n, "one schedule per agent");
+    assert_eq!(steppers.len(), plan.n(), "one stepper per agent");
     let mut x: Vec<State> = plan.x0.clone();
     let mut next = x.clone();
-    record(0, &x)?;
+    let mut control = on_step(0, &x)?;
     for k in 0..plan.steps {
-        for i in 0..n {
-            let mode = schedules[i].mode_at(&plan.law, k, &x[i]);
-            let nb = plan
-                .graph
-                .neighbors(i)
-                .iter()
-                .map(|&j| (&x[j], &plan.offsets[j]));
-            next[i] = dynamics::step_mode(&plan.law, &mode, &x[i], &plan.offsets[i], nb);
+        for (i, st) in steppers.iter_mut().enumerate() {
+            next[i] = st.step(k, &x[i], &control, |n| &x[n.id]);
         }
         std::mem::swap(&mut x, &mut next);
-        record(k + 1, &x)?;
+        control = on_step(k + 1, &x)?;
     }
     Ok(())
 }
 
-/// Runs the plan in-process with its scenario's attacks.
+/// Runs the plan in-process with its scenario's attacks and no defence, handing
+/// every step's states to `record`.
 pub fn simulate(
     plan: &Plan,
     record: &mut dyn FnMut(u64, &[State]) -> std::io::Result<()>,
 ) -> std::io::Result<()> {
-    let mut schedules = plan.schedules();
-    simulate_with(plan, &mut schedules, record)
+    let mut steppers = plan.steppers();
+    run_steps(plan, &mut steppers, |k, xs| {
+        record(k, xs)?;
+        Ok(Control::INITIAL)
+    })
 }
 
 /// Runs the plan in-process into a recorder, with its defender acting exactly as it
-/// does for the swarm: a gain it decides on the states of step k takes effect when
-/// x(k + 1) is computed.
+/// does for the swarm: a control it decides on the states of step k takes effect
+/// when x(k + 1) is computed.
 pub fn simulate_into(plan: &Plan, rec: &mut Recorder) -> std::io::Result<()> {
-    let n = plan.n();
-    let mut law = plan.law;
-    let mut schedules = plan.schedules();
-    let mut x: Vec<State> = plan.x0.clone();
-    let mut next = x.clone();
-    rec.record(0, &x)?;
-    for k in 0..plan.steps {
-        if let Some(g) = rec.defender.take_gain() {
-            law.k = g;
-        }
-        let grounding = rec.defender.grounding();
-        for i in 0..n {
-            let mut mode = schedules[i].mode_at(&law, k, &x[i]);
-            if let Some((set, relay)) = &grounding
-                && set[i / 64] & (1 << (i % 64)) != 0
-            {
-                mode = dynamics::Mode::Freeze { c: *relay };
-            }
-            let nb = plan
-                .graph
-                .neighbors(i)
-                .iter()
-                .map(|&j| (&x[j], &plan.offsets[j]));
-            next[i] = dynamics::step_mode(&law, &mode, &x[i], &plan.offsets[i], nb);
-        }
-        std::mem::swap(&mut x, &mut next);
-        rec.record(k + 1, &x)?;
-    }
-    Ok(())
+    let mut steppers = plan.steppers();
+    run_steps(plan, &mut steppers, |k, xs| {
+        rec.record(k, xs)?;
+        Ok(rec.defender.control())
+    })
 }
 
 #[cfg(test)]
@@ -84,7 +57,7 @@ mod tests {
     use super::*;
     use crate::record::disagreement;
     use crate::scenario::{NETWORK_SCENARIO, parse};
-    use agent::dynamics::{Grounding, Order};
+    use law::{Grounding, Order};
     use std::path::Path;
     use topology::{Dynamics, GroundSet, Method, spectrum, synthesis};
 
@@ -92,12 +65,12 @@ mod tests {
     fn run(what: Grounding, steps: u64) -> (Plan, Vec<f64>) {
         let text = NETWORK_SCENARIO.replace("steps = 300", &format!("steps = {steps}"));
         let plan = Plan::build(&parse(Path::new("t.toml"), text).unwrap()).unwrap();
-        let mut schedules = vec![Schedule::default(); plan.n()];
-        schedules[0].push(Order { at: 40, what });
+        let mut steppers = plan.network.honest_steppers();
+        steppers[0].push(Order { at: 40, what });
         let mut d = Vec::new();
-        simulate_with(&plan, &mut schedules, &mut |_, xs| {
+        run_steps(&plan, &mut steppers, |_, xs| {
             d.push(disagreement(xs, &plan.offsets, plan.dim()).0);
-            Ok(())
+            Ok(Control::INITIAL)
         })
         .unwrap();
         (plan, d)
@@ -105,8 +78,7 @@ mod tests {
 
     /// ρ̄ = max_i ρ(A − λ̄_i BK) over L̄({0}): the predicted growth rate of D.
     fn predicted(plan: &Plan) -> f64 {
-        let a =
-            nalgebra::DMatrix::from_fn(2, 2, |i, j| plan.law.a[i * agent::protocol::MAX_DIM + j]);
+        let a = nalgebra::DMatrix::from_fn(2, 2, |i, j| plan.law.a[i * law::MAX_DIM + j]);
         let b = nalgebra::DMatrix::from_column_slice(2, 1, &plan.law.b[..2]);
         let d = Dynamics::new(a, b).unwrap();
         let k = d.gain(&plan.k()).unwrap();
@@ -195,7 +167,7 @@ mod tests {
             Ok(())
         })
         .unwrap();
-        // Hand-rolled loop over dynamics::step: the same bits.
+        // Hand-rolled loop over the bare law: the same bits.
         let mut x = plan.x0.clone();
         for k in 0..50usize {
             let next: Vec<State> = (0..plan.n())
@@ -205,7 +177,7 @@ mod tests {
                         .neighbors(i)
                         .iter()
                         .map(|&j| (&x[j], &plan.offsets[j]));
-                    dynamics::step(&plan.law, &x[i], &plan.offsets[i], nb)
+                    law::step::step(&plan.law, &x[i], &plan.offsets[i], nb)
                 })
                 .collect();
             x = next;

@@ -86,9 +86,11 @@ pub struct DefenceSpec {
     pub add: Option<usize>,
 }
 
-/// `[[attack]]`: one attack, as the `attacker` command line takes it.
+/// `[[attack]]`: the targets, the first step, and the mode with its parameters,
+/// spelt as [`law::AttackMode`] spells them (`mode = "hijack"`, `k1 = [..]`,
+/// `c1 = ..`): the mode is parsed by that one type when the plan is built, so a
+/// parameter of another mode or an unknown key is refused there, naming the attack.
 #[derive(Debug, Clone, Deserialize, Serialize, PartialEq, Default)]
-#[serde(deny_unknown_fields)]
 pub struct AttackSpec {
     /// One target…
     pub node: Option<usize>,
@@ -96,20 +98,9 @@ pub struct AttackSpec {
     pub nodes: Option<Vec<usize>>,
     /// First step.
     pub at: u64,
-    /// freeze | cut-input | hijack | disturb | release.
-    pub mode: String,
-    /// freeze: c.
-    pub value: Option<Vec<f64>>,
-    /// cut-input: Ā.
-    pub abar: Option<Vec<Vec<f64>>>,
-    /// hijack: K1.
-    pub k1: Option<Vec<f64>>,
-    /// hijack: c1.
-    pub c1: Option<f64>,
-    /// disturb: w.
-    pub input: Option<f64>,
-    /// disturb: last step.
-    pub until: Option<u64>,
+    /// `mode` and its parameters (see [`law::AttackMode`]).
+    #[serde(flatten)]
+    pub mode: toml::Table,
 }
 
 /// `[graph]`: a random d-regular graph (n, d, seed) or a graph file.

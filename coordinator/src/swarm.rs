@@ -26,7 +26,6 @@
 
 use crate::plan::Plan;
 use crate::record::Recorder;
-use agent::dynamics::State;
 use agent::protocol::{self, Command, Limits, StateSample, SwarmInfo, Tick, slot};
 use agent::wake::WakeNotifier;
 use iceoryx2::node::NodeView;
@@ -34,6 +33,7 @@ use iceoryx2::port::reader::EntryHandle;
 use iceoryx2::port::writer::EntryHandleMut;
 use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::blackboard;
+use law::State;
 use std::os::unix::process::CommandExt;
 use std::path::PathBuf;
 use std::process::{Child, Stdio};
@@ -761,7 +761,8 @@ impl<'a> Swarm<'a> {
     fn launch_attacks(&mut self) -> Result<(), RunError> {
         for (index, raw) in self.plan.attacks.iter().enumerate() {
             let mut child = std::process::Command::new(&self.opts.attacker_bin)
-                .args(attacker::to_args(&self.plan.name, raw))
+                .args(["--swarm", &self.plan.name])
+                .args(raw.cli_args())
                 .stdin(Stdio::null())
                 .stdout(Stdio::null())
                 .stderr(Stdio::piped())
@@ -867,14 +868,7 @@ impl<'a> Swarm<'a> {
             stats.steps = k + 1;
             // A countermeasure decided on the states of k + 1 goes out with the
             // next tick: every agent applies it when computing x(k + 2).
-            if let Some(gain) = rec.defender.take_gain() {
-                self.current.gain_epoch += 1;
-                self.current.gain = gain;
-            }
-            if let Some((set, relay)) = rec.defender.grounding() {
-                self.current.grounded = set;
-                self.current.relay = relay;
-            }
+            self.current = self.current.with_control(&rec.defender.control());
         }
         stats.loop_time = t_loop.elapsed();
         tracing::info!(

@@ -1,5 +1,6 @@
-//! The step law, once: both the agent process and the coordinator's reference
-//! simulator call [`step`], so their trajectories are equal bit for bit.
+//! The step law, once. Runners do not call it directly: [`crate::AgentStepper`]
+//! does, for the agent process, the reference simulator and the defender alike,
+//! so their trajectories are equal bit for bit.
 //!
 //! Eq. (2): u_i(k) = K Σ_{j ∈ N_i, ascending j} ((x_j − h_j) − (x_i − h_i)),
 //! eq. (1): x_i(k+1) = A x_i(k) + B u_i(k).
@@ -11,10 +12,7 @@
 // contract depends on.
 #![allow(clippy::needless_range_loop)]
 
-use crate::protocol::{AgentPlan, MAX_DIM};
-
-/// A state vector of the fixed message size; entries past the dimension are zero.
-pub type State = [f64; MAX_DIM];
+use crate::{Block, MAX_DIM, State};
 
 /// The agent dynamics and gain, as the step law uses them.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -22,7 +20,7 @@ pub struct Law {
     /// State dimension n.
     pub dim: usize,
     /// A, row-major MAX_DIM×MAX_DIM block.
-    pub a: [f64; MAX_DIM * MAX_DIM],
+    pub a: Block,
     /// B.
     pub b: State,
     /// K.
@@ -30,16 +28,6 @@ pub struct Law {
 }
 
 impl Law {
-    /// The law of an agent's plan.
-    pub fn of_plan(p: &AgentPlan) -> Law {
-        Law {
-            dim: p.dim as usize,
-            a: p.a,
-            b: p.b,
-            k: p.k,
-        }
-    }
-
     /// u = K Σ_j ((x_j − h_j) − (x_i − h_i)), neighbours in the order given.
     pub fn input<'a>(
         &self,
@@ -152,7 +140,7 @@ pub enum Mode {
     /// Mode 2: u_i = 0, x_i(k+1) = Ā x_i(k).
     CutInput {
         /// Ā, row-major MAX_DIM×MAX_DIM block (A by default).
-        abar: [f64; MAX_DIM * MAX_DIM],
+        abar: Block,
     },
     /// Mode 3: u_i = −K1 x_i + c1, so x_i(k+1) = (A − BK1) x_i(k) + B c1.
     Hijack {
@@ -170,7 +158,7 @@ pub enum Mode {
 
 /// x(k+1) = M x(k) + B·u for a row-major MAX_DIM×MAX_DIM block M (rows, then
 /// columns ascending; the one matrix-vector product of the step law).
-fn affine(m: &[f64; MAX_DIM * MAX_DIM], b: &State, x: &State, u: f64, dim: usize) -> State {
+fn affine(m: &Block, b: &State, x: &State, u: f64, dim: usize) -> State {
     let mut out = [0.0f64; MAX_DIM];
     for r in 0..dim {
         let mut acc = 0.0;
@@ -294,156 +282,5 @@ mod mode_tests {
         );
         assert_eq!(dist[0], base[0]);
         assert!((dist[1] - base[1] - 0.5).abs() < 1e-15);
-    }
-}
-
-/// An attack order as given (defaults not yet resolved): what an attacker sends
-/// and what a scenario lists.
-// Fixed-size and Copy, like `Mode`.
-#[allow(clippy::large_enum_variant)]
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum Grounding {
-    /// Mode 1; `None` freezes the state the agent holds when the order takes effect.
-    Freeze {
-        /// c, or the state at k0.
-        c: Option<State>,
-    },
-    /// Mode 2; `None` keeps Ā = A.
-    CutInput {
-        /// Ā, or A.
-        abar: Option<[f64; MAX_DIM * MAX_DIM]>,
-    },
-    /// Mode 3.
-    Hijack {
-        /// K1.
-        k1: State,
-        /// c1.
-        c1: f64,
-    },
-    /// An additive input w on steps [at, until].
-    Disturb {
-        /// w.
-        w: f64,
-        /// Last step disturbed.
-        until: u64,
-    },
-    /// Back to the consensus law.
-    Release,
-}
-
-/// One order for one agent, effective from step `at` (applied when computing
-/// x(at + 1) from the states of `at`).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Order {
-    /// First step it applies to.
-    pub at: u64,
-    /// What to do.
-    pub what: Grounding,
-}
-
-/// The orders of one agent, and the mode in force: the one place that says which
-/// law an agent follows at step k. The agent process and the reference simulator
-/// both step through it, so attacked runs stay bit-equal too.
-#[derive(Debug, Clone, Default)]
-pub struct Schedule {
-    pending: Vec<Order>,
-    current: Option<(Mode, Option<u64>)>,
-}
-
-impl Schedule {
-    /// Adds an order (orders for the same step apply in the order given).
-    pub fn push(&mut self, order: Order) {
-        // Stable: equal steps keep their arrival order.
-        let pos = self.pending.partition_point(|o| o.at <= order.at);
-        self.pending.insert(pos, order);
-    }
-
-    /// Whether no order is pending or in force.
-    pub fn is_idle(&self) -> bool {
-        self.pending.is_empty() && self.current.is_none()
-    }
-
-    /// The mode for the step from k to k+1, given x_i(k); takes effect every
-    /// order with `at ≤ k` and ends a disturbance after its last step.
-    pub fn mode_at(&mut self, law: &Law, k: u64, x: &State) -> Mode {
-        while self.pending.first().is_some_and(|o| o.at <= k) {
-            let o = self.pending.remove(0);
-            self.current = match o.what {
-                Grounding::Release => None,
-                Grounding::Freeze { c } => Some((Mode::Freeze { c: c.unwrap_or(*x) }, None)),
-                Grounding::CutInput { abar } => Some((
-                    Mode::CutInput {
-                        abar: abar.unwrap_or(law.a),
-                    },
-                    None,
-                )),
-                Grounding::Hijack { k1, c1 } => Some((Mode::Hijack { k1, c1 }, None)),
-                Grounding::Disturb { w, until } => Some((Mode::Disturb { w }, Some(until))),
-            };
-        }
-        if let Some((_, Some(until))) = self.current
-            && k > until
-        {
-            self.current = None;
-        }
-        self.current.map_or(Mode::Law, |(m, _)| m)
-    }
-}
-
-#[cfg(test)]
-mod schedule_tests {
-    use super::*;
-
-    fn law() -> Law {
-        let mut a = [0.0; MAX_DIM * MAX_DIM];
-        a[0] = 1.0;
-        a[MAX_DIM + 1] = 1.0;
-        Law {
-            dim: 2,
-            a,
-            b: [0.0; MAX_DIM],
-            k: [0.0; MAX_DIM],
-        }
-    }
-
-    #[test]
-    fn orders_take_effect_at_their_step_and_disturbances_end() {
-        let l = law();
-        let mut s = Schedule::default();
-        let x = [1.0, 2.0, 0.0, 0.0, 0.0, 0.0];
-        s.push(Order {
-            at: 5,
-            what: Grounding::Freeze { c: None },
-        });
-        s.push(Order {
-            at: 2,
-            what: Grounding::Disturb { w: 1.0, until: 3 },
-        });
-        assert_eq!(s.mode_at(&l, 1, &x), Mode::Law);
-        assert_eq!(s.mode_at(&l, 2, &x), Mode::Disturb { w: 1.0 });
-        assert_eq!(s.mode_at(&l, 3, &x), Mode::Disturb { w: 1.0 });
-        assert_eq!(s.mode_at(&l, 4, &x), Mode::Law);
-        assert_eq!(s.mode_at(&l, 5, &x), Mode::Freeze { c: x });
-        // The frozen value is the state at k0, not at later steps.
-        assert_eq!(s.mode_at(&l, 6, &[9.0; MAX_DIM]), Mode::Freeze { c: x });
-        s.push(Order {
-            at: 7,
-            what: Grounding::Release,
-        });
-        assert_eq!(s.mode_at(&l, 7, &x), Mode::Law);
-        assert!(s.is_idle());
-    }
-
-    #[test]
-    fn a_late_order_applies_at_the_next_step() {
-        let l = law();
-        let mut s = Schedule::default();
-        let x = [0.0; MAX_DIM];
-        assert_eq!(s.mode_at(&l, 10, &x), Mode::Law);
-        s.push(Order {
-            at: 3,
-            what: Grounding::CutInput { abar: None },
-        });
-        assert_eq!(s.mode_at(&l, 11, &x), Mode::CutInput { abar: l.a });
     }
 }
