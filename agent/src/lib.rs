@@ -9,4 +9,5 @@
 pub mod cli;
 pub mod process;
 pub mod protocol;
+pub mod transport;
 pub mod wake;

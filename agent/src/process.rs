@@ -6,12 +6,8 @@
 //! its wake socket (`wake`) in bounded slices. It never waits without a timeout, and exits by
 //! itself when the coordinator's heartbeat stops.
 
-use crate::protocol::{self, AgentPlan, Command, StateSample, SwarmInfo, Tick, slot};
-use crate::wake::{self, WakeListener, WakeNotifier, Woken};
-use iceoryx2::port::reader::EntryHandle;
-use iceoryx2::port::writer::EntryHandleMut;
-use iceoryx2::prelude::*;
-use iceoryx2::service::builder::blackboard::BlackboardOpenError;
+use crate::protocol::{self, AgentPlan, IpcError, PlanReader, StateSample};
+use crate::transport::{OpenError, SharedMemory, Transport};
 use law::{AgentStepper, State};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
@@ -50,14 +46,9 @@ pub enum AgentError {
         /// Swarm.
         swarm: String,
     },
-    /// Occurs when an iceoryx2 operation fails.
-    #[error("{what}: {detail}")]
-    Ipc {
-        /// What was attempted.
-        what: String,
-        /// iceoryx2's error.
-        detail: String,
-    },
+    /// Occurs when an IPC operation fails.
+    #[error(transparent)]
+    Ipc(#[from] IpcError),
     /// Occurs when the plan read from the swarm is not one a stepper can follow.
     #[error("the plan of this agent is malformed: {0}")]
     Plan(law::StepperError),
@@ -95,15 +86,6 @@ pub enum AgentError {
     },
 }
 
-/// The error of a failed iceoryx2 call. `what` becomes a `String` only on failure:
-/// this runs on every step's hot path.
-fn ipc<E: std::fmt::Debug>(what: impl Into<String>) -> impl FnOnce(E) -> AgentError {
-    move |e| AgentError::Ipc {
-        what: what.into(),
-        detail: format!("{e:?}"),
-    }
-}
-
 /// How to run an agent.
 #[derive(Debug, Clone)]
 pub struct AgentOptions {
@@ -122,32 +104,8 @@ pub struct Outcome {
     pub steps: u64,
 }
 
-/// Slice of a blocking wait. Every slice costs a wake-up (one `recv`), so an idle
-/// swarm of N agents pays N/slice wake-ups per second; 500 ms keeps 200 idle agents
-/// near 2 % of one core, and adds at most 0.5 s to noticing a dead coordinator
-/// (signals interrupt the wait at once).
-const WAIT_SLICE: Duration = Duration::from_millis(500);
 /// Poll period while waiting for a swarm to appear.
 const JOIN_POLL: Duration = Duration::from_millis(20);
-
-use crate::protocol::Ipc;
-
-struct Ports {
-    own: [EntryHandleMut<Ipc, u64, StateSample>; 2],
-    neighbors: Vec<[EntryHandle<Ipc, u64, StateSample>; 2]>,
-    tick: EntryHandle<Ipc, u64, Tick>,
-    armed: EntryHandleMut<Ipc, u64, u64>,
-    wake: WakeListener,
-    relay: Option<Relay>,
-    attack_count: EntryHandle<Ipc, u64, u64>,
-    attack_slots: Vec<EntryHandle<Ipc, u64, protocol::AttackOrder>>,
-}
-
-/// A leader's: its followers' wake sockets and armed entries, in one order.
-struct Relay {
-    followers: WakeNotifier,
-    armed: Vec<EntryHandle<Ipc, u64, u64>>,
-}
 
 /// Pins this process to the CPU that [`protocol::pin_cpu`] chooses among those it
 /// may run on; returns that CPU's id. Only a matter of speed: when the CPUs cannot
@@ -199,51 +157,38 @@ fn wait_for_swarm(opts: &AgentOptions, stop: &AtomicBool) -> Result<(), AgentErr
     }
 }
 
-fn open_ports(
-    node: &Node<Ipc>,
+/// Opens the plan (the coordinator may still be creating it: retried until the
+/// join timeout), waits until it is ready, checks the id, and opens the agent's
+/// transport. Returns the transport and the agent's plan.
+fn join(
+    node: &iceoryx2::node::Node<protocol::Ipc>,
     opts: &AgentOptions,
     stop: &AtomicBool,
     start: Instant,
-) -> Result<(Ports, AgentPlan), AgentError> {
+) -> Result<(SharedMemory, AgentPlan), AgentError> {
     let swarm = &opts.swarm;
-    // The coordinator may still be creating the plan board (it exists, half-made):
-    // retry until the join timeout, then report the last reason.
-    let plan_name = protocol::plan_service(swarm)?;
-    let plan_svc = loop {
-        match node
-            .service_builder(&plan_name)
-            .blackboard_opener::<u64>()
-            .max_readers(1)
-            .max_nodes(1)
-            .open()
-        {
-            Ok(svc) => break svc,
+    let plans = loop {
+        match PlanReader::open(node, swarm) {
+            Ok(p) => break p,
             Err(e) if start.elapsed() < opts.join_timeout && !stop.load(Ordering::Relaxed) => {
-                tracing::debug!(error = ?e, "plan not ready yet");
+                tracing::debug!(error = %e, "plan not ready yet");
                 std::thread::sleep(JOIN_POLL);
             }
-            Err(BlackboardOpenError::DoesNotExist) => {
+            Err(e) if protocol::is_missing(&e) => {
                 return Err(AgentError::SwarmNotFound {
                     swarm: swarm.clone(),
                     waited: start.elapsed().as_secs_f64(),
                 });
             }
-            Err(e) => return Err(ipc("opening the plan")(e)),
+            Err(e) => return Err(e.into()),
         }
     };
-    let plan_reader = plan_svc
-        .reader_builder()
-        .create()
-        .map_err(ipc("plan reader"))?;
-    let info = plan_reader
-        .entry::<SwarmInfo>(&protocol::INFO_KEY)
-        .map_err(ipc("plan info entry"))?;
     // The coordinator writes the plan entries, then marks them ready.
-    while info.get().ready == 0 {
+    while plans.info().ready == 0 {
         join_wait_over(opts, stop, start)?;
         std::thread::sleep(JOIN_POLL);
     }
-    let n = info.get().n_agents as usize;
+    let n = plans.info().n_agents as usize;
     if opts.id >= n {
         return Err(AgentError::IdOutOfRange {
             id: opts.id,
@@ -251,131 +196,22 @@ fn open_ports(
             n,
         });
     }
-    let plan = *plan_reader
-        .entry::<AgentPlan>(&(opts.id as u64))
-        .map_err(ipc("own plan entry"))?
-        .get();
-
-    let own_svc = node
-        .service_builder(&protocol::state_service(swarm, opts.id)?)
-        .blackboard_opener::<u64>()
-        .max_readers(1)
-        .max_nodes(1)
-        .open()
-        .map_err(ipc("opening own state"))?;
-    let writer = own_svc
-        .writer_builder()
-        .create()
-        .map_err(|_| AgentError::IdTaken {
-            id: opts.id,
-            swarm: swarm.clone(),
+    let plan = plans.agent(opts.id)?;
+    let degree = (plan.degree as usize).min(protocol::MAX_DEGREE);
+    let neighbors: Vec<usize> = plan.neighbors[..degree]
+        .iter()
+        .map(|&j| j as usize)
+        .collect();
+    let leads = (plan.leader != 0).then_some(plan.group as usize);
+    let transport =
+        SharedMemory::open(node, swarm, opts.id, n, &neighbors, leads).map_err(|e| match e {
+            OpenError::Taken => AgentError::IdTaken {
+                id: opts.id,
+                swarm: swarm.clone(),
+            },
+            OpenError::Ipc(e) => AgentError::Ipc(e),
         })?;
-    let own = [
-        writer
-            .entry::<StateSample>(&0)
-            .map_err(ipc("own state slot 0"))?,
-        writer
-            .entry::<StateSample>(&1)
-            .map_err(ipc("own state slot 1"))?,
-    ];
-    let armed = writer
-        .entry::<u64>(&protocol::ARMED_KEY)
-        .map_err(ipc("own armed entry"))?;
-    let mut neighbors = Vec::with_capacity(plan.degree as usize);
-    for &j in &plan.neighbors[..plan.degree as usize] {
-        let svc = node
-            .service_builder(&protocol::state_service(swarm, j as usize)?)
-            .blackboard_opener::<u64>()
-            .max_readers(1)
-            .max_nodes(1)
-            .open()
-            .map_err(ipc(format!("opening neighbour {j}'s state")))?;
-        let r = svc
-            .reader_builder()
-            .create()
-            .map_err(ipc(format!("neighbour {j} reader")))?;
-        neighbors.push([
-            r.entry::<StateSample>(&0)
-                .map_err(ipc("neighbour slot 0"))?,
-            r.entry::<StateSample>(&1)
-                .map_err(ipc("neighbour slot 1"))?,
-        ]);
-    }
-    let control = node
-        .service_builder(&protocol::control_service(swarm)?)
-        .blackboard_opener::<u64>()
-        .max_readers(1)
-        .max_nodes(1)
-        .open()
-        .map_err(ipc("opening the control board"))?;
-    let tick = control
-        .reader_builder()
-        .create()
-        .map_err(ipc("control reader"))?
-        .entry::<Tick>(&protocol::TICK_KEY)
-        .map_err(ipc("tick entry"))?;
-    // Bound before x(0) is published, so the join barrier implies every wake
-    // socket exists; the id is ours (we hold its state writer), so a file left by a
-    // dead agent of the same id may be replaced.
-    let wake = WakeListener::bind(protocol::wake_socket(swarm, opts.id), WAIT_SLICE)
-        .map_err(ipc("binding the wake socket"))?;
-    let relay = if plan.leader != 0 {
-        let followers = protocol::group_followers(n, plan.group as usize);
-        let mut armed = Vec::with_capacity(followers.len());
-        for &m in &followers {
-            armed.push(
-                node.service_builder(&protocol::state_service(swarm, m)?)
-                    .blackboard_opener::<u64>()
-                    .max_readers(1)
-                    .max_nodes(1)
-                    .open()
-                    .map_err(ipc(format!("opening follower {m}'s state")))?
-                    .reader_builder()
-                    .create()
-                    .map_err(ipc(format!("follower {m} reader")))?
-                    .entry::<u64>(&protocol::ARMED_KEY)
-                    .map_err(ipc(format!("follower {m}'s armed entry")))?,
-            );
-        }
-        let sockets = followers.iter().map(|&m| protocol::wake_socket(swarm, m));
-        Some(Relay {
-            followers: WakeNotifier::new(sockets),
-            armed,
-        })
-    } else {
-        None
-    };
-    // The fault-injection port: a compromised node's channel, opened by every agent.
-    let attack_reader = node
-        .service_builder(&protocol::attack_service(swarm)?)
-        .blackboard_opener::<u64>()
-        .max_readers(1)
-        .max_nodes(1)
-        .open()
-        .map_err(ipc("opening the attack port"))?
-        .reader_builder()
-        .create()
-        .map_err(ipc("attack reader"))?;
-    let attack_count = attack_reader
-        .entry::<u64>(&protocol::ATTACK_COUNT_KEY)
-        .map_err(ipc("attack count"))?;
-    let attack_slots = (0..protocol::ATTACK_SLOTS as u64)
-        .map(|i| attack_reader.entry::<protocol::AttackOrder>(&i))
-        .collect::<Result<Vec<_>, _>>()
-        .map_err(ipc("attack slots"))?;
-    Ok((
-        Ports {
-            own,
-            neighbors,
-            tick,
-            armed,
-            wake,
-            relay,
-            attack_count,
-            attack_slots,
-        },
-        plan,
-    ))
+    Ok((transport, plan))
 }
 
 /// The stepper of an agent's plan: its law, offset and neighbours (with their
@@ -396,53 +232,45 @@ pub fn run(opts: &AgentOptions, stop: &AtomicBool) -> Result<Outcome, AgentError
     let start = Instant::now();
     let cfg = protocol::swarm_config(&opts.swarm)?;
     wait_for_swarm(opts, stop)?;
-    let name = NodeName::new(&protocol::agent_node_name(opts.id)).map_err(ipc("node name"))?;
-    let node = NodeBuilder::new()
-        .name(&name)
-        .config(&cfg)
-        .signal_handling_mode(SignalHandlingMode::Disabled)
-        .create::<Ipc>()
-        .map_err(ipc("creating the agent's node"))?;
-    let (mut ports, plan) = open_ports(&node, opts, stop, start)?;
+    let node = protocol::swarm_node(&cfg, &protocol::agent_node_name(opts.id))?;
+    let (mut transport, plan) = join(&node, opts, stop, start)?;
     tracing::debug!(id = opts.id, degree = plan.degree, "joined");
     if let Some(cpu) = pin_self(plan.pin, plan.group) {
         tracing::debug!(id = opts.id, group = plan.group, cpu, "pinned");
     }
-    let degree = plan.degree as usize;
-    let mut stepper = stepper_of(&plan)?;
-    let spin = Duration::from_micros(plan.spin_us);
+    step_loop(&mut transport, &plan, stop)
+}
 
-    // Joining is publishing x(0): the coordinator's barrier counts states.
+/// The lockstep loop of the agent whose plan is `plan`, over any transport:
+/// publish x(0) (joining is publishing it: the coordinator's barrier counts
+/// states), then for each tick of step k read the neighbours' step-k states,
+/// take the attack orders that arrived, step, publish x(k + 1) — until STOP, a
+/// silent coordinator or `stop`.
+pub fn step_loop(
+    transport: &mut impl Transport,
+    plan: &AgentPlan,
+    stop: &AtomicBool,
+) -> Result<Outcome, AgentError> {
+    let id = plan.id as usize;
+    let mut stepper = stepper_of(plan)?;
+    let spin = Duration::from_micros(plan.spin_us);
     let mut x: State = plan.x0;
     let mut k: u64 = 0;
-    ports.own[0].update_with_copy(StateSample { step: 0, x });
+    transport.publish(StateSample { step: 0, x });
 
-    // Orders already in the ring when this agent joined are for it too: a scenario's
-    // attacks are injected before step 0, possibly before a late agent joins.
-    let mut orders_seen: u64 = 0;
-    let mut relayed = (u64::MAX, Command::WAIT);
     let mut armed_for = protocol::NO_STEP;
     let mut last_heartbeat = u64::MAX;
     let mut heard = Instant::now();
-    let mut xs: Vec<State> = vec![[0.0; protocol::MAX_DIM]; degree];
+    let mut xs: Vec<State> = vec![[0.0; protocol::MAX_DIM]; stepper.neighbors().len()];
     loop {
         // Wait for the tick of step k (or STOP).
         let waiting = Instant::now();
         let tick = loop {
-            let t = *ports.tick.get();
-            // A leader passes every new tick on to the followers that sleep for it
-            // before doing its own work; everyone for STOP.
-            if let Some(Relay { followers, armed }) = &mut ports.relay
-                && (t.step, t.command) != relayed
-                && t.command != Command::WAIT
-            {
-                relayed = (t.step, t.command);
-                followers.notify(|m| t.command == Command::STOP || *armed[m].get() == t.step);
-            }
-            if t.command == Command::STOP {
+            let t = transport.tick();
+            if t.command == protocol::Command::STOP {
                 return Ok(Outcome { steps: k });
             }
-            if t.command == Command::RUN && t.step == k {
+            if t.command == protocol::Command::RUN && t.step == k {
                 break t;
             }
             if t.heartbeat != last_heartbeat {
@@ -450,16 +278,13 @@ pub fn run(opts: &AgentOptions, stop: &AtomicBool) -> Result<Outcome, AgentError
                 heard = Instant::now();
             } else if heard.elapsed() >= Duration::from_millis(protocol::COORDINATOR_SILENCE_MS) {
                 return Err(AgentError::CoordinatorGone {
-                    id: opts.id,
+                    id,
                     step: k,
                     silence_ms: heard.elapsed().as_millis() as u64,
                 });
             }
             if stop.load(Ordering::Relaxed) {
-                return Err(AgentError::Terminated {
-                    id: opts.id,
-                    step: k,
-                });
+                return Err(AgentError::Terminated { id, step: k });
             }
             if !spin.is_zero() && waiting.elapsed() < spin {
                 // Yield, not a bare spin: N processes share 2 cores, and the one
@@ -470,74 +295,222 @@ pub fn run(opts: &AgentOptions, stop: &AtomicBool) -> Result<Outcome, AgentError
             if armed_for != k {
                 // Say what we sleep for, then look at the tick once more before
                 // sleeping: whoever writes it next sees this (see `wake`).
-                wake::arm(|| ports.armed.update_with_copy(k));
+                transport.arm(k);
                 armed_for = k;
                 continue;
             }
-            // However it ended (a signal: the stop flag decides, above), look again.
-            let _: Woken = ports
-                .wake
-                .wait()
-                .map_err(ipc("waiting on the wake socket"))?;
+            transport.wait()?;
         };
         last_heartbeat = tick.heartbeat;
         heard = Instant::now();
+
         // Read the neighbours' step-k states, checking every step number.
-        let s = slot(k) as usize;
-        for (j, entry) in ports.neighbors.iter().enumerate() {
-            let sample = *entry[s].get();
+        for (slot, &neighbor) in stepper.neighbors().iter().enumerate() {
+            let sample = transport.neighbor(law::Neighbor { slot, id: neighbor }, k);
             if sample.step != k {
                 return Err(AgentError::StaleNeighbor {
-                    id: opts.id,
-                    neighbor: plan.neighbors[j] as usize,
+                    id,
+                    neighbor,
                     found: sample.step,
                     expected: k,
                 });
             }
-            xs[j] = sample.x;
+            xs[slot] = sample.x;
         }
         // Orders received by now take effect at their step (or now, if late); the
-        // schedule decides the law.
-        let count = *ports.attack_count.get();
-        if count.saturating_sub(orders_seen) > protocol::ATTACK_SLOTS as u64 {
-            tracing::warn!(
-                id = opts.id,
-                lost = count - orders_seen - protocol::ATTACK_SLOTS as u64,
-                "attack orders overwritten before they were read"
-            );
-            orders_seen = count - protocol::ATTACK_SLOTS as u64;
-        }
-        while orders_seen < count {
-            let wire =
-                *ports.attack_slots[(orders_seen % protocol::ATTACK_SLOTS as u64) as usize].get();
-            orders_seen += 1;
-            if wire.targets(opts.id)
+        // stepper's schedule decides the law.
+        let lost = transport.orders(&mut |wire| {
+            if wire.targets(id)
                 && let Some(order) = wire.order()
             {
                 if order.at < k {
                     tracing::warn!(
-                        id = opts.id,
+                        id,
                         at = order.at,
                         step = k,
                         "attack order arrived late; applied now"
                     );
                 }
-                tracing::info!(id = opts.id, at = order.at, "attack order received");
+                tracing::info!(id, at = order.at, "attack order received");
                 stepper.push(order);
             }
+        });
+        if lost > 0 {
+            tracing::warn!(id, lost, "attack orders overwritten before they were read");
         }
         let epoch = stepper.gain_epoch();
         x = stepper.step(k, &x, &tick.control(), |n| &xs[n.slot]);
         if stepper.gain_epoch() != epoch {
             // A redesigned K takes effect for every agent at the same step.
             tracing::info!(
-                id = opts.id,
+                id,
                 step = k,
                 epoch = stepper.gain_epoch(),
                 "switched to a new gain"
             );
         }
         k += 1;
-        ports.own[slot(k) as usize].update_with_copy(StateSample { step: k, x });
+        transport.publish(StateSample { step: k, x });
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    //! The agent's loop over a second transport: an in-memory swarm of threads,
+    //! driven by a test clock, must compute what the steppers compute directly.
+    use super::*;
+    use crate::protocol::{AttackOrder, Command, IpcError, Tick, slot};
+    use law::{AgentSet, Control, Grounding, Neighbor, Order};
+    use std::sync::{Arc, Mutex};
+
+    struct Mem {
+        tick: Mutex<Tick>,
+        states: Vec<Mutex<[StateSample; 2]>>,
+        orders: Mutex<Vec<AttackOrder>>,
+    }
+
+    struct MemTransport {
+        swarm: Arc<Mem>,
+        id: usize,
+        seen: usize,
+    }
+
+    impl Transport for MemTransport {
+        fn tick(&mut self) -> Tick {
+            *self.swarm.tick.lock().unwrap()
+        }
+        fn neighbor(&self, n: Neighbor, step: u64) -> StateSample {
+            self.swarm.states[n.id].lock().unwrap()[slot(step) as usize]
+        }
+        fn publish(&mut self, s: StateSample) {
+            self.swarm.states[self.id].lock().unwrap()[slot(s.step) as usize] = s;
+        }
+        fn arm(&mut self, _step: u64) {}
+        fn wait(&mut self) -> Result<(), IpcError> {
+            std::thread::sleep(Duration::from_micros(50));
+            Ok(())
+        }
+        fn orders(&mut self, take: &mut dyn FnMut(AttackOrder)) -> u64 {
+            let orders = self.swarm.orders.lock().unwrap();
+            for o in &orders[self.seen..] {
+                take(*o);
+            }
+            self.seen = orders.len();
+            0
+        }
+    }
+
+    /// Agent i of a 4-cycle with the paper's unstable 2-state agent.
+    fn plan(i: usize) -> AgentPlan {
+        let mut p = AgentPlan::EMPTY;
+        p.id = i as u64;
+        p.dim = 2;
+        p.degree = 2;
+        p.a[0] = 1.07;
+        p.a[1] = 1.0;
+        p.a[protocol::MAX_DIM + 1] = 1.0;
+        p.b[1] = 1.0;
+        p.k[..2].copy_from_slice(&[0.0476, 0.2036]);
+        p.x0[..2].copy_from_slice(&[i as f64 - 1.5, 0.25 * i as f64]);
+        let mut nb = [(i + 1) % 4, (i + 3) % 4];
+        nb.sort_unstable();
+        p.neighbors[0] = nb[0] as u64;
+        p.neighbors[1] = nb[1] as u64;
+        p
+    }
+
+    #[test]
+    fn the_loop_over_an_in_memory_transport_equals_the_steppers() {
+        const STEPS: u64 = 30;
+        let swarm = Arc::new(Mem {
+            tick: Mutex::new(Tick::INITIAL),
+            states: (0..4)
+                .map(|_| Mutex::new([StateSample::EMPTY; 2]))
+                .collect(),
+            orders: Mutex::new(Vec::new()),
+        });
+        // Agent 2 frozen from step 10, before the swarm starts (as a scenario's).
+        let freeze = Order {
+            at: 10,
+            what: Grounding::Freeze { c: None },
+        };
+        swarm.orders.lock().unwrap().push(AttackOrder::new(
+            &AgentSet::from_ids(&[2]).unwrap(),
+            &freeze,
+        ));
+        // From step 20: a new gain, and agent 3 grounded onto a relay.
+        let mut defended = Control::INITIAL;
+        defended.gain_epoch = 1;
+        defended.gain[..2].copy_from_slice(&[0.03, 0.25]);
+        defended.grounded = AgentSet::from_ids(&[3]).unwrap();
+        defended.relay[..2].copy_from_slice(&[0.5, -0.5]);
+        let control_at = |k: u64| {
+            if k >= 20 { defended } else { Control::INITIAL }
+        };
+
+        let stop = Arc::new(AtomicBool::new(false));
+        let agents: Vec<_> = (0..4)
+            .map(|id| {
+                let (swarm, stop) = (Arc::clone(&swarm), Arc::clone(&stop));
+                std::thread::spawn(move || {
+                    let mut t = MemTransport { swarm, id, seen: 0 };
+                    step_loop(&mut t, &plan(id), &stop)
+                })
+            })
+            .collect();
+        let wait_for = |step: u64| {
+            let deadline = Instant::now() + Duration::from_secs(10);
+            loop {
+                let states: Vec<StateSample> = swarm
+                    .states
+                    .iter()
+                    .map(|s| s.lock().unwrap()[slot(step) as usize])
+                    .collect();
+                if states.iter().all(|s| s.step == step) {
+                    return states;
+                }
+                assert!(Instant::now() < deadline, "step {step} not delivered");
+                std::thread::yield_now();
+            }
+        };
+        let mut recorded = vec![wait_for(0)];
+        for k in 0..STEPS {
+            *swarm.tick.lock().unwrap() = Tick {
+                step: k,
+                command: Command::RUN,
+                heartbeat: k + 1,
+                ..Tick::INITIAL
+            }
+            .with_control(&control_at(k));
+            recorded.push(wait_for(k + 1));
+        }
+        swarm.tick.lock().unwrap().command = Command::STOP;
+        for a in agents {
+            let outcome = a.join().unwrap().unwrap();
+            assert_eq!(outcome.steps, STEPS);
+        }
+
+        // The same steps, computed by the steppers directly.
+        let mut steppers: Vec<AgentStepper> =
+            (0..4).map(|i| stepper_of(&plan(i)).unwrap()).collect();
+        steppers[2].push(freeze);
+        let mut x: Vec<State> = (0..4).map(|i| plan(i).x0).collect();
+        for k in 0..STEPS {
+            let prev = x.clone();
+            for (i, st) in steppers.iter_mut().enumerate() {
+                x[i] = st.step(k, &prev[i], &control_at(k), |n| &prev[n.id]);
+            }
+            for (i, s) in recorded[k as usize + 1].iter().enumerate() {
+                assert_eq!(
+                    s.x.map(f64::to_bits),
+                    x[i].map(f64::to_bits),
+                    "agent {i}, step {}",
+                    k + 1
+                );
+            }
+        }
+        // The attack and the defence both showed.
+        assert_eq!(recorded[11][2].x, recorded[12][2].x, "agent 2 frozen");
+        assert_eq!(recorded[21][3].x, defended.relay, "agent 3 on the relay");
     }
 }

@@ -26,13 +26,12 @@
 
 use crate::plan::Plan;
 use crate::record::Recorder;
-use agent::protocol::{self, Command, Limits, StateSample, SwarmInfo, Tick, slot};
+use agent::protocol::{
+    self, AttackBoard, ClockBoard, Command, IpcError, PlanBoard, StateBoard, Tick,
+};
 use agent::wake::WakeNotifier;
 use iceoryx2::node::NodeView;
-use iceoryx2::port::reader::EntryHandle;
-use iceoryx2::port::writer::EntryHandleMut;
 use iceoryx2::prelude::*;
-use iceoryx2::service::port_factory::blackboard;
 use law::State;
 use std::os::unix::process::CommandExt;
 use std::path::PathBuf;
@@ -159,12 +158,15 @@ const SCAN_PERIOD: Duration = Duration::from_millis(500);
 #[derive(Debug, Error)]
 #[non_exhaustive]
 pub enum RunError {
-    /// Occurs when an iceoryx2 operation fails.
+    /// Occurs when an IPC operation fails.
+    #[error(transparent)]
+    Ipc(#[from] IpcError),
+    /// Occurs when the swarm's name or root cannot be used.
     #[error("{what}: {detail}")]
-    Ipc {
+    Setup {
         /// What was attempted.
         what: String,
-        /// iceoryx2's error.
+        /// Why it cannot be done.
         detail: String,
     },
     /// Occurs when a coordinator of the same swarm is alive.
@@ -246,14 +248,6 @@ pub enum RunError {
     Io(#[from] std::io::Error),
 }
 
-fn ipc<E: std::fmt::Debug>(what: impl Into<String>) -> impl FnOnce(E) -> RunError {
-    let what = what.into();
-    move |e| RunError::Ipc {
-        what,
-        detail: format!("{e:?}"),
-    }
-}
-
 fn abbreviate(ids: &[usize]) -> String {
     let shown: Vec<String> = ids.iter().take(8).map(usize::to_string).collect();
     if ids.len() > 8 {
@@ -280,17 +274,16 @@ pub struct RunStats {
     pub agents_cpu: Option<f64>,
 }
 
+/// The swarm's boards, as the coordinator created them, and the leaders' wake
+/// sockets.
 struct Services {
-    _plan: blackboard::PortFactory<Ipc, u64>,
-    info: EntryHandleMut<Ipc, u64, SwarmInfo>,
-    _states: Vec<blackboard::PortFactory<Ipc, u64>>,
-    states: Vec<[EntryHandle<Ipc, u64, StateSample>; 2]>,
-    _control: blackboard::PortFactory<Ipc, u64>,
-    tick: EntryHandleMut<Ipc, u64, Tick>,
-    /// The group leaders' wake sockets and armed entries, in one order.
+    plan: PlanBoard,
+    states: Vec<StateBoard>,
+    clock: ClockBoard,
+    /// The group leaders' wake sockets, in the order of `leaders`.
     go: WakeNotifier,
-    leaders_armed: Vec<EntryHandle<Ipc, u64, u64>>,
-    _attack: blackboard::PortFactory<Ipc, u64>,
+    leaders: Vec<usize>,
+    _attack: AttackBoard,
 }
 
 /// One running swarm, owned by the coordinator.
@@ -317,105 +310,25 @@ fn create_services(
 ) -> Result<Services, RunError> {
     let swarm = &plan.name;
     let n = plan.n();
-    let limits = Limits {
-        n,
-        d: plan.graph.max_degree(),
-    };
-    let wide = limits.swarm_wide();
-    let mut builder = node
-        .service_builder(&protocol::plan_service(swarm).map_err(ipc("plan name"))?)
-        .blackboard_creator::<u64>()
-        .max_readers(wide)
-        .max_nodes(wide)
-        .add::<SwarmInfo>(
-            protocol::INFO_KEY,
-            SwarmInfo {
-                n_agents: n as u64,
-                ready: 0,
-            },
-        );
-    for i in 0..n {
-        builder = builder.add::<protocol::AgentPlan>(i as u64, plan.agent_plan(i, spin_us, pin));
-    }
-    let plan_svc = builder.create().map_err(ipc("creating the plan board"))?;
-    let info = plan_svc
-        .writer_builder()
-        .create()
-        .map_err(ipc("plan writer"))?
-        .entry::<SwarmInfo>(&protocol::INFO_KEY)
-        .map_err(ipc("plan info entry"))?;
-    let mut state_svcs = Vec::with_capacity(n);
-    let mut states = Vec::with_capacity(n);
-    let leaders = protocol::group_leaders(n);
-    let mut leaders_armed = Vec::with_capacity(leaders.len());
-    for i in 0..n {
-        let d = plan.graph.degree(i);
-        let l = Limits { n, d };
-        let svc = node
-            .service_builder(&protocol::state_service(swarm, i).map_err(ipc("state name"))?)
-            .blackboard_creator::<u64>()
-            .max_readers(l.state_readers())
-            .max_nodes(l.state_nodes())
-            .add::<StateSample>(0, StateSample::EMPTY)
-            .add::<StateSample>(1, StateSample::EMPTY)
-            .add::<u64>(protocol::ARMED_KEY, protocol::NO_STEP)
-            .create()
-            .map_err(ipc(format!("creating agent {i}'s state board")))?;
-        let r = svc.reader_builder().create().map_err(ipc("state reader"))?;
-        if leaders.contains(&i) {
-            leaders_armed.push(
-                r.entry::<u64>(&protocol::ARMED_KEY)
-                    .map_err(ipc("armed entry"))?,
-            );
-        }
-        states.push([
-            r.entry::<StateSample>(&0).map_err(ipc("state slot 0"))?,
-            r.entry::<StateSample>(&1).map_err(ipc("state slot 1"))?,
-        ]);
-        state_svcs.push(svc);
-    }
-    let control = node
-        .service_builder(&protocol::control_service(swarm).map_err(ipc("control name"))?)
-        .blackboard_creator::<u64>()
-        .max_readers(wide)
-        .max_nodes(wide)
-        .add::<Tick>(protocol::TICK_KEY, Tick::INITIAL)
-        .create()
-        .map_err(ipc("creating the control board"))?;
-    let tick = control
-        .writer_builder()
-        .create()
-        .map_err(ipc("control writer"))?
-        .entry::<Tick>(&protocol::TICK_KEY)
-        .map_err(ipc("tick entry"))?;
+    let plans: Vec<protocol::AgentPlan> =
+        (0..n).map(|i| plan.agent_plan(i, spin_us, pin)).collect();
+    let plan_board = PlanBoard::create(node, swarm, &plans)?;
+    let states = (0..n)
+        .map(|i| StateBoard::create(node, swarm, i, plan.graph.degree(i)))
+        .collect::<Result<Vec<_>, _>>()?;
+    let clock = ClockBoard::create(node, swarm, n)?;
     // The agents bind their wake sockets in here when they join.
     let wake_dir = protocol::wake_dir(swarm);
-    std::fs::create_dir_all(&wake_dir).map_err(|e| RunError::Ipc {
-        what: format!("creating {wake_dir}"),
-        detail: e.to_string(),
-    })?;
+    std::fs::create_dir_all(&wake_dir).map_err(protocol::ipc(format!("creating {wake_dir}")))?;
+    let leaders = protocol::group_leaders(n);
     let go = WakeNotifier::new(leaders.iter().map(|&i| protocol::wake_socket(swarm, i)));
-    // The fault-injection port. The coordinator only creates it (sized for every
-    // agent and a few attackers) and never reads it: the defender is not told.
-    let mut attack = node
-        .service_builder(&protocol::attack_service(swarm).map_err(ipc("attack name"))?)
-        .blackboard_creator::<u64>()
-        .max_readers(n + protocol::ATTACK_EXTRA_READERS)
-        .max_nodes(wide)
-        .add::<u64>(protocol::ATTACK_COUNT_KEY, 0);
-    for i in 0..protocol::ATTACK_SLOTS as u64 {
-        attack = attack.add::<protocol::AttackOrder>(i, protocol::AttackOrder::NONE);
-    }
-    let attack = attack.create().map_err(ipc("creating the attack port"))?;
+    let attack = AttackBoard::create(node, swarm, n)?;
     Ok(Services {
-        _plan: plan_svc,
-        info,
-        _states: state_svcs,
+        plan: plan_board,
         states,
-        _control: control,
-        tick,
+        clock,
         go,
-        leaders_armed,
+        leaders,
         _attack: attack,
     })
 }
@@ -424,7 +337,7 @@ fn create_services(
 /// the swarm is alive; waits briefly for orphaned agents (they exit by themselves
 /// once the heartbeat stops).
 pub fn clean_stale(swarm: &str) -> Result<(), RunError> {
-    let cfg = protocol::swarm_config(swarm).map_err(ipc("swarm config"))?;
+    let cfg = protocol::swarm_config(swarm).map_err(IpcError::from)?;
     let root = protocol::swarm_root(swarm);
     if !std::path::Path::new(&root).exists() {
         remove_prefixed_shm(swarm);
@@ -508,22 +421,16 @@ impl<'a> Swarm<'a> {
         opts: RunOptions,
         signal: &'a AtomicUsize,
     ) -> Result<Swarm<'a>, RunError> {
-        let cfg = protocol::swarm_config(&plan.name).map_err(ipc("swarm config"))?;
+        let cfg = protocol::swarm_config(&plan.name).map_err(IpcError::from)?;
         // Before anything exists: the longest wake-socket path must fit a Unix
         // socket address, or every agent would fail to join.
         let longest = protocol::wake_socket(&plan.name, plan.n().saturating_sub(1));
-        std::os::unix::net::SocketAddr::from_pathname(&longest).map_err(|e| RunError::Ipc {
+        std::os::unix::net::SocketAddr::from_pathname(&longest).map_err(|e| RunError::Setup {
             what: format!("the wake socket path {}", longest.display()),
             detail: format!("{e}; set {} to a shorter directory", protocol::SHM_BASE_ENV),
         })?;
         clean_stale(&plan.name)?;
-        let name = NodeName::new(protocol::COORDINATOR_NODE).map_err(ipc("node name"))?;
-        let node = NodeBuilder::new()
-            .name(&name)
-            .config(&cfg)
-            .signal_handling_mode(SignalHandlingMode::Disabled)
-            .create::<Ipc>()
-            .map_err(ipc("creating the coordinator's node"))?;
+        let node = protocol::swarm_node(&cfg, protocol::COORDINATOR_NODE)?;
         let mut swarm = Swarm {
             plan,
             opts,
@@ -557,10 +464,7 @@ impl<'a> Swarm<'a> {
         let services = create_services(&node, plan, spin_us, pin);
         swarm.node = Some(node);
         let services = services?;
-        services.info.update_with_copy(SwarmInfo {
-            n_agents: plan.n() as u64,
-            ready: 1,
-        });
+        services.plan.mark_ready();
         swarm.services = Some(services);
         Ok(swarm)
     }
@@ -582,7 +486,7 @@ impl<'a> Swarm<'a> {
             relay: self.current.relay,
             ..tick
         };
-        self.svc().tick.update_with_copy(self.current);
+        self.svc().clock.publish(self.current);
     }
 
     /// Wakes the group leaders that sleep for the tick just written (all of them
@@ -590,10 +494,15 @@ impl<'a> Swarm<'a> {
     fn fire_go(&mut self) {
         let tick = self.current;
         if let Some(Services {
-            go, leaders_armed, ..
+            go,
+            leaders,
+            states,
+            ..
         }) = self.services.as_mut()
         {
-            go.notify(|l| tick.command == Command::STOP || *leaders_armed[l].get() == tick.step);
+            go.notify(|l| {
+                tick.command == Command::STOP || states[leaders[l]].reader().armed() == tick.step
+            });
         }
     }
 
@@ -685,7 +594,6 @@ impl<'a> Swarm<'a> {
 
     /// Waits until every state entry holds step `target`; fills `self.xs`.
     fn collect(&mut self, target: u64, timeout: Duration, joining: bool) -> Result<(), RunError> {
-        let s = slot(target) as usize;
         let spin = Duration::from_micros(self.opts.spin_us.unwrap_or(0));
         let first_nap = if self.opts.rate_hz.is_some() && !joining {
             self.steps.first_nap()
@@ -707,7 +615,7 @@ impl<'a> Swarm<'a> {
                     .expect("services exist while the swarm runs")
                     .states;
                 while let Some(&i) = pending.last() {
-                    let sample = *states[i][s].get();
+                    let sample = states[i].reader().sample(target);
                     if sample.step != target {
                         break;
                     }

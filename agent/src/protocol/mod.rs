@@ -25,6 +25,13 @@
 //! so two swarms never meet and a swarm's files can be removed without touching
 //! anybody else's.
 
+mod boards;
+
+pub use boards::{
+    AttackBoard, AttackInbox, AttackSender, ClockBoard, ClockReader, PlanBoard, PlanReader,
+    StateBoard, StateOpenError, StateReader, StateWriter, is_missing,
+};
+
 use iceoryx2::config::Config;
 use iceoryx2::prelude::*;
 use law::{AgentSet, Control, Law, Order};
@@ -249,6 +256,65 @@ impl AgentPlan {
         neighbors: [0; MAX_DEGREE],
         neighbor_h: [0.0; MAX_DEGREE * MAX_DIM],
     };
+}
+
+/// A failed operation on the swarm's IPC (iceoryx2, a wake socket): what was
+/// attempted, and the error underneath, kept as the source.
+#[derive(Debug, Error)]
+#[error("{what}: {source}")]
+pub struct IpcError {
+    what: String,
+    #[source]
+    source: Box<dyn std::error::Error + Send + Sync + 'static>,
+}
+
+impl IpcError {
+    /// An error of `what` caused by `source`.
+    pub fn new(
+        what: impl Into<String>,
+        source: impl std::error::Error + Send + Sync + 'static,
+    ) -> IpcError {
+        IpcError {
+            what: what.into(),
+            source: Box::new(source),
+        }
+    }
+
+    /// What was attempted.
+    pub fn what(&self) -> &str {
+        &self.what
+    }
+
+    /// Whether the error underneath is `e`.
+    pub fn source_is<E: std::error::Error + PartialEq + 'static>(&self, e: &E) -> bool {
+        self.source.downcast_ref::<E>() == Some(e)
+    }
+}
+
+impl From<ProtocolError> for IpcError {
+    fn from(e: ProtocolError) -> IpcError {
+        IpcError::new("deriving a name", e)
+    }
+}
+
+/// `map_err(ipc("what"))`: an [`IpcError`] of `what`. `what` becomes a `String`
+/// only on failure: this runs on the step's hot path.
+pub fn ipc<W: Into<String>, E: std::error::Error + Send + Sync + 'static>(
+    what: W,
+) -> impl FnOnce(E) -> IpcError {
+    move |e| IpcError::new(what, e)
+}
+
+/// The iceoryx2 node `name` of a swarm, with iceoryx2's own signal handling off
+/// (each binary handles its signals).
+pub fn swarm_node(cfg: &Config, name: &str) -> Result<Node<Ipc>, IpcError> {
+    let node_name = NodeName::new(name).map_err(ipc(format!("node name {name:?}")))?;
+    NodeBuilder::new()
+        .name(&node_name)
+        .config(cfg)
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<Ipc>()
+        .map_err(ipc(format!("creating the node {name:?}")))
 }
 
 /// Protocol-level errors: names and configuration.
@@ -546,31 +612,6 @@ pub fn agent_node_name(id: usize) -> String {
 /// Parses an agent node name back into its id.
 pub fn agent_id_of_node(name: &str) -> Option<usize> {
     name.strip_prefix("agent-")?.parse().ok()
-}
-
-/// Service limits derived from the swarm's size.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct Limits {
-    /// Agents N.
-    pub n: usize,
-    /// Largest degree d.
-    pub d: usize,
-}
-
-impl Limits {
-    /// Readers of one state blackboard.
-    pub fn state_readers(&self) -> usize {
-        self.d + EXTRA_STATE_READERS
-    }
-    /// Nodes on one state blackboard: the writer, readers, the creator.
-    pub fn state_nodes(&self) -> usize {
-        self.d + EXTRA_STATE_READERS + 2
-    }
-    /// Readers (and nodes) of the swarm-wide services: every agent, the coordinator,
-    /// and a few observers (attackers).
-    pub fn swarm_wide(&self) -> usize {
-        self.n + 8
-    }
 }
 
 #[cfg(test)]

@@ -1,0 +1,477 @@
+//! The swarm's four boards, each one type that owns its layout — its keys, its
+//! reader and node counts, and the order of its writes — with a creating side
+//! (the coordinator's) and an opening side (agents', attackers'). Nothing else in
+//! the project names a key, sizes a service or opens a port.
+//!
+//! | board | creator | opener(s) |
+//! |---|---|---|
+//! | `S/plan` | [`PlanBoard`] | [`PlanReader`] (agents, attackers) |
+//! | `S/agent/<i>/state` | [`StateBoard`] (reads every state) | [`StateWriter`] (agent i, or a bridge), [`StateReader`] (neighbours, the group's leader) |
+//! | `S/control` | [`ClockBoard`] (writes the tick) | [`ClockReader`] (agents, attackers) |
+//! | `S/attack` | [`AttackBoard`] (never read) | [`AttackInbox`] (agents), [`AttackSender`] (attackers) |
+
+use super::{
+    ARMED_KEY, ATTACK_COUNT_KEY, ATTACK_EXTRA_READERS, ATTACK_SLOTS, AgentPlan, AttackOrder,
+    EXTRA_STATE_READERS, INFO_KEY, Ipc, IpcError, NO_STEP, ProtocolError, StateSample, SwarmInfo,
+    TICK_KEY, Tick, attack_service, control_service, ipc, plan_service, slot, state_service,
+};
+use iceoryx2::port::reader::EntryHandle;
+use iceoryx2::port::writer::EntryHandleMut;
+use iceoryx2::prelude::*;
+use iceoryx2::service::builder::blackboard::BlackboardOpenError;
+use iceoryx2::service::port_factory::blackboard::PortFactory;
+use std::time::{Duration, Instant};
+
+/// Readers (and nodes) of the swarm-wide boards beyond the agents: the coordinator
+/// and a few observers (attackers).
+const SWARM_WIDE_EXTRA: usize = 8;
+
+/// Readers and nodes of the swarm-wide boards of N agents.
+fn swarm_wide(n: usize) -> usize {
+    n + SWARM_WIDE_EXTRA
+}
+
+fn open_board(
+    node: &Node<Ipc>,
+    name: Result<ServiceName, ProtocolError>,
+    what: &str,
+) -> Result<PortFactory<Ipc, u64>, IpcError> {
+    node.service_builder(&name?)
+        .blackboard_opener::<u64>()
+        .max_readers(1)
+        .max_nodes(1)
+        .open()
+        .map_err(ipc(format!("opening {what}")))
+}
+
+/// Whether an error is "this board does not exist" (as opposed to half-made or
+/// refused): a swarm that is gone, not one still being set up.
+pub fn is_missing(e: &IpcError) -> bool {
+    e.source_is(&BlackboardOpenError::DoesNotExist)
+}
+
+// ---------------------------------------------------------------------------
+// S/plan
+
+/// The plan board's creating side: every agent's [`AgentPlan`] and the
+/// [`SwarmInfo`], which says "ready" once the plans are in.
+pub struct PlanBoard {
+    _service: PortFactory<Ipc, u64>,
+    info: EntryHandleMut<Ipc, u64, SwarmInfo>,
+    n: usize,
+}
+
+impl PlanBoard {
+    /// Creates `S/plan` holding `plans` (agent i's at key i), not yet ready.
+    pub fn create(node: &Node<Ipc>, swarm: &str, plans: &[AgentPlan]) -> Result<Self, IpcError> {
+        let n = plans.len();
+        let wide = swarm_wide(n);
+        let mut builder = node
+            .service_builder(&plan_service(swarm)?)
+            .blackboard_creator::<u64>()
+            .max_readers(wide)
+            .max_nodes(wide)
+            .add::<SwarmInfo>(
+                INFO_KEY,
+                SwarmInfo {
+                    n_agents: n as u64,
+                    ready: 0,
+                },
+            );
+        for (i, p) in plans.iter().enumerate() {
+            builder = builder.add::<AgentPlan>(i as u64, *p);
+        }
+        let service = builder.create().map_err(ipc("creating the plan board"))?;
+        let info = service
+            .writer_builder()
+            .create()
+            .map_err(ipc("plan writer"))?
+            .entry::<SwarmInfo>(&INFO_KEY)
+            .map_err(ipc("plan info entry"))?;
+        Ok(PlanBoard {
+            _service: service,
+            info,
+            n,
+        })
+    }
+
+    /// Marks the plans ready: agents waiting for them go on.
+    pub fn mark_ready(&self) {
+        self.info.update_with_copy(SwarmInfo {
+            n_agents: self.n as u64,
+            ready: 1,
+        });
+    }
+}
+
+/// The plan board's opening side.
+pub struct PlanReader {
+    reader: iceoryx2::port::reader::Reader<Ipc, u64>,
+    info: EntryHandle<Ipc, u64, SwarmInfo>,
+}
+
+impl PlanReader {
+    /// Opens `S/plan`. The coordinator may still be creating it: an error that
+    /// is not [`is_missing`] may pass on a retry.
+    pub fn open(node: &Node<Ipc>, swarm: &str) -> Result<Self, IpcError> {
+        let service = node
+            .service_builder(&plan_service(swarm)?)
+            .blackboard_opener::<u64>()
+            .max_readers(1)
+            .max_nodes(1)
+            .open()
+            .map_err(ipc("opening the plan"))?;
+        let reader = service
+            .reader_builder()
+            .create()
+            .map_err(ipc("plan reader"))?;
+        let info = reader
+            .entry::<SwarmInfo>(&INFO_KEY)
+            .map_err(ipc("plan info entry"))?;
+        Ok(PlanReader { reader, info })
+    }
+
+    /// The swarm's facts: N, and whether the plans are in yet.
+    pub fn info(&self) -> SwarmInfo {
+        *self.info.get()
+    }
+
+    /// Agent `id`'s plan (check `id` against [`PlanReader::info`] first).
+    pub fn agent(&self, id: usize) -> Result<AgentPlan, IpcError> {
+        Ok(*self
+            .reader
+            .entry::<AgentPlan>(&(id as u64))
+            .map_err(ipc(format!("agent {id}'s plan entry")))?
+            .get())
+    }
+}
+
+// ---------------------------------------------------------------------------
+// S/agent/<i>/state
+
+/// Reads one agent's state board: the slot of a step and the "armed" entry.
+pub struct StateReader {
+    slots: [EntryHandle<Ipc, u64, StateSample>; 2],
+    armed: EntryHandle<Ipc, u64, u64>,
+}
+
+impl StateReader {
+    fn of(service: &PortFactory<Ipc, u64>, id: usize) -> Result<Self, IpcError> {
+        let r = service
+            .reader_builder()
+            .create()
+            .map_err(ipc(format!("agent {id}'s state reader")))?;
+        Ok(StateReader {
+            slots: [
+                r.entry::<StateSample>(&0)
+                    .map_err(ipc(format!("agent {id}'s state slot 0")))?,
+                r.entry::<StateSample>(&1)
+                    .map_err(ipc(format!("agent {id}'s state slot 1")))?,
+            ],
+            armed: r
+                .entry::<u64>(&ARMED_KEY)
+                .map_err(ipc(format!("agent {id}'s armed entry")))?,
+        })
+    }
+
+    /// Opens agent `id`'s state board for reading (a neighbour, a leader).
+    pub fn open(node: &Node<Ipc>, swarm: &str, id: usize) -> Result<Self, IpcError> {
+        let service = open_board(
+            node,
+            state_service(swarm, id),
+            &format!("agent {id}'s state"),
+        )?;
+        Self::of(&service, id)
+    }
+
+    /// What the slot of `step` holds: the state of `step`, or of `step` ± 2 (or
+    /// nothing yet) — the caller checks `StateSample::step`.
+    pub fn sample(&self, step: u64) -> StateSample {
+        *self.slots[slot(step) as usize].get()
+    }
+
+    /// The step whose tick the agent is about to block for ([`NO_STEP`]: none).
+    pub fn armed(&self) -> u64 {
+        *self.armed.get()
+    }
+}
+
+/// One agent's state board, creating side: created empty, sized for the agent's
+/// degree, and read by the coordinator.
+pub struct StateBoard {
+    _service: PortFactory<Ipc, u64>,
+    reader: StateReader,
+}
+
+impl StateBoard {
+    /// Creates agent `id`'s board for `degree` neighbours as readers, plus
+    /// [`EXTRA_STATE_READERS`] (the coordinator, the group's leader, an observer).
+    pub fn create(
+        node: &Node<Ipc>,
+        swarm: &str,
+        id: usize,
+        degree: usize,
+    ) -> Result<Self, IpcError> {
+        let readers = degree + EXTRA_STATE_READERS;
+        let service = node
+            .service_builder(&state_service(swarm, id)?)
+            .blackboard_creator::<u64>()
+            .max_readers(readers)
+            // The writer, the readers, the creator.
+            .max_nodes(readers + 2)
+            .add::<StateSample>(0, StateSample::EMPTY)
+            .add::<StateSample>(1, StateSample::EMPTY)
+            .add::<u64>(ARMED_KEY, NO_STEP)
+            .create()
+            .map_err(ipc(format!("creating agent {id}'s state board")))?;
+        let reader = StateReader::of(&service, id)?;
+        Ok(StateBoard {
+            _service: service,
+            reader,
+        })
+    }
+
+    /// The board's reader.
+    pub fn reader(&self) -> &StateReader {
+        &self.reader
+    }
+}
+
+/// Why an agent's state board cannot be written.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum StateOpenError {
+    /// Occurs when another process already holds the board's writer: that id runs.
+    #[error("the state board already has a writer")]
+    Taken,
+    /// Occurs when the board cannot be opened.
+    #[error(transparent)]
+    Ipc(#[from] IpcError),
+}
+
+/// The writing side of one agent's state board: the agent itself (or a bridge
+/// mirroring a remote agent). One writer at a time: holding it is holding the id.
+pub struct StateWriter {
+    slots: [EntryHandleMut<Ipc, u64, StateSample>; 2],
+    armed: EntryHandleMut<Ipc, u64, u64>,
+}
+
+impl StateWriter {
+    /// Opens agent `id`'s board and takes its writer.
+    pub fn open(node: &Node<Ipc>, swarm: &str, id: usize) -> Result<Self, StateOpenError> {
+        let service = open_board(
+            node,
+            state_service(swarm, id),
+            &format!("agent {id}'s state"),
+        )?;
+        let w = service
+            .writer_builder()
+            .create()
+            .map_err(|_| StateOpenError::Taken)?;
+        Ok(StateWriter {
+            slots: [
+                w.entry::<StateSample>(&0)
+                    .map_err(ipc(format!("agent {id}'s state slot 0")))?,
+                w.entry::<StateSample>(&1)
+                    .map_err(ipc(format!("agent {id}'s state slot 1")))?,
+            ],
+            armed: w
+                .entry::<u64>(&ARMED_KEY)
+                .map_err(ipc(format!("agent {id}'s armed entry")))?,
+        })
+    }
+
+    /// Publishes a state into its step's slot (by parity: a fast neighbour
+    /// writing step k + 1 never overwrites the step-k state a slow one reads).
+    pub fn publish(&self, sample: StateSample) {
+        self.slots[slot(sample.step) as usize].update_with_copy(sample);
+    }
+
+    /// Writes "armed = step" (the caller fences; see `crate::wake::arm`).
+    pub fn arm(&self, step: u64) {
+        self.armed.update_with_copy(step);
+    }
+}
+
+// ---------------------------------------------------------------------------
+// S/control
+
+/// The clock's creating side: the coordinator, its only writer.
+pub struct ClockBoard {
+    _service: PortFactory<Ipc, u64>,
+    tick: EntryHandleMut<Ipc, u64, Tick>,
+}
+
+impl ClockBoard {
+    /// Creates `S/control` for N agents, holding [`Tick::INITIAL`].
+    pub fn create(node: &Node<Ipc>, swarm: &str, n: usize) -> Result<Self, IpcError> {
+        let wide = swarm_wide(n);
+        let service = node
+            .service_builder(&control_service(swarm)?)
+            .blackboard_creator::<u64>()
+            .max_readers(wide)
+            .max_nodes(wide)
+            .add::<Tick>(TICK_KEY, Tick::INITIAL)
+            .create()
+            .map_err(ipc("creating the control board"))?;
+        let tick = service
+            .writer_builder()
+            .create()
+            .map_err(ipc("control writer"))?
+            .entry::<Tick>(&TICK_KEY)
+            .map_err(ipc("tick entry"))?;
+        Ok(ClockBoard {
+            _service: service,
+            tick,
+        })
+    }
+
+    /// Writes the tick.
+    pub fn publish(&self, tick: Tick) {
+        self.tick.update_with_copy(tick);
+    }
+}
+
+/// The clock's opening side.
+pub struct ClockReader {
+    tick: EntryHandle<Ipc, u64, Tick>,
+}
+
+impl ClockReader {
+    /// Opens `S/control`.
+    pub fn open(node: &Node<Ipc>, swarm: &str) -> Result<Self, IpcError> {
+        let tick = open_board(node, control_service(swarm), "the control board")?
+            .reader_builder()
+            .create()
+            .map_err(ipc("control reader"))?
+            .entry::<Tick>(&TICK_KEY)
+            .map_err(ipc("tick entry"))?;
+        Ok(ClockReader { tick })
+    }
+
+    /// The tick now.
+    pub fn tick(&self) -> Tick {
+        *self.tick.get()
+    }
+}
+
+// ---------------------------------------------------------------------------
+// S/attack
+
+/// The fault-injection port's creating side. The coordinator creates it (sized
+/// for every agent and a few attackers) and never reads it: the defender is not
+/// told.
+pub struct AttackBoard {
+    _service: PortFactory<Ipc, u64>,
+}
+
+impl AttackBoard {
+    /// Creates `S/attack` for N agents: [`ATTACK_SLOTS`] empty orders and a count of 0.
+    pub fn create(node: &Node<Ipc>, swarm: &str, n: usize) -> Result<Self, IpcError> {
+        let mut builder = node
+            .service_builder(&attack_service(swarm)?)
+            .blackboard_creator::<u64>()
+            .max_readers(n + ATTACK_EXTRA_READERS)
+            .max_nodes(swarm_wide(n))
+            .add::<u64>(ATTACK_COUNT_KEY, 0);
+        for i in 0..ATTACK_SLOTS as u64 {
+            builder = builder.add::<AttackOrder>(i, AttackOrder::NONE);
+        }
+        let service = builder.create().map_err(ipc("creating the attack port"))?;
+        Ok(AttackBoard { _service: service })
+    }
+}
+
+/// An agent's view of the attack ring: the orders appended since it last looked.
+pub struct AttackInbox {
+    count: EntryHandle<Ipc, u64, u64>,
+    slots: Vec<EntryHandle<Ipc, u64, AttackOrder>>,
+    seen: u64,
+}
+
+impl AttackInbox {
+    /// Opens `S/attack`. Orders already in the ring are new to this inbox: a
+    /// scenario's attacks are injected before step 0, possibly before a late
+    /// agent joins.
+    pub fn open(node: &Node<Ipc>, swarm: &str) -> Result<Self, IpcError> {
+        let reader = open_board(node, attack_service(swarm), "the attack port")?
+            .reader_builder()
+            .create()
+            .map_err(ipc("attack reader"))?;
+        let count = reader
+            .entry::<u64>(&ATTACK_COUNT_KEY)
+            .map_err(ipc("attack count"))?;
+        let slots = (0..ATTACK_SLOTS as u64)
+            .map(|i| reader.entry::<AttackOrder>(&i))
+            .collect::<Result<Vec<_>, _>>()
+            .map_err(ipc("attack slots"))?;
+        Ok(AttackInbox {
+            count,
+            slots,
+            seen: 0,
+        })
+    }
+
+    /// Hands every order appended since the last call to `take`, oldest first;
+    /// returns how many were overwritten before they could be read (the ring
+    /// holds [`ATTACK_SLOTS`]).
+    pub fn drain(&mut self, mut take: impl FnMut(AttackOrder)) -> u64 {
+        // The count is written after the slot: an order counted is an order there.
+        let count = *self.count.get();
+        let mut lost = 0;
+        if count.saturating_sub(self.seen) > ATTACK_SLOTS as u64 {
+            lost = count - self.seen - ATTACK_SLOTS as u64;
+            self.seen = count - ATTACK_SLOTS as u64;
+        }
+        while self.seen < count {
+            take(*self.slots[(self.seen % ATTACK_SLOTS as u64) as usize].get());
+            self.seen += 1;
+        }
+        lost
+    }
+}
+
+/// An attacker's side of the attack ring: appends one order at a time.
+pub struct AttackSender {
+    service: PortFactory<Ipc, u64>,
+    count: EntryHandle<Ipc, u64, u64>,
+}
+
+impl AttackSender {
+    /// Opens `S/attack`.
+    pub fn open(node: &Node<Ipc>, swarm: &str) -> Result<Self, IpcError> {
+        let service = open_board(node, attack_service(swarm), "the attack port")?;
+        let count = service
+            .reader_builder()
+            .create()
+            .map_err(ipc("attack count reader"))?
+            .entry::<u64>(&ATTACK_COUNT_KEY)
+            .map_err(ipc("attack count"))?;
+        Ok(AttackSender { service, count })
+    }
+
+    /// Appends `order`: takes the board's one writer (waiting for another
+    /// attacker to let go, until `deadline`), writes the next slot, then the
+    /// count, and lets go. Returns the order's sequence number.
+    pub fn send(&self, order: &AttackOrder, deadline: Instant) -> Result<u64, IpcError> {
+        const POLL: Duration = Duration::from_millis(20);
+        let writer = loop {
+            match self.service.writer_builder().create() {
+                Ok(w) => break w,
+                Err(_) if Instant::now() < deadline => std::thread::sleep(POLL),
+                Err(e) => return Err(ipc("taking the attack port's writer")(e)),
+            }
+        };
+        let count = *self.count.get();
+        writer
+            .entry::<AttackOrder>(&(count % ATTACK_SLOTS as u64))
+            .map_err(ipc("attack slot"))?
+            .update_with_copy(*order);
+        // The count last: an agent that sees it finds the order already written.
+        writer
+            .entry::<u64>(&ATTACK_COUNT_KEY)
+            .map_err(ipc("attack count writer"))?
+            .update_with_copy(count + 1);
+        Ok(count)
+    }
+}
