@@ -3,10 +3,10 @@
 //! signals, exit codes (0 done, 1 failed, 2 bad input, 130/143 interrupted).
 
 use clap::{Args, Parser, Subcommand};
-use coordinator::commands::{self, CommandError};
-use coordinator::plan::Plan;
-use coordinator::scenario::LoadedScenario;
-use coordinator::swarm::{RunError, RunOptions, SPIN_US_PER_AGENT, SPIN_US_RANGE};
+use rundir::scenario::{LoadedScenario, Policy};
+use runtime::commands::{self, CommandError};
+use runtime::plan::Plan;
+use runtime::swarm::{RunError, RunOptions, SPIN_US_PER_AGENT, SPIN_US_RANGE};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -14,6 +14,8 @@ use std::sync::Arc;
 use std::sync::atomic::AtomicUsize;
 use tracing_subscriber::layer::SubscriberExt;
 use tracing_subscriber::util::SubscriberInitExt;
+use viewer::commands::ViewError;
+use viewer::report::summary_text;
 
 #[derive(Parser)]
 #[command(
@@ -250,111 +252,14 @@ fn init_logging(log_file: Option<&Path>) {
 
 use tracing_subscriber::Layer;
 
-fn summary_text(s: &commands::Summary) -> String {
-    let mut t = format!(
-        "{} {}: {} agents, {}/{} steps, D = {:.3e} ({}), {:.0} steps/s, {:.2} s\n",
-        s.name,
-        s.outcome,
-        s.n_agents,
-        s.steps_completed,
-        s.steps_requested,
-        s.final_disagreement,
-        if s.converged {
-            "consensus"
-        } else if s.recovered == Some(true) {
-            // A frozen leader under unstable A holds the followers at a fixed
-            // point: converged, but not to agreement.
-            "settled, held apart by the leader"
-        } else {
-            "no consensus"
-        },
-        s.steps_per_s,
-        s.wall_time_s,
-    );
-    for a in &s.attacks {
-        let mode = serde_json::to_value(&a.mode)
-            .ok()
-            .and_then(|v| v.get("mode").and_then(|m| m.as_str().map(str::to_string)))
-            .unwrap_or_default();
-        t += &format!(
-            "  attack      {mode} on nodes {:?} from step {}\n",
-            a.nodes, a.at
-        );
-    }
-    for i in &s.identified {
-        t += &format!(
-            "  identified  node {} (its state left the law at step {})\n",
-            i.node, i.step
-        );
-    }
-    for i in &s.rejoined {
-        t += &format!(
-            "  rejoined    node {} (follows the law again from step {})\n",
-            i.node, i.step
-        );
-    }
-    if let Some(d) = s.detection_step {
-        t += &format!("  alarm       consensus loss detected at step {d}\n");
-    }
-    for c in &s.countermeasures {
-        match c {
-            coordinator::defence::Event::Countermeasure {
-                step,
-                policy,
-                added,
-                delta,
-                k_old,
-                k_new,
-                ..
-            } => {
-                let policy = serde_json::to_value(policy)
-                    .ok()
-                    .and_then(|v| v.as_str().map(str::to_string))
-                    .unwrap_or_default();
-                t += &format!(
-                    "  defence     {policy} at step {step}: {}δ̄ = {}, K {}\n",
-                    if added.is_empty() {
-                        String::new()
-                    } else {
-                        format!("grounded {added:?}, ")
-                    },
-                    topology::consensus::fmt_delta(*delta),
-                    if k_old == k_new {
-                        "kept".to_string()
-                    } else {
-                        format!("redesigned to {k_new:?}")
-                    }
-                );
-            }
-            coordinator::defence::Event::CountermeasureRefused { step, reason, .. } => {
-                t += &format!("  defence     refused at step {step}: {reason}\n");
-            }
-            _ => {}
-        }
-    }
-    for r in &s.rates {
-        if let Some(m) = r.measured {
-            t += &format!(
-                "  rate        after {} at step {}: D × {m:.5} per step (predicted {:.5})\n",
-                r.after, r.step, r.predicted
-            );
-        }
-    }
-    if let Some(rec) = s.recovered {
-        t += &format!("  recovered   {}\n", if rec { "yes" } else { "no" });
-    }
-    t += &format!("run directory: {}\n", s.run_dir);
-    t
-}
-
 /// Loads the scenario, makes the run directory and starts logging into it.
 fn prepare(common: &Common) -> Result<(LoadedScenario, Plan, PathBuf), ExitCode> {
     let (ls, mut plan) = commands::load_plan(common.scenario.as_deref()).map_err(|e| fail(&e))?;
     if let Some(p) = common.policy {
         plan.network.policy = match p {
-            PolicyArg::None => coordinator::defence::Policy::None,
-            PolicyArg::Redesign => coordinator::defence::Policy::Redesign,
-            PolicyArg::GroundMore => coordinator::defence::Policy::GroundMore,
+            PolicyArg::None => Policy::None,
+            PolicyArg::Redesign => Policy::Redesign,
+            PolicyArg::GroundMore => Policy::GroundMore,
         };
         // The scenario's trigger was checked against its own policy.
         if let Err((field, why)) = plan.trigger.check(plan.policy, plan.steps, plan.n()) {
@@ -381,10 +286,16 @@ fn prepare(common: &Common) -> Result<(LoadedScenario, Plan, PathBuf), ExitCode>
 fn fail(e: &CommandError) -> ExitCode {
     eprintln!("coordinator: error: {e}");
     ExitCode::from(match e {
-        CommandError::Scenario(_)
-        | CommandError::Usage(_)
-        | CommandError::Plot(coordinator::plot::PlotError::Input { .. }) => 2,
+        CommandError::Scenario(_) | CommandError::Usage(_) => 2,
         CommandError::Run(RunError::Interrupted { signal, .. }) => (128 + signal) as u8,
+        _ => 1,
+    })
+}
+
+fn fail_view(e: &ViewError) -> ExitCode {
+    eprintln!("coordinator: error: {e}");
+    ExitCode::from(match e {
+        ViewError::Usage(_) | ViewError::Plot(viewer::plot::PlotError::Input { .. }) => 2,
         _ => 1,
     })
 }
@@ -411,7 +322,7 @@ fn main() -> ExitCode {
             }
             Err(e) => fail(&e),
         },
-        Cmd::Plot(a) => match commands::plot(
+        Cmd::Plot(a) => match viewer::commands::plot(
             &a.runs,
             a.out.as_deref(),
             &a.labels,
@@ -425,9 +336,9 @@ fn main() -> ExitCode {
                 }
                 ExitCode::SUCCESS
             }
-            Err(e) => fail(&e),
+            Err(e) => fail_view(&e),
         },
-        Cmd::Metrics(a) => match commands::metrics(&a.run) {
+        Cmd::Metrics(a) => match viewer::commands::metrics(&a.run) {
             Ok(m) => {
                 if a.json {
                     let obj: serde_json::Map<String, serde_json::Value> = m.into_iter().collect();
@@ -435,13 +346,13 @@ fn main() -> ExitCode {
                 } else {
                     let mut t = String::new();
                     for (k, v) in m {
-                        t += &format!("{k} {}\n", commands::metric_text(&v));
+                        t += &format!("{k} {}\n", viewer::commands::metric_text(&v));
                     }
                     out(&t);
                 }
                 ExitCode::SUCCESS
             }
-            Err(e) => fail(&e),
+            Err(e) => fail_view(&e),
         },
         Cmd::Simulate(a) => {
             let (ls, plan, dir) = match prepare(&a.common) {

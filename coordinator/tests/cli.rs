@@ -35,7 +35,7 @@ fn coordinator(args: &[&str]) -> (Option<i32>, String, String) {
     )
 }
 
-const GOOD: &str = coordinator::scenario::NETWORK_SCENARIO;
+const GOOD: &str = rundir::scenario::NETWORK_SCENARIO;
 
 fn nothing_created(name: &str) -> bool {
     let root = agent::protocol::swarm_root(name);

@@ -16,120 +16,10 @@ use crate::plan::Network;
 use crate::record::disagreement;
 use law::step::step_mode;
 use law::{AgentSet, AgentStepper, Control, Law, MAX_DIM, Mode, State};
-use serde::{Deserialize, Serialize};
+use rundir::rates::{RATE_FIT_SKIP, RATE_FIT_STEPS, fit_rate, settled_value};
+pub use rundir::scenario::{Policy, Trigger};
+use rundir::summary::{Event, Rate, RateAfter};
 use topology::{Dynamics, GroundSet, Method, spectrum, synthesis};
-
-/// What the defender does once it has detected and identified a grounding.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum Policy {
-    /// Observe and report only.
-    #[default]
-    None,
-    /// Section 5, 2a: when the grounded network is consensusable, design K for
-    /// L̄(S) and switch every agent to it at one step.
-    Redesign,
-    /// Section 5, 2b (the paper's simulation): ground more nodes, chosen greedily
-    /// until M(A) < δ̄(S); they follow the identified leader's trajectory (relayed
-    /// in the tick), and K is redesigned for L̄(S) when the current one fails it.
-    GroundMore,
-    /// Section 5, item 1 (passive): the plan's K is the robust design, which
-    /// stabilises the leaderless network and every single-node grounding; nothing
-    /// changes at run time. A scenario for which no such K exists is refused.
-    Robust,
-}
-
-/// When and how much the defender acts, beyond what its policy does.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
-pub struct Trigger {
-    /// Act at the first step ≥ `at` at which an agent has been identified, instead
-    /// of on the first alarm (the paper's section 6.3 acts at k = 150).
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub at: Option<u64>,
-    /// ground-more: ground exactly this many more nodes (greedily), instead of as
-    /// few as restore consensusability.
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub add: Option<usize>,
-}
-
-impl Trigger {
-    /// Checks the trigger against the policy and the run: the field at fault and
-    /// why.
-    pub fn check(
-        &self,
-        policy: Policy,
-        steps: u64,
-        n: usize,
-    ) -> Result<(), (&'static str, String)> {
-        if let Some(at) = self.at {
-            if !matches!(policy, Policy::Redesign | Policy::GroundMore) {
-                return Err((
-                    "defence.at",
-                    format!("policy {} never acts at run time", policy.name()),
-                ));
-            }
-            if at >= steps {
-                return Err((
-                    "defence.at",
-                    format!("step {at} is past the run's last step {}", steps - 1),
-                ));
-            }
-        }
-        if let Some(add) = self.add {
-            if policy != Policy::GroundMore {
-                return Err((
-                    "defence.add",
-                    format!(
-                        "counts nodes to ground: needs policy ground-more, not {}",
-                        policy.name()
-                    ),
-                ));
-            }
-            if add == 0 || add + 2 > n {
-                return Err((
-                    "defence.add",
-                    format!(
-                        "{add} nodes: between 1 and {} (one leader, one follower left)",
-                        n.saturating_sub(2)
-                    ),
-                ));
-            }
-        }
-        Ok(())
-    }
-}
-
-impl Policy {
-    /// The name scenario files and `--policy` use.
-    pub fn name(self) -> &'static str {
-        match self {
-            Policy::None => "none",
-            Policy::Redesign => "redesign",
-            Policy::GroundMore => "ground-more",
-            Policy::Robust => "robust",
-        }
-    }
-}
-
-/// Steps after an event over which its growth or decay rate is fitted: transients
-/// inflate short fits.
-pub const RATE_FIT_STEPS: usize = 200;
-/// Steps skipped after an event before the fit starts.
-pub const RATE_FIT_SKIP: usize = 50;
-
-/// A predicted rate, and (after the run) the measured one.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct Rate {
-    /// What happened ("grounded", "countermeasure").
-    pub after: &'static str,
-    /// When.
-    pub step: u64,
-    /// The spectral radius the topology crate predicts for the disagreement.
-    pub predicted: f64,
-    /// exp of the least-squares slope of ln D over the fit window (None: too few
-    /// steps recorded after the event).
-    pub measured: Option<f64>,
-}
 
 /// Round-off floor of the alarm, relative to ‖x(k)‖.
 pub const FLOOR_REL: f64 = 1e-12;
@@ -142,80 +32,6 @@ pub const DEFAULT_GAIN: f64 = 1.02;
 /// grows D by up to 5 % over a window for a step or two; a loss of consensus keeps
 /// growing.
 pub const DEFAULT_PERSIST: usize = 3;
-
-/// One thing the defender noticed.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-#[serde(tag = "event", rename_all = "kebab-case")]
-pub enum Event {
-    /// Agents whose state at `step` is not what the consensus law gives.
-    Identified {
-        /// The step of the deviating states.
-        step: u64,
-        /// Newly identified agents.
-        nodes: Vec<usize>,
-        /// Their residuals ‖x_i(step) − law‖.
-        residuals: Vec<f64>,
-    },
-    /// An identified agent that follows the consensus law again at `step` (a
-    /// disturbance that ended, an attack released): no longer a leader.
-    Rejoined {
-        /// The first step whose state is the law's again.
-        step: u64,
-        /// The agent.
-        node: usize,
-    },
-    /// A countermeasure applied, with the numbers behind it.
-    Countermeasure {
-        /// The step whose states decided it (agents apply it from the next one).
-        step: u64,
-        /// The policy.
-        policy: Policy,
-        /// The grounded set it was designed for.
-        nodes: Vec<usize>,
-        /// ground-more: the nodes grounded by the defender, in the order chosen.
-        #[serde(skip_serializing_if = "Vec::is_empty")]
-        added: Vec<usize>,
-        /// ground-more: δ̄ after each addition.
-        #[serde(
-            skip_serializing_if = "Vec::is_empty",
-            serialize_with = "topology::analysis::ser_vec_inf"
-        )]
-        delta_history: Vec<f64>,
-        /// λ̄1 and λ̄max of L̄(S).
-        interval: [f64; 2],
-        /// δ̄ of L̄(S) ("inf" when r̄ = 1).
-        #[serde(serialize_with = "topology::analysis::ser_f64_inf")]
-        delta: f64,
-        /// M(A).
-        unstable_product: f64,
-        /// K before.
-        k_old: Vec<f64>,
-        /// K after.
-        k_new: Vec<f64>,
-        /// The predicted spectral radius of the grounded loop under the new K.
-        predicted_radius: f64,
-    },
-    /// The policy could not act, and why (e.g. no gain exists: M(A) ≥ δ̄).
-    CountermeasureRefused {
-        /// The step.
-        step: u64,
-        /// The policy.
-        policy: Policy,
-        /// Why.
-        reason: String,
-    },
-    /// D grew over the window: consensus is being lost.
-    ConsensusLoss {
-        /// The step.
-        step: u64,
-        /// D(step).
-        disagreement: f64,
-        /// D(step)/D(step − W).
-        ratio: f64,
-        /// W.
-        window: usize,
-    },
-}
 
 /// The defender's state over a run.
 #[derive(Debug, Clone)]
@@ -399,7 +215,7 @@ impl Defender {
                         self.switch_gain(&design.k);
                         self.countermeasure_steps.push(k);
                         self.rates.push(Rate {
-                            after: "countermeasure",
+                            after: RateAfter::Countermeasure,
                             step: k,
                             predicted: design.spectral_radius.radius,
                             measured: None,
@@ -462,7 +278,7 @@ impl Defender {
                 };
                 self.countermeasure_steps.push(k);
                 self.rates.push(Rate {
-                    after: "countermeasure",
+                    after: RateAfter::Countermeasure,
                     step: k,
                     predicted,
                     measured: None,
@@ -507,7 +323,7 @@ impl Defender {
             let w: Vec<f64> = d[from..=to]
                 .iter()
                 .map(|&v| {
-                    if settled && r.after == "countermeasure" {
+                    if settled && r.after == RateAfter::Countermeasure {
                         (v - end).abs()
                     } else {
                         v
@@ -575,9 +391,9 @@ impl Defender {
                 if let Some(predicted) = Self::loop_radius(plan, k_now, &self.deviant) {
                     self.rates.push(Rate {
                         after: if self.deviant.is_empty() {
-                            "rejoined"
+                            RateAfter::Rejoined
                         } else {
-                            "grounded"
+                            RateAfter::Grounded
                         },
                         step: k,
                         predicted,
@@ -642,32 +458,6 @@ impl Defender {
     }
 }
 
-/// The non-zero value D(k) settled on, if it did: the last 10 % of the run vary
-/// by under 1e-4 relative to the last value. A frozen leader under unstable A
-/// holds the followers at such a fixed point, which is not consensus, so a decay
-/// after a countermeasure shows in |D(k) − D_end|, not in D.
-pub fn settled_value(d: &[f64]) -> Option<f64> {
-    let &end = d.last()?;
-    let tail = &d[d.len() - d.len() / 10..];
-    (end > 0.0 && tail.iter().all(|&v| ((v - end) / end).abs() < 1e-4)).then_some(end)
-}
-
-/// exp of the least-squares slope of ln D: the per-step rate. D oscillates when the
-/// dominant closed-loop eigenvalues are complex, so a fit over many periods is
-/// needed, not a ratio of two points.
-pub fn fit_rate(d: &[f64]) -> f64 {
-    let n = d.len() as f64;
-    let mx = (n - 1.0) / 2.0;
-    let my = d.iter().map(|v| v.ln()).sum::<f64>() / n;
-    let (mut sxy, mut sxx) = (0.0, 0.0);
-    for (i, v) in d.iter().enumerate() {
-        let x = i as f64 - mx;
-        sxy += x * (v.ln() - my);
-        sxx += x * x;
-    }
-    (sxy / sxx).exp()
-}
-
 impl Default for Defender {
     fn default() -> Self {
         Defender::new(DEFAULT_WINDOW, DEFAULT_GAIN)
@@ -679,7 +469,7 @@ mod tests {
     use super::*;
     use crate::plan::Plan;
     use crate::reference::{run_steps, simulate};
-    use crate::scenario::{NETWORK_SCENARIO, parse};
+    use rundir::scenario::{NETWORK_SCENARIO, parse};
     use std::path::Path;
 
     fn watch(text: &str) -> (Defender, Vec<Event>) {
@@ -748,7 +538,7 @@ mod tests {
         let cm = def
             .rates
             .iter()
-            .find(|r| r.after == "countermeasure")
+            .find(|r| r.after == RateAfter::Countermeasure)
             .expect("countermeasure rate");
         let measured = cm.measured.expect("measured");
         assert!(cm.predicted < 1.0 && measured < 1.0, "{cm:?}");
@@ -771,7 +561,7 @@ mod tests {
         );
         def.measure_rates();
         let last = def.rates.last().expect("a rate");
-        assert_eq!((last.after, last.step), ("rejoined", 22));
+        assert_eq!((last.after, last.step), (RateAfter::Rejoined, 22));
         let measured = last.measured.expect("measured");
         assert!(
             (measured - last.predicted).abs() < 5e-3 * last.predicted,

@@ -1,11 +1,13 @@
 //! A run directory read back: the states, D(k), the graph, the attacked and
 //! defensively grounded nodes and the steps worth marking — what the figures, the
-//! report and the scripts' checks are made from. Written by [`crate::record`].
+//! report and the scripts' checks are made from. The files are read with
+//! [`rundir::files`]' typed readers; the runtime writes them.
 
 use crate::plot::PlotError;
-use crate::scenario::{self, Scenario};
-use agent::protocol::MAX_DIM;
-use serde_json::Value;
+use law::{Effect, MAX_DIM};
+use rundir::files;
+use rundir::scenario::{self, Scenario};
+use rundir::summary::{Event, Summary};
 use std::path::{Path, PathBuf};
 use topology::Graph;
 
@@ -61,7 +63,7 @@ pub struct RunData {
     /// Steps to mark, ascending.
     pub markers: Vec<Marker>,
     /// `summary.json`.
-    pub summary: Value,
+    pub summary: Summary,
     /// `scenario.toml`, parsed.
     pub scenario: Scenario,
 }
@@ -70,39 +72,22 @@ fn read(path: &Path) -> Result<String, PlotError> {
     std::fs::read_to_string(path).map_err(|e| PlotError::input(path, e.to_string()))
 }
 
-fn nodes_of(v: &Value) -> Vec<usize> {
-    v.as_array()
-        .map(|a| {
-            a.iter()
-                .filter_map(Value::as_u64)
-                .map(|x| x as usize)
-                .collect()
-        })
-        .unwrap_or_default()
-}
-
 impl RunData {
     /// Loads `dir` (a directory written by `coordinator run` or `simulate`).
     pub fn load(dir: &Path) -> Result<RunData, PlotError> {
         if !dir.is_dir() {
             return Err(PlotError::input(dir, "not a run directory"));
         }
-        let summary_path = dir.join("summary.json");
-        let summary: Value = serde_json::from_str(&read(&summary_path)?)
-            .map_err(|e| PlotError::input(&summary_path, e.to_string()))?;
-        let graph_path = dir.join("graph.json");
+        let summary = files::read_summary(dir)?;
+        let graph_path = dir.join(files::GRAPH);
         let graph = Graph::from_json(&read(&graph_path)?)
             .map_err(|e| PlotError::input(&graph_path, e.to_string()))?;
-        let scenario_path = dir.join("scenario.toml");
+        let scenario_path = dir.join(files::SCENARIO);
         let scenario = scenario::parse(&scenario_path, read(&scenario_path)?)
             .map_err(|e| PlotError::input(&scenario_path, e.to_string()))?
             .scenario;
         let n = graph.n();
-        let dim = summary["dim"]
-            .as_u64()
-            .map(|d| d as usize)
-            .filter(|&d| (1..=MAX_DIM).contains(&d))
-            .ok_or_else(|| PlotError::input(&summary_path, "no valid \"dim\""))?;
+        let dim = summary.dim;
         let mut offsets = vec![[0.0; MAX_DIM]; n];
         if let Some(f) = &scenario.formation {
             for (o, h) in offsets.iter_mut().zip(&f.offsets) {
@@ -111,43 +96,29 @@ impl RunData {
                 }
             }
         }
-        let states = read_trajectories(&dir.join("trajectories.csv"), n, dim)?;
-        let dis_path = dir.join("disagreement.csv");
-        let mut disagreement = Vec::new();
-        for (l, line) in read(&dis_path)?.lines().enumerate().skip(1) {
-            let v = line
-                .split(',')
-                .nth(1)
-                .and_then(|s| s.trim().parse::<f64>().ok())
-                .ok_or_else(|| {
-                    PlotError::input(&dis_path, format!("line {}: not `step,D`", l + 1))
-                })?;
-            disagreement.push(v);
-        }
+        let states = files::read_trajectories(dir, n, dim)?;
+        let disagreement = files::read_disagreement(dir)?;
         let mut markers = Vec::new();
         let (mut attacked, mut disturbed) = (Vec::new(), Vec::new());
-        for a in summary["attacks"].as_array().into_iter().flatten() {
-            let nodes = nodes_of(&a["nodes"]);
-            let mode = a["mode"]["mode"].as_str().unwrap_or("attack").to_string();
-            let step = a["at"].as_u64().unwrap_or(0);
-            let kind = match mode.as_str() {
-                "disturb" => {
-                    disturbed.extend(&nodes);
+        for a in &summary.attacks {
+            let kind = match a.mode.effect() {
+                Effect::Disturbs => {
+                    disturbed.extend(&a.nodes);
                     MarkerKind::Disturbance
                 }
-                "release" => MarkerKind::Attack,
-                _ => {
-                    attacked.extend(&nodes);
+                Effect::Releases => MarkerKind::Attack,
+                Effect::Grounds => {
+                    attacked.extend(&a.nodes);
                     MarkerKind::Attack
                 }
             };
             markers.push(Marker {
-                step,
+                step: a.at,
                 kind,
-                label: format!("{mode} {nodes:?}"),
+                label: format!("{} {:?}", a.mode.name(), a.nodes),
             });
         }
-        if let Some(k) = summary["detection_step"].as_u64() {
+        if let Some(k) = summary.detection_step {
             markers.push(Marker {
                 step: k,
                 kind: MarkerKind::Alarm,
@@ -155,17 +126,29 @@ impl RunData {
             });
         }
         let mut defended = Vec::new();
-        for c in summary["countermeasures"].as_array().into_iter().flatten() {
-            let added = nodes_of(&c["added"]);
-            let policy = c["policy"].as_str().unwrap_or("countermeasure");
-            let label = if added.is_empty() {
-                format!("{policy}: K redesigned")
-            } else {
-                format!("{policy} +{added:?}")
+        for c in &summary.countermeasures {
+            let (step, label) = match c {
+                Event::Countermeasure {
+                    step,
+                    policy,
+                    added,
+                    ..
+                } => {
+                    defended.extend(added);
+                    let label = if added.is_empty() {
+                        format!("{}: K redesigned", policy.name())
+                    } else {
+                        format!("{} +{added:?}", policy.name())
+                    };
+                    (*step, label)
+                }
+                Event::CountermeasureRefused { step, policy, .. } => {
+                    (*step, format!("{} refused", policy.name()))
+                }
+                _ => continue,
             };
-            defended.extend(&added);
             markers.push(Marker {
-                step: c["step"].as_u64().unwrap_or(0),
+                step,
                 kind: MarkerKind::Countermeasure,
                 label,
             });
@@ -258,106 +241,5 @@ impl RunData {
         // settling: the final value itself may still be moving.
         let tail = (dev.len() / 10).max(20);
         (last_out + 1 + tail <= dev.len()).then_some((last_out + 1 - from) as u64)
-    }
-}
-
-fn read_trajectories(
-    path: &Path,
-    n: usize,
-    dim: usize,
-) -> Result<Vec<Vec<[f64; MAX_DIM]>>, PlotError> {
-    let text = read(path)?;
-    let mut lines = text.lines();
-    let header = lines
-        .next()
-        .ok_or_else(|| PlotError::input(path, "empty"))?;
-    if header.split(',').count() != 2 + dim {
-        return Err(PlotError::input(
-            path,
-            format!("header {header:?} does not have step, agent and {dim} states"),
-        ));
-    }
-    let mut states: Vec<Vec<[f64; MAX_DIM]>> = Vec::new();
-    for (l, line) in lines.enumerate() {
-        let bad = |why: &str| PlotError::input(path, format!("line {}: {why}", l + 2));
-        let mut f = line.split(',');
-        let k: usize = f
-            .next()
-            .and_then(|s| s.parse().ok())
-            .ok_or_else(|| bad("no step"))?;
-        let i: usize = f
-            .next()
-            .and_then(|s| s.parse().ok())
-            .ok_or_else(|| bad("no agent"))?;
-        if i >= n {
-            return Err(bad("agent out of range"));
-        }
-        if k == states.len() {
-            states.push(vec![[f64::NAN; MAX_DIM]; n]);
-        } else if k + 1 != states.len() {
-            return Err(bad("steps out of order"));
-        }
-        for v in &mut states[k][i][..dim] {
-            *v = f
-                .next()
-                .and_then(|s| s.parse().ok())
-                .ok_or_else(|| bad("missing or malformed state"))?;
-        }
-    }
-    if states.is_empty() {
-        return Err(PlotError::input(path, "no states recorded"));
-    }
-    Ok(states)
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::commands;
-    use crate::plan::Plan;
-    use crate::scenario::{NETWORK_SCENARIO, parse};
-
-    /// Removes the scratch directory, even when the test fails.
-    struct Scratch(PathBuf);
-    impl Drop for Scratch {
-        fn drop(&mut self) {
-            let _ = std::fs::remove_dir_all(&self.0);
-        }
-    }
-
-    #[test]
-    fn a_run_reads_back_and_bad_files_are_named_with_the_line() {
-        let guard =
-            Scratch(std::env::temp_dir().join(format!("gs-rundata-{}", std::process::id())));
-        let dir = guard.0.clone();
-        let text = NETWORK_SCENARIO.replace("steps = 300", "steps = 20");
-        let ls = parse(Path::new("t.toml"), text).unwrap();
-        let plan = Plan::build(&ls).unwrap();
-        commands::simulate(&ls, &plan, &dir).unwrap();
-        let run = RunData::load(&dir).unwrap();
-        assert_eq!((run.n, run.dim, run.steps()), (20, 2, 20));
-        assert_eq!(run.states[0][3][..2], plan.x0[3][..2]);
-        assert_eq!(run.disagreement.len(), 21);
-        // Deviations from the mean sum to zero at every step.
-        for row in run.deviation(0) {
-            assert!(row.iter().sum::<f64>().abs() < 1e-9);
-        }
-        let traj = dir.join("trajectories.csv");
-        let good = std::fs::read_to_string(&traj).unwrap();
-        for (broken, says) in [
-            (good.replacen("\n0,3,", "\n0,x,", 1), "line 5: no agent"),
-            (
-                good.replacen("\n0,3,", "\n0,99,", 1),
-                "line 5: agent out of range",
-            ),
-            (
-                "step,agent\n".to_string(),
-                "does not have step, agent and 2 states",
-            ),
-        ] {
-            std::fs::write(&traj, broken).unwrap();
-            let e = RunData::load(&dir).unwrap_err().to_string();
-            assert!(e.contains("trajectories.csv") && e.contains(says), "{e}");
-        }
     }
 }

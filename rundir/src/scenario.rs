@@ -1,6 +1,8 @@
-//! Scenario files (TOML): what a user writes to describe a run, validated field by
-//! field so that a mistake is reported with the field's name before anything is
-//! spawned or created.
+//! Scenario files (TOML): what a user writes to describe a run. A boundary that
+//! outside programs write and read: keys are never renamed, only added. Parsed
+//! here (syntax, unknown keys); every value is validated when the runtime builds
+//! its plan, so that a mistake is reported with the field's name before anything
+//! is spawned or created.
 
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -79,7 +81,7 @@ pub struct DefenceSpec {
     /// `none` (observe and report), `redesign` (section 5, 2a), `ground-more`
     /// (2b) or `robust` (item 1).
     #[serde(default)]
-    pub policy: crate::defence::Policy,
+    pub policy: Policy,
     /// Act at this step (once an agent is identified) instead of on the alarm.
     pub at: Option<u64>,
     /// ground-more: ground exactly this many more nodes.
@@ -152,6 +154,98 @@ pub struct InitialSpec {
 pub struct FormationSpec {
     /// h_i, one row per agent.
     pub offsets: Vec<Vec<f64>>,
+}
+
+/// What the defender does once it has detected and identified a grounding.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Policy {
+    /// Observe and report only.
+    #[default]
+    None,
+    /// Section 5, 2a: when the grounded network is consensusable, design K for
+    /// L̄(S) and switch every agent to it at one step.
+    Redesign,
+    /// Section 5, 2b (the paper's simulation): ground more nodes, chosen greedily
+    /// until M(A) < δ̄(S); they follow the identified leader's trajectory (relayed
+    /// in the tick), and K is redesigned for L̄(S) when the current one fails it.
+    GroundMore,
+    /// Section 5, item 1 (passive): the plan's K is the robust design, which
+    /// stabilises the leaderless network and every single-node grounding; nothing
+    /// changes at run time. A scenario for which no such K exists is refused.
+    Robust,
+}
+
+/// When and how much the defender acts, beyond what its policy does.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Trigger {
+    /// Act at the first step ≥ `at` at which an agent has been identified, instead
+    /// of on the first alarm (the paper's section 6.3 acts at k = 150).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub at: Option<u64>,
+    /// ground-more: ground exactly this many more nodes (greedily), instead of as
+    /// few as restore consensusability.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub add: Option<usize>,
+}
+
+impl Trigger {
+    /// Checks the trigger against the policy and the run: the field at fault and
+    /// why.
+    pub fn check(
+        &self,
+        policy: Policy,
+        steps: u64,
+        n: usize,
+    ) -> Result<(), (&'static str, String)> {
+        if let Some(at) = self.at {
+            if !matches!(policy, Policy::Redesign | Policy::GroundMore) {
+                return Err((
+                    "defence.at",
+                    format!("policy {} never acts at run time", policy.name()),
+                ));
+            }
+            if at >= steps {
+                return Err((
+                    "defence.at",
+                    format!("step {at} is past the run's last step {}", steps - 1),
+                ));
+            }
+        }
+        if let Some(add) = self.add {
+            if policy != Policy::GroundMore {
+                return Err((
+                    "defence.add",
+                    format!(
+                        "counts nodes to ground: needs policy ground-more, not {}",
+                        policy.name()
+                    ),
+                ));
+            }
+            if add == 0 || add + 2 > n {
+                return Err((
+                    "defence.add",
+                    format!(
+                        "{add} nodes: between 1 and {} (one leader, one follower left)",
+                        n.saturating_sub(2)
+                    ),
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
+impl Policy {
+    /// The name scenario files and `--policy` use.
+    pub fn name(self) -> &'static str {
+        match self {
+            Policy::None => "none",
+            Policy::Redesign => "redesign",
+            Policy::GroundMore => "ground-more",
+            Policy::Robust => "robust",
+        }
+    }
 }
 
 /// A parsed scenario with the file it came from (for relative paths and messages).

@@ -1,12 +1,13 @@
-//! The coordinator's commands as library functions: `run` (the real swarm),
-//! `simulate` (the in-process reference) and `bench`. The binary only parses flags
-//! and maps outcomes to exit codes.
+//! The coordinator's runtime commands as library functions: `run` (the real
+//! swarm), `simulate` (the in-process reference) and `bench`. The binary only
+//! parses flags and maps outcomes to exit codes.
 
 use crate::plan::Plan;
 use crate::record::Recorder;
 use crate::reference;
-use crate::scenario::{self, LoadedScenario, ScenarioError};
 use crate::swarm::{RunError, RunOptions, RunStats, Swarm};
+use rundir::scenario::{self, LoadedScenario, ScenarioError};
+use rundir::summary::{NodeStep, Outcome, RateAfter, RunMode, Summary};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::AtomicUsize;
@@ -31,196 +32,9 @@ pub enum CommandError {
     /// Occurs when the swarm failed or was interrupted (the summary says so too).
     #[error(transparent)]
     Run(#[from] RunError),
-    /// Occurs when a figure or report cannot be made.
-    #[error(transparent)]
-    Plot(#[from] crate::plot::PlotError),
     /// Occurs for a combination of arguments that does not make sense.
     #[error("{0}")]
     Usage(String),
-}
-
-/// `coordinator plot`: each run directory's figures and report, then the
-/// side-by-side figure (or figure 5 from a sweep) when `out` is given. Returns the
-/// files written.
-pub fn plot(
-    runs: &[PathBuf],
-    out: Option<&Path>,
-    labels: &[String],
-    component: usize,
-    title: Option<&str>,
-    sweep: Option<&Path>,
-) -> Result<Vec<PathBuf>, CommandError> {
-    if runs.is_empty() && sweep.is_none() {
-        return Err(CommandError::Usage(
-            "plot needs run directories or --sweep FILE".into(),
-        ));
-    }
-    if !labels.is_empty() && labels.len() != runs.len() {
-        return Err(CommandError::Usage(format!(
-            "{} --label given for {} run directories",
-            labels.len(),
-            runs.len()
-        )));
-    }
-    if component == 0 {
-        return Err(CommandError::Usage("--component counts from 1".into()));
-    }
-    if sweep.is_some() && out.is_none() {
-        return Err(CommandError::Usage("--sweep needs --out STEM".into()));
-    }
-    // Each directory is read once, for its figures, its report and the comparison.
-    let data: Vec<crate::rundata::RunData> = runs
-        .iter()
-        .map(|d| crate::rundata::RunData::load(d))
-        .collect::<Result<_, _>>()?;
-    let mut files = Vec::new();
-    for run in &data {
-        files.extend(crate::plot::plot_run(run)?);
-        files.push(crate::report::write(run)?);
-    }
-    if let Some(stem) = out {
-        if let Some(parent) = stem.parent().filter(|p| !p.as_os_str().is_empty()) {
-            std::fs::create_dir_all(parent).map_err(|err| CommandError::Output {
-                dir: parent.display().to_string(),
-                err,
-            })?;
-        }
-        if let Some(sweep) = sweep {
-            files.extend(crate::plot::plot_eigenratio(sweep, stem)?);
-        }
-        if !runs.is_empty() {
-            let named: Vec<(&crate::rundata::RunData, String)> = data
-                .iter()
-                .zip(runs)
-                .enumerate()
-                .map(|(i, (run, d))| {
-                    let label = labels.get(i).cloned().unwrap_or_else(|| {
-                        d.file_name()
-                            .map_or_else(|| d.display().to_string(), |f| f.to_string_lossy().into())
-                    });
-                    (run, label)
-                })
-                .collect();
-            let title = title.map_or_else(
-                || format!("state x{component}, deviation from the agents' mean"),
-                str::to_string,
-            );
-            files.extend(crate::plot::plot_compare(
-                &named,
-                component - 1,
-                &title,
-                stem,
-            )?);
-        }
-    }
-    Ok(files)
-}
-
-/// `summary.json`.
-#[derive(Debug, Clone, Serialize)]
-pub struct Summary {
-    /// Swarm name.
-    pub name: String,
-    /// "swarm" (processes) or "reference" (in-process).
-    pub mode: &'static str,
-    /// N.
-    pub n_agents: usize,
-    /// State dimension.
-    pub dim: usize,
-    /// Steps asked for.
-    pub steps_requested: u64,
-    /// Steps completed.
-    pub steps_completed: u64,
-    /// D at the last recorded step.
-    pub final_disagreement: f64,
-    /// Whether D fell below the relative floor.
-    pub converged: bool,
-    /// Seconds from start to end.
-    pub wall_time_s: f64,
-    /// Steps per second of the stepping loop.
-    pub steps_per_s: f64,
-    /// Seconds until all agents had joined (swarm mode).
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub join_time_s: Option<f64>,
-    /// The gain used.
-    pub k: Vec<f64>,
-    /// The scenario's attacks (what the attacker processes were given; the
-    /// defender does not read this).
-    pub attacks: Vec<AttackSummary>,
-    /// The first consensus-loss alarm.
-    pub detection_step: Option<u64>,
-    /// Agents identified as grounded, with the step each was first seen deviating.
-    pub identified: Vec<IdentifiedNode>,
-    /// Identified agents that followed the law again, with the step.
-    pub rejoined: Vec<IdentifiedNode>,
-    /// The countermeasure policy.
-    pub policy: crate::defence::Policy,
-    /// Steps whose states decided a countermeasure (applied from the next step).
-    pub countermeasure_steps: Vec<u64>,
-    /// The countermeasure decisions with their numbers (nodes, K, δ̄, predicted radius).
-    pub countermeasures: Vec<crate::defence::Event>,
-    /// Growth/decay of D after each event, predicted by `topology` and measured
-    /// (least-squares fit of ln D over 200 steps starting 50 after the event).
-    pub rates: Vec<crate::defence::Rate>,
-    /// After a countermeasure: whether D decays again (measured rate < 1).
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub recovered: Option<bool>,
-    /// "completed", "interrupted" or "failed".
-    pub outcome: &'static str,
-    /// The error, when not completed.
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub error: Option<String>,
-    /// The run directory.
-    pub run_dir: String,
-}
-
-/// One scenario attack, as reported in the summary.
-#[derive(Debug, Clone, Serialize)]
-pub struct AttackSummary {
-    /// Targets.
-    pub nodes: Vec<usize>,
-    /// First step.
-    pub at: u64,
-    /// The mode and its parameters.
-    pub mode: law::AttackMode,
-}
-
-/// An identified agent.
-#[derive(Debug, Clone, Serialize)]
-pub struct IdentifiedNode {
-    /// The agent.
-    pub node: usize,
-    /// The first step its state deviated from the consensus law.
-    pub step: u64,
-}
-
-fn attacks_of(plan: &Plan) -> Vec<AttackSummary> {
-    plan.attacks
-        .iter()
-        .map(|a| AttackSummary {
-            nodes: a.nodes.clone(),
-            at: a.at,
-            mode: a.mode.clone(),
-        })
-        .collect()
-}
-
-/// A run directory's figures (see [`crate::report::metrics`]).
-pub fn metrics(dir: &Path) -> Result<Vec<(String, serde_json::Value)>, CommandError> {
-    let run = crate::rundata::RunData::load(dir)?;
-    let a = crate::report::analyse(&run)?;
-    Ok(crate::report::metrics(&run, &a))
-}
-
-/// One metric as a single shell word: numbers as JSON prints them, lists joined
-/// by commas ("" when empty), null as "-".
-pub fn metric_text(v: &serde_json::Value) -> String {
-    match v {
-        serde_json::Value::Null => "-".into(),
-        serde_json::Value::String(s) => s.clone(),
-        serde_json::Value::Array(a) => a.iter().map(metric_text).collect::<Vec<_>>().join(","),
-        other => other.to_string(),
-    }
 }
 
 /// Loads and validates a scenario file (or the embedded default when `path` is None).
@@ -246,12 +60,13 @@ fn recorder(dir: &Path, plan: &Plan, ls: &LoadedScenario) -> Result<Recorder, Co
 fn summary(
     plan: &Plan,
     rec: &Recorder,
-    mode: &'static str,
+    mode: RunMode,
     wall: Duration,
     loop_time: Duration,
     steps: u64,
 ) -> Summary {
     Summary {
+        format: rundir::summary::FORMAT_VERSION,
         name: plan.name.clone(),
         mode,
         n_agents: plan.n(),
@@ -268,19 +83,19 @@ fn summary(
         },
         join_time_s: None,
         k: plan.k(),
-        attacks: attacks_of(plan),
+        attacks: plan.attacks.clone(),
         detection_step: rec.defender.detection_step,
         identified: rec
             .defender
             .identified
             .iter()
-            .map(|&(node, step)| IdentifiedNode { node, step })
+            .map(|&(node, step)| NodeStep { node, step })
             .collect(),
         rejoined: rec
             .defender
             .rejoined
             .iter()
-            .map(|&(node, step)| IdentifiedNode { node, step })
+            .map(|&(node, step)| NodeStep { node, step })
             .collect(),
         policy: plan.policy,
         countermeasure_steps: rec.defender.countermeasure_steps.clone(),
@@ -290,9 +105,9 @@ fn summary(
             .defender
             .rates
             .iter()
-            .rfind(|r| r.after == "countermeasure")
+            .rfind(|r| r.after == RateAfter::Countermeasure)
             .map(|r| r.measured.is_some_and(|m| m < 1.0)),
-        outcome: "completed",
+        outcome: Outcome::Completed,
         error: None,
         run_dir: rec.dir().display().to_string(),
     }
@@ -309,7 +124,7 @@ pub fn simulate(ls: &LoadedScenario, plan: &Plan, out: &Path) -> Result<Summary,
     reference::simulate_into(plan, &mut rec).map_err(io)?;
     rec.defender.measure_rates();
     let wall = t.elapsed();
-    let s = summary(plan, &rec, "reference", wall, wall, plan.steps);
+    let s = summary(plan, &rec, RunMode::Reference, wall, wall, plan.steps);
     rec.write_summary(&s).map_err(io)?;
     Ok(s)
 }
@@ -346,15 +161,15 @@ pub fn run(
     } else {
         stats.loop_time
     };
-    let mut s = summary(plan, &rec, "swarm", wall, loop_time, steps);
+    let mut s = summary(plan, &rec, RunMode::Swarm, wall, loop_time, steps);
     if err.is_none() {
         s.join_time_s = Some(stats.join_time.as_secs_f64());
     }
     if let Some(e) = &err {
         s.outcome = if matches!(e, RunError::Interrupted { .. }) {
-            "interrupted"
+            Outcome::Interrupted
         } else {
-            "failed"
+            Outcome::Failed
         };
         s.error = Some(e.to_string());
     }
@@ -374,8 +189,9 @@ pub fn run(
 
 fn summary_without_recording(plan: &Plan, out: &Path) -> Summary {
     Summary {
+        format: rundir::summary::FORMAT_VERSION,
         name: plan.name.clone(),
-        mode: "swarm",
+        mode: RunMode::Swarm,
         n_agents: plan.n(),
         dim: plan.dim(),
         steps_requested: plan.steps,
@@ -386,7 +202,7 @@ fn summary_without_recording(plan: &Plan, out: &Path) -> Summary {
         steps_per_s: 0.0,
         join_time_s: None,
         k: plan.k(),
-        attacks: attacks_of(plan),
+        attacks: plan.attacks.clone(),
         detection_step: None,
         identified: Vec::new(),
         rejoined: Vec::new(),
@@ -395,7 +211,7 @@ fn summary_without_recording(plan: &Plan, out: &Path) -> Summary {
         countermeasures: Vec::new(),
         rates: Vec::new(),
         recovered: None,
-        outcome: "failed",
+        outcome: Outcome::Failed,
         error: None,
         run_dir: out.display().to_string(),
     }

@@ -1,46 +1,32 @@
-//! The run directory: what every run leaves behind.
-//!
-//! | file | content |
-//! |---|---|
-//! | `scenario.toml` | the scenario as run (the file's text) |
-//! | `plan.json` | K as used, its source, N, n |
-//! | `graph.json` | the plan's graph, topology JSON format |
-//! | `trajectories.csv` | `step,agent,x1,…,xn`, long format, shortest round-trip decimals (so equal files ⇔ equal bits) |
-//! | `disagreement.csv` | `step,disagreement`: D(k) = ‖e(k) − 1⊗ē(k)‖, e_i = x_i − h_i |
-//! | `events.jsonl` | what the defender noticed, one JSON object a line, with its step |
-//! | `summary.json` | N, steps, final disagreement, converged, wall time, steps/s, how it ended |
-//! | `run.log` | the coordinator's log |
+//! The recorder: the sink the runner pushes every step's states into. It
+//! computes D(k), writes the run directory through [`rundir::files::RunWriter`]
+//! (the file formats are that crate's), and hands each step to the defender.
 
 use crate::defence::Defender;
-use crate::plan::{Network, Plan};
+use crate::plan::Plan;
 use law::State;
-use serde::Serialize;
-use std::fs::File;
-use std::io::{BufWriter, Write};
-use std::path::{Path, PathBuf};
+use rundir::files::RunWriter;
+use rundir::summary::Summary;
+use std::path::Path;
 
 /// Relative floor under which the disagreement counts as consensus reached.
 pub const CONVERGED_REL: f64 = 1e-6;
 
-/// Streams a run's states to its directory.
+/// Streams a run's states to its directory, and to the defender.
 pub struct Recorder {
-    dir: PathBuf,
+    files: RunWriter,
     dim: usize,
     offsets: Vec<State>,
-    network: Network,
+    network: crate::plan::Network,
     /// The defender watching every recorded step.
     pub defender: Defender,
     prev: Option<Vec<State>>,
-    events: BufWriter<File>,
-    traj: BufWriter<File>,
-    dis: BufWriter<File>,
     /// Last step recorded.
     pub last_step: Option<u64>,
     /// D(k) of the last step recorded.
     pub last_disagreement: f64,
     /// ‖ē‖ of the last step recorded (for the relative convergence test).
     pub last_mean_norm: f64,
-    line: String,
 }
 
 /// D = ‖e − 1⊗ē‖ and ‖ē‖ with e_i = x_i − h_i.
@@ -69,62 +55,36 @@ pub fn disagreement(xs: &[State], offsets: &[State], dim: usize) -> (f64, f64) {
 impl Recorder {
     /// Creates the directory (and parents) and writes the static files.
     pub fn create(dir: &Path, plan: &Plan, scenario_text: &str) -> std::io::Result<Recorder> {
-        std::fs::create_dir_all(dir)?;
-        std::fs::write(dir.join("scenario.toml"), scenario_text)?;
-        std::fs::write(dir.join("graph.json"), plan.graph.to_json())?;
-        std::fs::write(
-            dir.join("plan.json"),
-            serde_json::to_string_pretty(&plan.facts())? + "\n",
-        )?;
-        let mut traj =
-            BufWriter::with_capacity(1 << 20, File::create(dir.join("trajectories.csv"))?);
-        let header: Vec<String> = (1..=plan.dim()).map(|c| format!("x{c}")).collect();
-        writeln!(traj, "step,agent,{}", header.join(","))?;
-        let mut dis = BufWriter::new(File::create(dir.join("disagreement.csv"))?);
-        writeln!(dis, "step,disagreement")?;
+        let files = RunWriter::create(dir, scenario_text, &plan.graph.to_json(), &plan.facts())?;
         Ok(Recorder {
-            dir: dir.to_path_buf(),
+            files,
             dim: plan.dim(),
             offsets: plan.offsets.clone(),
             network: plan.network.clone(),
             defender: Defender::for_plan(plan),
             prev: None,
-            events: BufWriter::new(File::create(dir.join("events.jsonl"))?),
-            traj,
-            dis,
             last_step: None,
             last_disagreement: f64::NAN,
             last_mean_norm: f64::NAN,
-            line: String::with_capacity(256),
         })
     }
 
     /// The run directory.
     pub fn dir(&self) -> &Path {
-        &self.dir
+        self.files.dir()
     }
 
-    /// Records the states of step `k` and their disagreement.
+    /// Records the states of step `k` and their disagreement, and lets the
+    /// defender observe them.
     pub fn record(&mut self, k: u64, xs: &[State]) -> std::io::Result<()> {
-        use std::fmt::Write as _;
-        for (i, x) in xs.iter().enumerate() {
-            self.line.clear();
-            let _ = write!(self.line, "{k},{i}");
-            for v in &x[..self.dim] {
-                // `{}` is the shortest decimal that parses back to the same bits.
-                let _ = write!(self.line, ",{v}");
-            }
-            self.line.push('\n');
-            self.traj.write_all(self.line.as_bytes())?;
-        }
         let (d, m) = disagreement(xs, &self.offsets, self.dim);
-        writeln!(self.dis, "{k},{d}")?;
+        self.files.step(k, xs, d)?;
         for e in self
             .defender
             .observe(&self.network, k, self.prev.as_deref(), xs)
         {
             tracing::info!(step = k, event = ?e, "defender");
-            writeln!(self.events, "{}", serde_json::to_string(&e)?)?;
+            self.files.event(&e)?;
         }
         match &mut self.prev {
             Some(p) => p.copy_from_slice(xs),
@@ -143,18 +103,12 @@ impl Recorder {
 
     /// Flushes the streams (the recording so far is then valid).
     pub fn flush(&mut self) -> std::io::Result<()> {
-        self.traj.flush()?;
-        self.events.flush()?;
-        self.dis.flush()
+        self.files.flush()
     }
 
     /// Writes `summary.json`.
-    pub fn write_summary<T: Serialize>(&mut self, summary: &T) -> std::io::Result<()> {
-        self.flush()?;
-        std::fs::write(
-            self.dir.join("summary.json"),
-            serde_json::to_string_pretty(summary)? + "\n",
-        )
+    pub fn write_summary(&mut self, summary: &Summary) -> std::io::Result<()> {
+        self.files.summary(summary)
     }
 }
 

@@ -56,8 +56,8 @@ pub fn simulate_into(plan: &Plan, rec: &mut Recorder) -> std::io::Result<()> {
 mod tests {
     use super::*;
     use crate::record::disagreement;
-    use crate::scenario::{NETWORK_SCENARIO, parse};
     use law::{Grounding, Order};
+    use rundir::scenario::{NETWORK_SCENARIO, parse};
     use std::path::Path;
     use topology::{Dynamics, GroundSet, Method, spectrum, synthesis};
 

@@ -7,6 +7,9 @@
 use crate::plot::PlotError;
 use crate::rundata::{MarkerKind, RunData};
 use nalgebra::DMatrix;
+use rundir::files;
+use rundir::rates::{RATE_FIT_SKIP, RATE_FIT_STEPS};
+use rundir::summary::{Event, Rate, Summary};
 use serde_json::Value;
 use std::fmt::Write as _;
 use std::path::PathBuf;
@@ -22,13 +25,9 @@ pub fn analyse(run: &RunData) -> Result<Analysis, PlotError> {
     let a = DMatrix::from_fn(n, n, |i, j| d.a[i].get(j).copied().unwrap_or(f64::NAN));
     let b = DMatrix::from_column_slice(d.b.len(), 1, &d.b);
     let dynamics = Dynamics::new(a, b).map_err(|e| PlotError::input(&here, e.to_string()))?;
-    let k: Vec<f64> = run.summary["k"]
-        .as_array()
-        .map(|v| v.iter().filter_map(Value::as_f64).collect())
-        .unwrap_or_default();
     let k = dynamics
-        .gain(&k)
-        .map_err(|e| PlotError::input(&run.dir.join("summary.json"), e.to_string()))?;
+        .gain(&run.summary.k)
+        .map_err(|e| PlotError::input(&run.dir.join(files::SUMMARY), e.to_string()))?;
     let ground = if run.attacked.is_empty() {
         None
     } else {
@@ -47,15 +46,68 @@ pub fn analyse(run: &RunData) -> Result<Analysis, PlotError> {
         .map_err(|e| PlotError::input(&run.dir.join("graph.json"), e.to_string()))
 }
 
-/// A JSON array of numbers to 6 decimals, "[a, b]".
-fn fv(v: &Value) -> String {
-    let items: Vec<String> = v
-        .as_array()
-        .into_iter()
-        .flatten()
-        .map(|x| x.as_f64().map_or_else(|| x.to_string(), f6))
-        .collect();
+/// Numbers to 6 decimals, "[a, b]".
+fn fv(v: &[f64]) -> String {
+    let items: Vec<String> = v.iter().map(|&x| f6(x)).collect();
     format!("[{}]", items.join(", "))
+}
+
+/// A number as its file writes it plainly (JSON: NaN and ∞ are null).
+fn plain(v: f64) -> Value {
+    Value::from(v)
+}
+
+/// A number as its file writes it with ∞ as "inf" (δ̄).
+fn with_inf(v: f64) -> Value {
+    if v.is_infinite() {
+        Value::from(if v > 0.0 { "inf" } else { "-inf" })
+    } else {
+        Value::from(v)
+    }
+}
+
+/// A number for the report, "?" when it is not one (NaN, written null).
+fn f6_or(v: f64, missing: &str) -> String {
+    if v.is_nan() { missing.into() } else { f6(v) }
+}
+
+/// The word a file writes for a unit enum value ("completed", "swarm").
+fn word(v: &impl serde::Serialize) -> String {
+    match serde_json::to_value(v) {
+        Ok(Value::String(w)) => w,
+        _ => "?".into(),
+    }
+}
+
+/// A list of ids as JSON writes it: "[7,3]".
+fn ids(v: &[usize]) -> String {
+    serde_json::to_string(v).unwrap_or_default()
+}
+
+/// The parts of an applied countermeasure the report and the metrics show.
+struct Applied<'a> {
+    step: u64,
+    nodes: &'a [usize],
+    lambda_bar1: f64,
+    delta: f64,
+}
+
+fn applied(summary: &Summary) -> Option<Applied<'_>> {
+    match summary.last_countermeasure()? {
+        Event::Countermeasure {
+            step,
+            nodes,
+            interval,
+            delta,
+            ..
+        } => Some(Applied {
+            step: *step,
+            nodes,
+            lambda_bar1: interval[0],
+            delta: *delta,
+        }),
+        _ => None,
+    }
 }
 
 fn f6(v: f64) -> String {
@@ -64,10 +116,6 @@ fn f6(v: f64) -> String {
     } else {
         format!("{v:.6}")
     }
-}
-
-fn opt_f(v: &Value) -> Option<f64> {
-    v.as_f64()
 }
 
 /// The band of the settling times: 2 % of the peak deviation.
@@ -100,10 +148,10 @@ pub fn metrics(run: &RunData, a: &Analysis) -> Vec<(String, Value)> {
     let mut put = |k: &str, v: Value| m.push((k.to_string(), v));
     put("name", run.name.clone().into());
     put("n", run.n.into());
-    put("steps", s["steps_completed"].clone());
-    put("outcome", s["outcome"].clone());
-    put("final_disagreement", s["final_disagreement"].clone());
-    put("converged", s["converged"].clone());
+    put("steps", s.steps_completed.into());
+    put("outcome", word(&s.outcome).into());
+    put("final_disagreement", plain(s.final_disagreement));
+    put("converged", s.converged.into());
     put("delta", a.laplacian.delta.into());
     put("delta_bar", a.grounded.as_ref().map(|g| g.delta).into());
     put(
@@ -116,37 +164,32 @@ pub fn metrics(run: &RunData, a: &Analysis) -> Vec<(String, Value)> {
     );
     put("attacked", run.attacked.clone().into());
     put("disturbed", run.disturbed.clone().into());
-    let identified: Vec<Value> = s["identified"]
-        .as_array()
-        .into_iter()
-        .flatten()
-        .map(|i| i["node"].clone())
-        .collect();
+    let identified: Vec<usize> = s.identified.iter().map(|i| i.node).collect();
     put("identified", identified.into());
-    put("identified_step", s["identified"][0]["step"].clone());
-    put("detection_step", s["detection_step"].clone());
-    let cm = last_countermeasure(s);
     put(
-        "countermeasure_step",
-        cm.map_or(Value::Null, |c| c["step"].clone()),
+        "identified_step",
+        s.identified.first().map(|i| i.step).into(),
     );
+    put("detection_step", s.detection_step.into());
+    let cm = applied(s);
+    put("countermeasure_step", cm.as_ref().map(|c| c.step).into());
     put("added", run.defended.clone().into());
     put(
         "countermeasure_nodes",
-        cm.map_or(Value::Null, |c| c["nodes"].clone()),
+        cm.as_ref().map_or(Value::Null, |c| c.nodes.to_vec().into()),
     );
     put(
         "lambda_bar1_after",
-        cm.map_or(Value::Null, |c| c["interval"][0].clone()),
+        cm.as_ref().map_or(Value::Null, |c| plain(c.lambda_bar1)),
     );
     put(
         "delta_bar_after",
-        cm.map_or(Value::Null, |c| c["delta"].clone()),
+        cm.as_ref().map_or(Value::Null, |c| with_inf(c.delta)),
     );
     // The first rate of each kind unsuffixed, later ones _2, _3, …
     let mut seen: Vec<&str> = Vec::new();
-    for r in s["rates"].as_array().into_iter().flatten() {
-        let after = r["after"].as_str().unwrap_or("?");
+    for r in &s.rates {
+        let after = r.after.name();
         seen.push(after);
         let nth = seen.iter().filter(|&&a| a == after).count();
         let key = if nth == 1 {
@@ -154,9 +197,9 @@ pub fn metrics(run: &RunData, a: &Analysis) -> Vec<(String, Value)> {
         } else {
             format!("{after}_{nth}")
         };
-        put(&format!("rate_{key}_step"), r["step"].clone());
-        put(&format!("rate_{key}_predicted"), r["predicted"].clone());
-        put(&format!("rate_{key}_measured"), r["measured"].clone());
+        put(&format!("rate_{key}_step"), r.step.into());
+        put(&format!("rate_{key}_predicted"), plain(r.predicted));
+        put(&format!("rate_{key}_measured"), r.measured.into());
     }
     // D(k) at the first attack and at the last countermeasure: lost or not.
     let d_at = |k: Option<u64>| -> Value {
@@ -170,23 +213,16 @@ pub fn metrics(run: &RunData, a: &Analysis) -> Vec<(String, Value)> {
         .map(|m| m.step)
         .min();
     put("d_attack", d_at(first_attack));
-    put(
-        "d_countermeasure",
-        d_at(cm.and_then(|c| c["step"].as_u64())),
-    );
+    put("d_countermeasure", d_at(cm.as_ref().map(|c| c.step)));
     // The regime after the last event, whatever it was.
-    let last = s["rates"].as_array().and_then(|r| r.last());
-    for (k, f) in [
-        ("step", "step"),
-        ("predicted", "predicted"),
-        ("measured", "measured"),
-    ] {
-        put(
-            &format!("rate_last_{k}"),
-            last.map_or(Value::Null, |r| r[f].clone()),
-        );
-    }
-    put("recovered", s["recovered"].clone());
+    let last: Option<&Rate> = s.rates.last();
+    put("rate_last_step", last.map(|r| r.step).into());
+    put(
+        "rate_last_predicted",
+        last.map_or(Value::Null, |r| plain(r.predicted)),
+    );
+    put("rate_last_measured", last.and_then(|r| r.measured).into());
+    put("recovered", s.recovered.into());
     let from = settling_from(run);
     put("settling_from", from.into());
     for c in 0..run.dim {
@@ -203,8 +239,8 @@ pub fn metrics(run: &RunData, a: &Analysis) -> Vec<(String, Value)> {
 /// band, ⌈ln(band) / ln ρ⌉ (ρ predicted by `topology`): the settling time of a
 /// disturbance that excites that mode as much as any. A disturbance at one agent of
 /// a large grounded network excites it little, so the measured time can be shorter.
-pub fn slowest_mode_settling(summary: &Value) -> Option<u64> {
-    let rho = summary["rates"].as_array()?.last()?["predicted"].as_f64()?;
+pub fn slowest_mode_settling(summary: &Summary) -> Option<u64> {
+    let rho = summary.rates.last()?.predicted;
     (rho > 0.0 && rho < 1.0).then(|| (SETTLING_BAND.ln() / rho.ln()).ceil() as u64)
 }
 
@@ -221,14 +257,6 @@ pub fn write(run: &RunData) -> Result<PathBuf, PlotError> {
     Ok(path)
 }
 
-/// The last countermeasure applied (not refused), from `summary.json`.
-fn last_countermeasure(summary: &Value) -> Option<&Value> {
-    summary["countermeasures"]
-        .as_array()?
-        .iter()
-        .rfind(|e| e["event"] == "countermeasure")
-}
-
 /// The report's text.
 pub fn render(run: &RunData, a: &Analysis) -> String {
     let s = &run.summary;
@@ -238,18 +266,18 @@ pub fn render(run: &RunData, a: &Analysis) -> String {
         t,
         "{} run, N = {} agents ({}), state dimension {}, {} of {} steps, outcome **{}**; \
          final disagreement {:.3e} ({}).\n",
-        s["mode"].as_str().unwrap_or("?"),
+        word(&s.mode),
         run.n,
         a.graph.regular_degree.map_or_else(
             || format!("{} edges", a.graph.edges),
             |d| format!("{d}-regular")
         ),
         run.dim,
-        s["steps_completed"].as_u64().unwrap_or(0),
-        s["steps_requested"].as_u64().unwrap_or(0),
-        s["outcome"].as_str().unwrap_or("?"),
-        s["final_disagreement"].as_f64().unwrap_or(f64::NAN),
-        if s["converged"].as_bool() == Some(true) {
+        s.steps_completed,
+        s.steps_requested,
+        word(&s.outcome),
+        s.final_disagreement,
+        if s.converged {
             "consensus"
         } else {
             "no consensus"
@@ -317,46 +345,70 @@ pub fn render(run: &RunData, a: &Analysis) -> String {
             MarkerKind::Alarm | MarkerKind::Countermeasure => {}
         }
     }
-    for i in s["identified"].as_array().into_iter().flatten() {
+    for i in &s.identified {
         rows.push((
-            i["step"].as_u64().unwrap_or(0),
+            i.step,
             "identified".into(),
-            format!("node {} left the consensus law", i["node"]),
+            format!("node {} left the consensus law", i.node),
         ));
     }
-    for r in s["rejoined"].as_array().into_iter().flatten() {
+    for r in &s.rejoined {
         rows.push((
-            r["step"].as_u64().unwrap_or(0),
+            r.step,
             "rejoined".into(),
-            format!("node {} follows the consensus law again", r["node"]),
+            format!("node {} follows the consensus law again", r.node),
         ));
     }
-    if let Some(k) = s["detection_step"].as_u64() {
+    if let Some(k) = s.detection_step {
         rows.push((k, "alarm".into(), "consensus loss detected".into()));
     }
-    for c in s["countermeasures"].as_array().into_iter().flatten() {
-        let added = &c["added"];
-        let what = if added.as_array().is_some_and(|v| !v.is_empty()) {
-            format!("grounded {added} more")
-        } else {
-            "K redesigned".to_string()
-        };
-        rows.push((
-            c["step"].as_u64().unwrap_or(0),
-            format!("countermeasure ({})", c["policy"].as_str().unwrap_or("?")),
-            format!(
-                "{what}; set {}; λ̄1 = {}, δ̄ = {}; {}; predicted ρ̄ = {}",
-                c["nodes"],
-                c["interval"][0].as_f64().map_or("?".into(), f6),
-                c["delta"].as_f64().map_or("∞".into(), f6),
-                if c["k_old"] == c["k_new"] {
-                    format!("K = {} kept", fv(&c["k_new"]))
+    for c in &s.countermeasures {
+        match c {
+            Event::Countermeasure {
+                step,
+                policy,
+                nodes,
+                added,
+                interval,
+                delta,
+                k_old,
+                k_new,
+                predicted_radius,
+                ..
+            } => {
+                let what = if added.is_empty() {
+                    "K redesigned".to_string()
                 } else {
-                    format!("K {} → {}", fv(&c["k_old"]), fv(&c["k_new"]))
-                },
-                c["predicted_radius"].as_f64().map_or("?".into(), f6)
-            ),
-        ));
+                    format!("grounded {} more", ids(added))
+                };
+                rows.push((
+                    *step,
+                    format!("countermeasure ({})", policy.name()),
+                    format!(
+                        "{what}; set {}; λ̄1 = {}, δ̄ = {}; {}; predicted ρ̄ = {}",
+                        ids(nodes),
+                        f6_or(interval[0], "?"),
+                        f6_or(*delta, "∞"),
+                        if k_old == k_new {
+                            format!("K = {} kept", fv(k_new))
+                        } else {
+                            format!("K {} → {}", fv(k_old), fv(k_new))
+                        },
+                        f6_or(*predicted_radius, "?")
+                    ),
+                ));
+            }
+            Event::CountermeasureRefused {
+                step,
+                policy,
+                reason,
+            } => rows.push((
+                *step,
+                format!("countermeasure ({})", policy.name()),
+                format!("refused: {reason}"),
+            )),
+            _ => {}
+        }
     }
     rows.sort_by_key(|r| r.0);
     if rows.is_empty() {
@@ -366,26 +418,25 @@ pub fn render(run: &RunData, a: &Analysis) -> String {
         let _ = writeln!(t, "| {k} | {e} | {d} |");
     }
 
-    if let Some(rates) = s["rates"].as_array().filter(|r| !r.is_empty()) {
+    if !s.rates.is_empty() {
         let _ = writeln!(t, "\n## Rates of D(k)\n");
         let _ = writeln!(
             t,
             "Measured: exp of the least-squares slope of ln D over {} steps starting {} after the event.\n",
-            crate::defence::RATE_FIT_STEPS,
-            crate::defence::RATE_FIT_SKIP
+            RATE_FIT_STEPS, RATE_FIT_SKIP
         );
         let _ = writeln!(
             t,
             "| after | step | predicted ρ | measured |\n|---|---|---|---|"
         );
-        for r in rates {
+        for r in &s.rates {
             let _ = writeln!(
                 t,
                 "| {} | {} | {} | {} |",
-                r["after"].as_str().unwrap_or("?"),
-                r["step"],
-                opt_f(&r["predicted"]).map_or("–".into(), f6),
-                opt_f(&r["measured"]).map_or("– (window cut short)".into(), f6)
+                r.after.name(),
+                r.step,
+                f6_or(r.predicted, "–"),
+                r.measured.map_or("– (window cut short)".into(), f6)
             );
         }
     }
@@ -397,7 +448,7 @@ pub fn render(run: &RunData, a: &Analysis) -> String {
             "The paper's random graph is not published: graph-dependent numbers come from \
              this scenario's own graph.\n"
         );
-        let cm = last_countermeasure(s);
+        let cm = applied(s);
         let ours: [(&str, Option<f64>, Option<f64>); 5] = [
             ("δ", p.delta, Some(a.laplacian.delta)),
             (
@@ -413,12 +464,12 @@ pub fn render(run: &RunData, a: &Analysis) -> String {
             (
                 "λ̄1 after the countermeasure",
                 p.lambda_bar1_after,
-                cm.and_then(|c| c["interval"][0].as_f64()),
+                cm.as_ref().map(|c| c.lambda_bar1).filter(|v| !v.is_nan()),
             ),
             (
                 "δ̄ after the countermeasure",
                 p.delta_bar_after,
-                cm.and_then(|c| c["delta"].as_f64()),
+                cm.as_ref().map(|c| c.delta).filter(|v| v.is_finite()),
             ),
         ];
         let mut rows: Vec<String> = ours
@@ -488,86 +539,98 @@ pub fn render(run: &RunData, a: &Analysis) -> String {
     t
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::commands;
-    use crate::plan::Plan;
-    use crate::scenario::parse;
-    use std::path::Path;
-
-    /// The reference run of a shipped scenario in a scratch directory (removed on
-    /// drop), read back.
-    struct Run(PathBuf);
-    impl Run {
-        fn of(file: &str, text: &str) -> (Run, RunData, Analysis) {
-            let dir = std::env::temp_dir().join(format!("gs-report-{}-{file}", std::process::id()));
-            let ls = parse(Path::new(file), text.to_string()).unwrap();
-            let plan = Plan::build(&ls).unwrap();
-            commands::simulate(&ls, &plan, &dir).unwrap();
-            let run = RunData::load(&dir).unwrap();
-            let a = analyse(&run).unwrap();
-            (Run(dir), run, a)
+/// The summary as `coordinator run` and `simulate` print it: one line, then one
+/// line per attack, identification, alarm, countermeasure and measured rate.
+pub fn summary_text(s: &Summary) -> String {
+    let mut t = format!(
+        "{} {}: {} agents, {}/{} steps, D = {:.3e} ({}), {:.0} steps/s, {:.2} s\n",
+        s.name,
+        word(&s.outcome),
+        s.n_agents,
+        s.steps_completed,
+        s.steps_requested,
+        s.final_disagreement,
+        if s.converged {
+            "consensus"
+        } else if s.recovered == Some(true) {
+            // A frozen leader under unstable A holds the followers at a fixed
+            // point: converged, but not to agreement.
+            "settled, held apart by the leader"
+        } else {
+            "no consensus"
+        },
+        s.steps_per_s,
+        s.wall_time_s,
+    );
+    for a in &s.attacks {
+        t += &format!(
+            "  attack      {} on nodes {:?} from step {}\n",
+            a.mode.name(),
+            a.nodes,
+            a.at
+        );
+    }
+    for i in &s.identified {
+        t += &format!(
+            "  identified  node {} (its state left the law at step {})\n",
+            i.node, i.step
+        );
+    }
+    for i in &s.rejoined {
+        t += &format!(
+            "  rejoined    node {} (follows the law again from step {})\n",
+            i.node, i.step
+        );
+    }
+    if let Some(d) = s.detection_step {
+        t += &format!("  alarm       consensus loss detected at step {d}\n");
+    }
+    for c in &s.countermeasures {
+        match c {
+            Event::Countermeasure {
+                step,
+                policy,
+                added,
+                delta,
+                k_old,
+                k_new,
+                ..
+            } => {
+                t += &format!(
+                    "  defence     {} at step {step}: {}δ̄ = {}, K {}\n",
+                    policy.name(),
+                    if added.is_empty() {
+                        String::new()
+                    } else {
+                        format!("grounded {added:?}, ")
+                    },
+                    topology::consensus::fmt_delta(*delta),
+                    if k_old == k_new {
+                        "kept".to_string()
+                    } else {
+                        format!("redesigned to {k_new:?}")
+                    }
+                );
+            }
+            Event::CountermeasureRefused { step, reason, .. } => {
+                t += &format!("  defence     refused at step {step}: {reason}\n");
+            }
+            _ => {}
         }
     }
-    impl Drop for Run {
-        fn drop(&mut self) {
-            let _ = std::fs::remove_dir_all(&self.0);
+    for r in &s.rates {
+        if let Some(m) = r.measured {
+            t += &format!(
+                "  rate        after {} at step {}: D × {m:.5} per step (predicted {:.5})\n",
+                r.after.name(),
+                r.step,
+                r.predicted
+            );
         }
     }
-
-    fn get<'a>(m: &'a [(String, Value)], k: &str) -> &'a Value {
-        &m.iter()
-            .find(|(n, _)| n == k)
-            .unwrap_or_else(|| panic!("no {k}"))
-            .1
+    if let Some(rec) = s.recovered {
+        t += &format!("  recovered   {}\n", if rec { "yes" } else { "no" });
     }
-
-    #[test]
-    fn two_more_nodes_at_step_150_converge_faster_than_one() {
-        let (_g1, one, a1) = Run::of(
-            "one.toml",
-            include_str!("../../scenarios/section-6-3-one-more.toml"),
-        );
-        let (_g2, two, a2) = Run::of(
-            "two.toml",
-            include_str!("../../scenarios/section-6-3-two-more.toml"),
-        );
-        let (m1, m2) = (metrics(&one, &a1), metrics(&two, &a2));
-        for m in [&m1, &m2] {
-            assert_eq!(get(m, "countermeasure_step"), 150);
-            assert_eq!(get(m, "identified"), &serde_json::json!([0]));
-            assert_eq!(get(m, "recovered"), true);
-            // Diverging until the scripted step: D(150) ≫ D(50).
-            let (d50, d150) = (get(m, "d_attack"), get(m, "d_countermeasure"));
-            assert!(d150.as_f64().unwrap() > 10.0 * d50.as_f64().unwrap());
-        }
-        assert_eq!(get(&m1, "added").as_array().unwrap().len(), 1);
-        assert_eq!(get(&m2, "added").as_array().unwrap().len(), 2);
-        let f = |m: &[(String, Value)], k: &str| get(m, k).as_f64().unwrap();
-        assert!(f(&m2, "lambda_bar1_after") > f(&m1, "lambda_bar1_after"));
-        assert!(f(&m2, "rate_countermeasure_measured") < f(&m1, "rate_countermeasure_measured"));
-        assert!(f(&m2, "settling_x1") < f(&m1, "settling_x1"));
-        // Settling is counted from the countermeasure, and tracks the slowest mode.
-        assert_eq!(settling_from(&one), 150);
-        let (s, slow) = (f(&m1, "settling_x1"), f(&m1, "settling_slowest_mode"));
-        assert!(s > 0.5 * slow && s < 1.5 * slow, "{s} vs {slow}");
-        let report = render(&one, &a1);
-        assert!(
-            report.contains("| λ̄1 after the countermeasure | 0.5654 | 0.630579 |"),
-            "{report}"
-        );
-    }
-
-    #[test]
-    fn a_diverging_run_has_no_settling_time() {
-        let (_g, run, a) = Run::of(
-            "loss.toml",
-            include_str!("../../scenarios/section-6-2.toml"),
-        );
-        let m = metrics(&run, &a);
-        assert_eq!(get(&m, "settling_x1"), &Value::Null);
-        assert_eq!(get(&m, "settling_slowest_mode"), &Value::Null);
-        assert!(get(&m, "rate_grounded_measured").as_f64().unwrap() > 1.0);
-    }
+    t += &format!("run directory: {}\n", s.run_dir);
+    t
 }

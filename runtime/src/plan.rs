@@ -1,22 +1,12 @@
 //! The plan: a validated scenario turned into exactly what the swarm runs — the
 //! graph's edge list, A, B, K, x(0), offsets — and each agent's share of it.
 
-use crate::scenario::{LoadedScenario, ScenarioError};
 use agent::protocol::{self, AgentPlan, MAX_AGENTS, MAX_DEGREE, MAX_DIM};
 use law::{AgentStepper, Attack, AttackMode, Law, State};
-use serde::Serialize;
+use rundir::scenario::{LoadedScenario, Policy, ScenarioError, Trigger};
+use rundir::summary::{GainSource, PlanFacts};
 use topology::generate::{self, RegularMethod};
 use topology::{Dynamics, Graph, Method, synthesis};
-
-/// Where the gain came from.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "lowercase")]
-pub enum GainSource {
-    /// Written in the scenario.
-    Given,
-    /// Designed by `topology` (leaderless, eqs. 5, 6).
-    Designed,
-}
 
 /// The network as the defender knows it: everything the swarm runs except the
 /// scenario's attacks. The defender is handed this, never a [`Plan`], so "the
@@ -38,9 +28,9 @@ pub struct Network {
     /// h_i.
     pub offsets: Vec<State>,
     /// The defender's countermeasure policy.
-    pub policy: crate::defence::Policy,
+    pub policy: Policy,
     /// When (and for ground-more how many) the defender acts.
-    pub trigger: crate::defence::Trigger,
+    pub trigger: Trigger,
 }
 
 /// What the swarm runs: the network and the scenario's attacks. A plan reads as
@@ -137,7 +127,7 @@ fn build_graph(ls: &LoadedScenario) -> Result<Graph, ScenarioError> {
 }
 
 /// A scenario's `[[attack]]` as an [`Attack`] (the mode parsed by its one type).
-fn attack_of(spec: &crate::scenario::AttackSpec) -> Result<Attack, String> {
+fn attack_of(spec: &rundir::scenario::AttackSpec) -> Result<Attack, String> {
     let nodes = match (&spec.node, &spec.nodes) {
         (Some(n), None) => vec![*n],
         (None, Some(v)) => v.clone(),
@@ -187,7 +177,7 @@ impl Plan {
         let dynamics =
             Dynamics::new(a_mat, b_mat).map_err(|e| ls.error("dynamics", e.to_string()))?;
         let policy = s.defence.as_ref().map(|d| d.policy).unwrap_or_default();
-        let trigger = crate::defence::Trigger {
+        let trigger = Trigger {
             at: s.defence.as_ref().and_then(|d| d.at),
             add: s.defence.as_ref().and_then(|d| d.add),
         };
@@ -195,7 +185,7 @@ impl Plan {
             .check(policy, s.steps, graph.n())
             .map_err(|(field, why)| ls.error(field, why))?;
         let (k, gain_source) = match &s.dynamics.k {
-            Some(_) if policy == crate::defence::Policy::Robust => {
+            Some(_) if policy == Policy::Robust => {
                 return Err(ls.error(
                     "dynamics.k",
                     "policy \"robust\" designs the passive K itself: omit k",
@@ -220,7 +210,7 @@ impl Plan {
                 if let Some(z) = s.dynamics.zeta {
                     finite(ls, "dynamics.zeta", &[z])?;
                 }
-                let design = if policy == crate::defence::Policy::Robust {
+                let design = if policy == Policy::Robust {
                     // The passive countermeasure: one K for the leaderless network
                     // and every single grounding, or a refusal with the numbers.
                     synthesis::robust(&graph, &dynamics, s.dynamics.zeta, Method::Auto)
@@ -361,17 +351,17 @@ impl Network {
     }
 
     /// The plan's facts as recorded in `plan.json` and printed by `check --json`.
-    pub fn facts(&self) -> serde_json::Value {
-        serde_json::json!({
-            "name": self.name,
-            "n_agents": self.n(),
-            "dim": self.dim(),
-            "steps": self.steps,
-            "k": self.k(),
-            "gain_source": self.gain_source,
-            "policy": self.policy,
-            "trigger": self.trigger,
-        })
+    pub fn facts(&self) -> PlanFacts {
+        PlanFacts {
+            name: self.name.clone(),
+            n_agents: self.n(),
+            dim: self.dim(),
+            steps: self.steps,
+            k: self.k(),
+            gain_source: self.gain_source,
+            policy: self.policy,
+            trigger: self.trigger,
+        }
     }
 
     /// Every agent's stepper with no order: the law as honest agents follow it
@@ -420,7 +410,7 @@ impl Network {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::scenario::{NETWORK_SCENARIO, parse};
+    use rundir::scenario::{NETWORK_SCENARIO, parse};
     use std::path::Path;
 
     fn plan(text: &str) -> Result<Plan, ScenarioError> {

@@ -8,7 +8,7 @@
 //! meet at all.
 //!
 //! ```text
-//! cargo run --release -p coordinator --example wake_floor -- [--n 200] [--rate 50] [--secs 3] [--pin auto|packed|group|none]
+//! cargo run --release -p runtime --example wake_floor -- [--n 200] [--rate 50] [--secs 3] [--pin auto|packed|group|none]
 //! ```
 //!
 //! Prints the CPU the agents and the driver use, in % of one core and µs per
@@ -18,7 +18,7 @@
 
 use agent::protocol::{self, wake_groups};
 use agent::wake::{WakeListener, WakeNotifier, Woken};
-use coordinator::swarm::placement;
+use runtime::swarm::placement;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitCode};
 use std::time::{Duration, Instant};

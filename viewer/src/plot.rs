@@ -5,11 +5,11 @@
 //! Text is rasterised from the bundled DejaVu Sans by ab_glyph, so PNGs need no
 //! system font; SVGs name the family and carry the text as text.
 
-use crate::defence::settled_value;
 use crate::rundata::{Marker, MarkerKind, RunData};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
+use rundir::rates::settled_value;
 use std::path::{Path, PathBuf};
 use thiserror::Error;
 use topology::sweep::Sweep;
@@ -41,6 +41,12 @@ pub enum PlotError {
     /// The bundled font did not load.
     #[error("the bundled font does not load")]
     Font,
+}
+
+impl From<rundir::files::RunDirError> for PlotError {
+    fn from(e: rundir::files::RunDirError) -> PlotError {
+        PlotError::input(&e.path, e.why)
+    }
 }
 
 impl PlotError {

@@ -1,0 +1,281 @@
+//! The typed content of a run directory's JSON files: `summary.json`
+//! ([`Summary`]), each line of `events.jsonl` ([`Event`]), the rates
+//! ([`Rate`]) and `plan.json` ([`PlanFacts`]). Written by the runtime, read by
+//! the viewer and by outside programs; enums where the files hold a fixed set of
+//! words.
+
+use crate::num;
+use crate::scenario::{Policy, Trigger};
+use law::Attack;
+use serde::{Deserialize, Serialize};
+use topology::analysis::{ser_f64_inf, ser_vec_inf};
+
+/// The version of the run directory's layout that `summary.json`'s `format`
+/// names. Readers accept this one and older; files written before the field
+/// existed read as 0 (their layout is version 1's without the field).
+pub const FORMAT_VERSION: u32 = 1;
+
+/// How the run was made.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum RunMode {
+    /// Real processes, one per agent.
+    Swarm,
+    /// The in-process reference simulator.
+    Reference,
+}
+
+/// How the run ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Outcome {
+    /// Every step was run.
+    Completed,
+    /// A signal stopped it (the recording is a valid prefix).
+    Interrupted,
+    /// It failed (the error says why).
+    Failed,
+}
+
+/// `summary.json`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Summary {
+    /// The layout's version ([`FORMAT_VERSION`] when written by this build).
+    #[serde(default)]
+    pub format: u32,
+    /// Swarm name.
+    pub name: String,
+    /// Processes or in-process.
+    pub mode: RunMode,
+    /// N.
+    pub n_agents: usize,
+    /// State dimension.
+    pub dim: usize,
+    /// Steps asked for.
+    pub steps_requested: u64,
+    /// Steps completed.
+    pub steps_completed: u64,
+    /// D at the last recorded step (NaN, written null, when nothing was recorded).
+    #[serde(deserialize_with = "num::f64")]
+    pub final_disagreement: f64,
+    /// Whether D fell below the relative floor.
+    pub converged: bool,
+    /// Seconds from start to end.
+    pub wall_time_s: f64,
+    /// Steps per second of the stepping loop.
+    pub steps_per_s: f64,
+    /// Seconds until all agents had joined (swarm mode).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub join_time_s: Option<f64>,
+    /// The gain used.
+    pub k: Vec<f64>,
+    /// The scenario's attacks (what the attacker processes were given; the
+    /// defender does not read this).
+    pub attacks: Vec<Attack>,
+    /// The first consensus-loss alarm.
+    pub detection_step: Option<u64>,
+    /// Agents identified as grounded, with the step each was first seen deviating.
+    pub identified: Vec<NodeStep>,
+    /// Identified agents that followed the law again, with the step.
+    pub rejoined: Vec<NodeStep>,
+    /// The countermeasure policy.
+    pub policy: Policy,
+    /// Steps whose states decided a countermeasure (applied from the next step).
+    pub countermeasure_steps: Vec<u64>,
+    /// The countermeasure decisions with their numbers (nodes, K, δ̄, predicted
+    /// radius): the `countermeasure` and `countermeasure-refused` events.
+    pub countermeasures: Vec<Event>,
+    /// Growth/decay of D after each event, predicted by `topology` and measured
+    /// (see [`crate::rates`]).
+    pub rates: Vec<Rate>,
+    /// After a countermeasure: whether D decays again (measured rate < 1).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub recovered: Option<bool>,
+    /// How it ended.
+    pub outcome: Outcome,
+    /// The error, when not completed.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub error: Option<String>,
+    /// The run directory.
+    pub run_dir: String,
+}
+
+impl Summary {
+    /// The last countermeasure applied (not a refusal), if any.
+    pub fn last_countermeasure(&self) -> Option<&Event> {
+        self.countermeasures
+            .iter()
+            .rfind(|e| matches!(e, Event::Countermeasure { .. }))
+    }
+}
+
+/// An agent and a step (identified, rejoined).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct NodeStep {
+    /// The agent.
+    pub node: usize,
+    /// The step.
+    pub step: u64,
+}
+
+/// What a rate follows.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum RateAfter {
+    /// Agents were identified as out of the law: D follows the grounded loop.
+    Grounded,
+    /// A countermeasure: D follows the countered loop.
+    Countermeasure,
+    /// Every identified agent follows the law again: the leaderless loop.
+    Rejoined,
+}
+
+impl RateAfter {
+    /// The word the files use.
+    pub fn name(self) -> &'static str {
+        match self {
+            RateAfter::Grounded => "grounded",
+            RateAfter::Countermeasure => "countermeasure",
+            RateAfter::Rejoined => "rejoined",
+        }
+    }
+}
+
+/// A predicted rate, and (after the run) the measured one.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Rate {
+    /// What happened.
+    pub after: RateAfter,
+    /// When.
+    pub step: u64,
+    /// The spectral radius the topology crate predicts for the disagreement.
+    #[serde(deserialize_with = "num::f64")]
+    pub predicted: f64,
+    /// exp of the least-squares slope of ln D over the fit window (None: too few
+    /// steps recorded after the event).
+    #[serde(default, deserialize_with = "num::opt")]
+    pub measured: Option<f64>,
+}
+
+/// One thing the defender noticed: a line of `events.jsonl`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "event", rename_all = "kebab-case")]
+pub enum Event {
+    /// Agents whose state at `step` is not what the consensus law gives.
+    Identified {
+        /// The step of the deviating states.
+        step: u64,
+        /// Newly identified agents.
+        nodes: Vec<usize>,
+        /// Their residuals ‖x_i(step) − law‖.
+        #[serde(deserialize_with = "num::vec")]
+        residuals: Vec<f64>,
+    },
+    /// An identified agent that follows the consensus law again at `step` (a
+    /// disturbance that ended, an attack released): no longer a leader.
+    Rejoined {
+        /// The first step whose state is the law's again.
+        step: u64,
+        /// The agent.
+        node: usize,
+    },
+    /// A countermeasure applied, with the numbers behind it.
+    Countermeasure {
+        /// The step whose states decided it (agents apply it from the next one).
+        step: u64,
+        /// The policy.
+        policy: Policy,
+        /// The grounded set it was designed for.
+        nodes: Vec<usize>,
+        /// ground-more: the nodes grounded by the defender, in the order chosen.
+        #[serde(default, skip_serializing_if = "Vec::is_empty")]
+        added: Vec<usize>,
+        /// ground-more: δ̄ after each addition.
+        #[serde(
+            default,
+            skip_serializing_if = "Vec::is_empty",
+            serialize_with = "ser_vec_inf",
+            deserialize_with = "num::vec"
+        )]
+        delta_history: Vec<f64>,
+        /// λ̄1 and λ̄max of L̄(S).
+        interval: [f64; 2],
+        /// δ̄ of L̄(S) ("inf" when r̄ = 1).
+        #[serde(serialize_with = "ser_f64_inf", deserialize_with = "num::f64")]
+        delta: f64,
+        /// M(A).
+        unstable_product: f64,
+        /// K before.
+        k_old: Vec<f64>,
+        /// K after.
+        k_new: Vec<f64>,
+        /// The predicted spectral radius of the grounded loop under the new K.
+        #[serde(deserialize_with = "num::f64")]
+        predicted_radius: f64,
+    },
+    /// The policy could not act, and why (e.g. no gain exists: M(A) ≥ δ̄).
+    CountermeasureRefused {
+        /// The step.
+        step: u64,
+        /// The policy.
+        policy: Policy,
+        /// Why.
+        reason: String,
+    },
+    /// D grew over the window: consensus is being lost.
+    ConsensusLoss {
+        /// The step.
+        step: u64,
+        /// D(step).
+        disagreement: f64,
+        /// D(step)/D(step − W).
+        ratio: f64,
+        /// W.
+        window: usize,
+    },
+}
+
+impl Event {
+    /// The step the event is of.
+    pub fn step(&self) -> u64 {
+        match self {
+            Event::Identified { step, .. }
+            | Event::Rejoined { step, .. }
+            | Event::Countermeasure { step, .. }
+            | Event::CountermeasureRefused { step, .. }
+            | Event::ConsensusLoss { step, .. } => *step,
+        }
+    }
+}
+
+/// Where the gain came from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum GainSource {
+    /// Written in the scenario.
+    Given,
+    /// Designed by `topology` (leaderless, eqs. 5, 6).
+    Designed,
+}
+
+/// `plan.json`, and what `coordinator check --json` prints: the plan's facts.
+/// (Fields in alphabetical order: the order these files have always had.)
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PlanFacts {
+    /// State dimension.
+    pub dim: usize,
+    /// Where K came from.
+    pub gain_source: GainSource,
+    /// K as used.
+    pub k: Vec<f64>,
+    /// N.
+    pub n_agents: usize,
+    /// Swarm name.
+    pub name: String,
+    /// The countermeasure policy.
+    pub policy: Policy,
+    /// Steps to run.
+    pub steps: u64,
+    /// When (and for ground-more how many) the defender acts.
+    pub trigger: Trigger,
+}

@@ -1,0 +1,18 @@
+//! # runtime
+//!
+//! The coordinator's runtime: a scenario ([`rundir::scenario`]) becomes a plan
+//! ([`plan`]); the plan runs either as real processes over iceoryx2 ([`swarm`]) or
+//! in-process ([`reference`]); either way each step's states are pushed to the
+//! recorder ([`record`], which writes the run directory through
+//! [`rundir::files::RunWriter`]) and to the defender ([`defence`]), which answers
+//! with the control of the next step. [`commands`] are the `run`, `simulate` and
+//! `bench` commands as functions.
+//!
+//! **Invariant:** no plotting here; the viewer crate reads what this writes.
+
+pub mod commands;
+pub mod defence;
+pub mod plan;
+pub mod record;
+pub mod reference;
+pub mod swarm;

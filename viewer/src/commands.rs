@@ -1,0 +1,121 @@
+//! `coordinator plot` and `coordinator metrics` as library functions. The binary
+//! only parses flags and maps outcomes to exit codes.
+
+use crate::plot::PlotError;
+use std::path::{Path, PathBuf};
+use thiserror::Error;
+
+/// Why a viewer command failed.
+#[derive(Debug, Error)]
+#[non_exhaustive]
+pub enum ViewError {
+    /// Occurs when an output directory cannot be created.
+    #[error("run directory {dir}: {err}")]
+    Output {
+        /// The directory.
+        dir: String,
+        /// The error.
+        err: std::io::Error,
+    },
+    /// Occurs when a figure or report cannot be made (or a run directory read).
+    #[error(transparent)]
+    Plot(#[from] PlotError),
+    /// Occurs for a combination of arguments that does not make sense.
+    #[error("{0}")]
+    Usage(String),
+}
+
+/// `coordinator plot`: each run directory's figures and report, then the
+/// side-by-side figure (or figure 5 from a sweep) when `out` is given. Returns the
+/// files written.
+pub fn plot(
+    runs: &[PathBuf],
+    out: Option<&Path>,
+    labels: &[String],
+    component: usize,
+    title: Option<&str>,
+    sweep: Option<&Path>,
+) -> Result<Vec<PathBuf>, ViewError> {
+    if runs.is_empty() && sweep.is_none() {
+        return Err(ViewError::Usage(
+            "plot needs run directories or --sweep FILE".into(),
+        ));
+    }
+    if !labels.is_empty() && labels.len() != runs.len() {
+        return Err(ViewError::Usage(format!(
+            "{} --label given for {} run directories",
+            labels.len(),
+            runs.len()
+        )));
+    }
+    if component == 0 {
+        return Err(ViewError::Usage("--component counts from 1".into()));
+    }
+    if sweep.is_some() && out.is_none() {
+        return Err(ViewError::Usage("--sweep needs --out STEM".into()));
+    }
+    // Each directory is read once, for its figures, its report and the comparison.
+    let data: Vec<crate::rundata::RunData> = runs
+        .iter()
+        .map(|d| crate::rundata::RunData::load(d))
+        .collect::<Result<_, _>>()?;
+    let mut files = Vec::new();
+    for run in &data {
+        files.extend(crate::plot::plot_run(run)?);
+        files.push(crate::report::write(run)?);
+    }
+    if let Some(stem) = out {
+        if let Some(parent) = stem.parent().filter(|p| !p.as_os_str().is_empty()) {
+            std::fs::create_dir_all(parent).map_err(|err| ViewError::Output {
+                dir: parent.display().to_string(),
+                err,
+            })?;
+        }
+        if let Some(sweep) = sweep {
+            files.extend(crate::plot::plot_eigenratio(sweep, stem)?);
+        }
+        if !runs.is_empty() {
+            let named: Vec<(&crate::rundata::RunData, String)> = data
+                .iter()
+                .zip(runs)
+                .enumerate()
+                .map(|(i, (run, d))| {
+                    let label = labels.get(i).cloned().unwrap_or_else(|| {
+                        d.file_name()
+                            .map_or_else(|| d.display().to_string(), |f| f.to_string_lossy().into())
+                    });
+                    (run, label)
+                })
+                .collect();
+            let title = title.map_or_else(
+                || format!("state x{component}, deviation from the agents' mean"),
+                str::to_string,
+            );
+            files.extend(crate::plot::plot_compare(
+                &named,
+                component - 1,
+                &title,
+                stem,
+            )?);
+        }
+    }
+    Ok(files)
+}
+
+/// A run directory's figures (see [`crate::report::metrics`]).
+pub fn metrics(dir: &Path) -> Result<Vec<(String, serde_json::Value)>, ViewError> {
+    let run = crate::rundata::RunData::load(dir)?;
+    let a = crate::report::analyse(&run)?;
+    Ok(crate::report::metrics(&run, &a))
+}
+
+/// One metric as a single shell word: numbers as JSON prints them, lists joined
+/// by commas ("" when empty), null as "-".
+pub fn metric_text(v: &serde_json::Value) -> String {
+    match v {
+        serde_json::Value::Null => "-".into(),
+        serde_json::Value::String(s) => s.clone(),
+        serde_json::Value::Array(a) => a.iter().map(metric_text).collect::<Vec<_>>().join(","),
+        other => other.to_string(),
+    }
+}
