@@ -911,3 +911,71 @@ fn robust_gain_survives_a_grounding_unchanged_or_is_refused() {
     assert!(!ts.out("refused").exists());
     ts.assert_clean();
 }
+
+#[test]
+fn a_countermeasure_longer_than_the_agents_patience_keeps_them_alive() {
+    // Ground-more of exactly 4 more nodes on a 300-agent network: the greedy
+    // search computes a grounded spectrum per candidate and addition, seconds on
+    // two cores — longer than the 2 s of silence after which an agent gives up on
+    // its coordinator. The coordinator runs it off its clock thread and keeps the
+    // heartbeat going, so every agent waits, and the decision lands at the same
+    // step as in the reference: still bit-equal.
+    let ts = TestSwarm::new("slowcm");
+    let sc = ts.scenario(
+        300,
+        6,
+        120,
+        "[defence]\npolicy = \"ground-more\"\nadd = 4\n\
+         [[attack]]\nnode = 0\nat = 30\nmode = \"freeze\"",
+    );
+    let out = ts.out("run");
+    let mut child = ts
+        .coordinator(&[
+            "run",
+            sc.to_str().expect("utf-8"),
+            "--out",
+            out.to_str().expect("utf-8"),
+        ])
+        // The analysis's duration is logged at info, into run.log.
+        .env("RUST_LOG", "warn,runtime::swarm=info")
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("spawn coordinator");
+    let status = wait_bounded(&mut child, Duration::from_secs(180));
+    assert!(
+        status.success(),
+        "{}",
+        std::fs::read_to_string(out.join("run.log")).unwrap_or_default()
+    );
+    // The precondition: the analysis did outlast the agents' patience.
+    let log = std::fs::read_to_string(out.join("run.log")).expect("run.log");
+    let longest = log
+        .lines()
+        .filter(|l| l.contains("defender's analysis"))
+        .filter_map(|l| {
+            l.split("ms=")
+                .nth(1)?
+                .split_whitespace()
+                .next()?
+                .parse::<u64>()
+                .ok()
+        })
+        .max()
+        .expect("the analysis is logged");
+    assert!(
+        longest > agent::protocol::COORDINATOR_SILENCE_MS,
+        "the countermeasure took only {longest} ms here: raise `add` so it outlasts {} ms",
+        agent::protocol::COORDINATOR_SILENCE_MS
+    );
+    let s = summary(&out);
+    assert_eq!(s["outcome"], "completed");
+    assert_eq!(
+        s["countermeasures"][0]["added"].as_array().map(Vec::len),
+        Some(4),
+        "{s}"
+    );
+    simulate(&ts, &sc, &ts.out("ref"));
+    assert_bit_equal(&out, &ts.out("ref"));
+    ts.assert_clean();
+}

@@ -2,6 +2,7 @@
 //! swarm), `simulate` (the in-process reference) and `bench`. The binary only
 //! parses flags and maps outcomes to exit codes.
 
+use crate::defence::Defender;
 use crate::plan::Plan;
 use crate::record::Recorder;
 use crate::reference;
@@ -60,6 +61,7 @@ fn recorder(dir: &Path, plan: &Plan, ls: &LoadedScenario) -> Result<Recorder, Co
 fn summary(
     plan: &Plan,
     rec: &Recorder,
+    def: &Defender,
     mode: RunMode,
     wall: Duration,
     loop_time: Duration,
@@ -84,25 +86,22 @@ fn summary(
         join_time_s: None,
         k: plan.k(),
         attacks: plan.attacks.clone(),
-        detection_step: rec.defender.detection_step,
-        identified: rec
-            .defender
-            .identified
+        detection_step: def.detection_step(),
+        identified: def
+            .identified()
             .iter()
             .map(|&(node, step)| NodeStep { node, step })
             .collect(),
-        rejoined: rec
-            .defender
-            .rejoined
+        rejoined: def
+            .rejoined()
             .iter()
             .map(|&(node, step)| NodeStep { node, step })
             .collect(),
         policy: plan.policy,
-        countermeasure_steps: rec.defender.countermeasure_steps.clone(),
-        countermeasures: rec.defender.decisions.clone(),
-        rates: rec.defender.rates.clone(),
-        recovered: rec
-            .defender
+        countermeasure_steps: def.countermeasure_steps.clone(),
+        countermeasures: def.decisions.clone(),
+        rates: def.rates.clone(),
+        recovered: def
             .rates
             .iter()
             .rfind(|r| r.after == RateAfter::Countermeasure)
@@ -121,10 +120,11 @@ pub fn simulate(ls: &LoadedScenario, plan: &Plan, out: &Path) -> Result<Summary,
         dir: out.display().to_string(),
         err,
     };
-    reference::simulate_into(plan, &mut rec).map_err(io)?;
-    rec.defender.measure_rates();
+    let mut def = Defender::for_plan(plan);
+    reference::simulate_into(plan, &mut rec, &mut def).map_err(io)?;
+    def.measure_rates();
     let wall = t.elapsed();
-    let s = summary(plan, &rec, RunMode::Reference, wall, wall, plan.steps);
+    let s = summary(plan, &rec, &def, RunMode::Reference, wall, wall, plan.steps);
     rec.write_summary(&s).map_err(io)?;
     Ok(s)
 }
@@ -141,16 +141,17 @@ pub fn run(
     let t = Instant::now();
     let mut rec =
         recorder(out, plan, ls).map_err(|e| Box::new((summary_without_recording(plan, out), e)))?;
+    let mut def = Defender::for_plan(plan);
     let result = match Swarm::create(plan, opts, signal) {
         Ok(mut swarm) => {
-            let r = swarm.run(&mut rec);
+            let r = swarm.run(&mut rec, &mut def);
             swarm.shutdown();
             r
         }
         Err(e) => Err(e),
     };
     let wall = t.elapsed();
-    rec.defender.measure_rates();
+    def.measure_rates();
     let (stats, err) = match result {
         Ok(stats) => (stats, None),
         Err(e) => (RunStats::default(), Some(e)),
@@ -161,7 +162,7 @@ pub fn run(
     } else {
         stats.loop_time
     };
-    let mut s = summary(plan, &rec, RunMode::Swarm, wall, loop_time, steps);
+    let mut s = summary(plan, &rec, &def, RunMode::Swarm, wall, loop_time, steps);
     if err.is_none() {
         s.join_time_s = Some(stats.join_time.as_secs_f64());
     }

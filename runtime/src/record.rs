@@ -1,12 +1,13 @@
-//! The recorder: the sink the runner pushes every step's states into. It
-//! computes D(k), writes the run directory through [`rundir::files::RunWriter`]
-//! (the file formats are that crate's), and hands each step to the defender.
+//! The recorder: a sink the runner pushes every step's states and the defender's
+//! events into. It computes D(k) and writes the run directory through
+//! [`rundir::files::RunWriter`] (the file formats are that crate's). It does not
+//! know the defender: the runner hands each step to both ([`observe_step`]).
 
 use crate::defence::Defender;
-use crate::plan::Plan;
-use law::State;
+use crate::plan::{Network, Plan};
+use law::{Control, State};
 use rundir::files::RunWriter;
-use rundir::summary::Summary;
+use rundir::summary::{Event, Summary};
 use std::path::Path;
 
 /// Relative floor under which the disagreement counts as consensus reached.
@@ -17,10 +18,6 @@ pub struct Recorder {
     files: RunWriter,
     dim: usize,
     offsets: Vec<State>,
-    network: crate::plan::Network,
-    /// The defender watching every recorded step.
-    pub defender: Defender,
-    prev: Option<Vec<State>>,
     /// Last step recorded.
     pub last_step: Option<u64>,
     /// D(k) of the last step recorded.
@@ -60,9 +57,6 @@ impl Recorder {
             files,
             dim: plan.dim(),
             offsets: plan.offsets.clone(),
-            network: plan.network.clone(),
-            defender: Defender::for_plan(plan),
-            prev: None,
             last_step: None,
             last_disagreement: f64::NAN,
             last_mean_norm: f64::NAN,
@@ -74,25 +68,22 @@ impl Recorder {
         self.files.dir()
     }
 
-    /// Records the states of step `k` and their disagreement, and lets the
-    /// defender observe them.
+    /// Records the states of step `k` and their disagreement.
     pub fn record(&mut self, k: u64, xs: &[State]) -> std::io::Result<()> {
         let (d, m) = disagreement(xs, &self.offsets, self.dim);
         self.files.step(k, xs, d)?;
-        for e in self
-            .defender
-            .observe(&self.network, k, self.prev.as_deref(), xs)
-        {
-            tracing::info!(step = k, event = ?e, "defender");
-            self.files.event(&e)?;
-        }
-        match &mut self.prev {
-            Some(p) => p.copy_from_slice(xs),
-            None => self.prev = Some(xs.to_vec()),
-        }
         self.last_step = Some(k);
         self.last_disagreement = d;
         self.last_mean_norm = m;
+        Ok(())
+    }
+
+    /// Records what the defender noticed (into `events.jsonl` and the log).
+    pub fn events(&mut self, events: &[Event]) -> std::io::Result<()> {
+        for e in events {
+            tracing::info!(step = e.step(), event = ?e, "defender");
+            self.files.event(e)?;
+        }
         Ok(())
     }
 
@@ -110,6 +101,29 @@ impl Recorder {
     pub fn write_summary(&mut self, summary: &Summary) -> std::io::Result<()> {
         self.files.summary(summary)
     }
+}
+
+/// One step pushed to both observers: the recorder records the states, the
+/// defender observes them and, when it asks, analyses — through `analyse`, which
+/// runs [`Defender::analyse`] however the runner must (the swarm keeps its
+/// heartbeat going meanwhile) — and the recorder records what it noticed.
+/// Returns the control the next step is computed under.
+pub fn observe_step<E: From<std::io::Error>>(
+    rec: &mut Recorder,
+    defender: &mut Defender,
+    net: &Network,
+    k: u64,
+    xs: &[State],
+    analyse: impl FnOnce(&mut Defender) -> Result<Vec<Event>, E>,
+) -> Result<Control, E> {
+    rec.record(k, xs)?;
+    let events = defender.observe(net, k, xs);
+    rec.events(&events)?;
+    if defender.needs_analysis() {
+        let events = analyse(defender)?;
+        rec.events(&events)?;
+    }
+    Ok(defender.control())
 }
 
 #[cfg(test)]

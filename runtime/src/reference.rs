@@ -2,8 +2,9 @@
 //! ([`law::AgentStepper`], one per agent, holding the scenario's attack orders),
 //! one process. The multi-process run must equal it bit for bit.
 
+use crate::defence::Defender;
 use crate::plan::Plan;
-use crate::record::Recorder;
+use crate::record::{Recorder, observe_step};
 use law::{AgentStepper, Control, State};
 
 /// Runs `steppers` (one per agent) over the plan's steps from x(0). `on_step`
@@ -41,14 +42,19 @@ pub fn simulate(
     })
 }
 
-/// Runs the plan in-process into a recorder, with its defender acting exactly as it
-/// does for the swarm: a control it decides on the states of step k takes effect
-/// when x(k + 1) is computed.
-pub fn simulate_into(plan: &Plan, rec: &mut Recorder) -> std::io::Result<()> {
+/// Runs the plan in-process into a recorder, with the defender acting exactly as
+/// it does for the swarm: a control it decides on the states of step k takes
+/// effect when x(k + 1) is computed.
+pub fn simulate_into(
+    plan: &Plan,
+    rec: &mut Recorder,
+    defender: &mut Defender,
+) -> std::io::Result<()> {
     let mut steppers = plan.steppers();
     run_steps(plan, &mut steppers, |k, xs| {
-        rec.record(k, xs)?;
-        Ok(rec.defender.control())
+        observe_step(rec, defender, &plan.network, k, xs, |d| {
+            Ok::<_, std::io::Error>(d.analyse(&plan.network))
+        })
     })
 }
 

@@ -24,8 +24,9 @@
 //! period), remove dead nodes' resources, drop every service, then remove the
 //! swarm's root directory and its prefixed shared-memory files.
 
+use crate::defence::Defender;
 use crate::plan::Plan;
-use crate::record::Recorder;
+use crate::record::{Recorder, observe_step};
 use agent::protocol::{
     self, AttackBoard, ClockBoard, Command, IpcError, PlanBoard, StateBoard, Tick,
 };
@@ -33,6 +34,7 @@ use agent::wake::WakeNotifier;
 use iceoryx2::node::NodeView;
 use iceoryx2::prelude::*;
 use law::State;
+use rundir::summary::Event;
 use std::os::unix::process::CommandExt;
 use std::path::PathBuf;
 use std::process::{Child, Stdio};
@@ -241,6 +243,12 @@ pub enum RunError {
         /// The signal.
         signal: i32,
         /// Last step recorded.
+        step: u64,
+    },
+    /// Occurs when the defender's analysis failed (a bug: it panicked).
+    #[error("the defender's analysis of step {step} failed")]
+    Analysis {
+        /// The step observed.
         step: u64,
     },
     /// Occurs when the recording cannot be written.
@@ -509,7 +517,15 @@ impl<'a> Swarm<'a> {
     /// Spawns the N agent processes (spawn mode).
     pub fn spawn_agents(&mut self) -> Result<(), RunError> {
         let join_timeout = self.opts.join_timeout.as_secs_f64().to_string();
+        let mut beat = Instant::now();
         for id in 0..self.plan.n() {
+            // Spawning N processes takes seconds at large N: the first agents
+            // must keep hearing the coordinator meanwhile.
+            if beat.elapsed() >= HEALTH_PERIOD {
+                beat = Instant::now();
+                let t = self.current;
+                self.publish_tick(t);
+            }
             let child = std::process::Command::new(&self.opts.agent_bin)
                 .args([
                     "--swarm",
@@ -710,6 +726,55 @@ impl<'a> Swarm<'a> {
         Ok(())
     }
 
+    /// Pushes the states of step `k` to the recorder and the defender, and takes
+    /// the defender's control into the next tick. The defender's analysis
+    /// (spectra, a countermeasure: possibly seconds at large N) runs on another
+    /// thread while this one keeps the heartbeat and supervision going, so the
+    /// agents, which give up on a coordinator silent for
+    /// [`protocol::COORDINATOR_SILENCE_MS`], wait for it; the clock does not move
+    /// meanwhile, so the decision applies at the same step as in the reference.
+    fn observe(&mut self, rec: &mut Recorder, def: &mut Defender, k: u64) -> Result<(), RunError> {
+        let plan: &'a Plan = self.plan;
+        let xs = std::mem::take(&mut self.xs);
+        let control = observe_step(rec, def, &plan.network, k, &xs, |def| {
+            let t = Instant::now();
+            let events = self.analyse_alive(def, &plan.network, k);
+            tracing::info!(
+                step = k,
+                ms = t.elapsed().as_millis() as u64,
+                "defender's analysis"
+            );
+            events
+        });
+        self.xs = xs;
+        self.current = self.current.with_control(&control?);
+        Ok(())
+    }
+
+    fn analyse_alive(
+        &mut self,
+        def: &mut Defender,
+        net: &crate::plan::Network,
+        step: u64,
+    ) -> Result<Vec<Event>, RunError> {
+        std::thread::scope(|s| {
+            let worker = s.spawn(|| def.analyse(net));
+            let mut nap = Duration::from_micros(20);
+            let mut alive = Ok(());
+            while !worker.is_finished() {
+                std::thread::sleep(nap);
+                nap = (nap * 2).min(HEALTH_PERIOD / 2);
+                // The analysis cannot be cut short: a failure seen meanwhile (a
+                // signal, a dead agent) is reported once it is done.
+                if alive.is_ok() {
+                    alive = self.health(step);
+                }
+            }
+            let events = worker.join().map_err(|_| RunError::Analysis { step })?;
+            alive.map(|()| events)
+        })
+    }
+
     /// Sleeps until `until`, keeping the heartbeat and supervision going.
     fn idle_until(&mut self, until: Instant, step: u64) -> Result<(), RunError> {
         loop {
@@ -724,7 +789,7 @@ impl<'a> Swarm<'a> {
 
     /// Joins, runs every step, records. Returns the run's measurements; on error the
     /// recording so far is flushed by the caller.
-    pub fn run(&mut self, rec: &mut Recorder) -> Result<RunStats, RunError> {
+    pub fn run(&mut self, rec: &mut Recorder, def: &mut Defender) -> Result<RunStats, RunError> {
         let mut stats = RunStats::default();
         let t_join = Instant::now();
         if !self.opts.join {
@@ -738,7 +803,7 @@ impl<'a> Swarm<'a> {
             join_ms = stats.join_time.as_millis() as u64,
             "all agents joined"
         );
-        rec.record(0, &self.xs)?;
+        self.observe(rec, def, 0)?;
         if !self.opts.hold.is_zero() {
             self.idle_until(Instant::now() + self.opts.hold, 0)?;
         }
@@ -772,11 +837,10 @@ impl<'a> Swarm<'a> {
             if self.opts.keep_latencies {
                 stats.latencies_ns.push(t_step.elapsed().as_nanos() as u64);
             }
-            rec.record(k + 1, &self.xs)?;
-            stats.steps = k + 1;
             // A countermeasure decided on the states of k + 1 goes out with the
             // next tick: every agent applies it when computing x(k + 2).
-            self.current = self.current.with_control(&rec.defender.control());
+            self.observe(rec, def, k + 1)?;
+            stats.steps = k + 1;
         }
         stats.loop_time = t_loop.elapsed();
         tracing::info!(

@@ -1,0 +1,422 @@
+//! The defender: what the coordinator concludes from the states alone (it is
+//! never told of attacks — it is handed a [`Network`], which has none), and what
+//! it does about it. One job per module:
+//!
+//! * [`alarm`] — the consensus-loss alarm on D(k);
+//! * [`identify`] — exact identification by recomputing every agent's step;
+//! * [`policy`] — the countermeasures and the loop radii `topology` predicts;
+//! * [`rates`] — the measured rates, after the run.
+//!
+//! The runner pushes every step's states to [`Defender::observe`] (cheap: the
+//! alarm, the identification, the leader's relay), then, when it asks,
+//! runs [`Defender::analyse`] (spectra and countermeasures, which may take long:
+//! the swarm runs it on another thread while the clock thread keeps the
+//! heartbeat going), then sends [`Defender::control`] with the next tick.
+
+pub mod alarm;
+pub mod identify;
+pub mod policy;
+pub mod rates;
+
+use crate::plan::Network;
+use crate::record::disagreement;
+use alarm::Alarm;
+use identify::Identifier;
+use law::{Control, Law, MAX_DIM, State};
+pub use rundir::scenario::{Policy, Trigger};
+use rundir::summary::{Event, Rate, RateAfter};
+
+/// Analysis an observation asked for, done by [`Defender::analyse`] before the
+/// next step, in the order asked.
+#[derive(Debug, Clone)]
+enum Pending {
+    /// Predict D's rate after identified agents left or rejoined the law.
+    Rate {
+        after: RateAfter,
+        step: u64,
+        k: Vec<f64>,
+        deviant: Vec<usize>,
+    },
+    /// Decide the countermeasure (the law boxed: it is the large one).
+    Decide {
+        step: u64,
+        law: Box<Law>,
+        deviant: Vec<usize>,
+    },
+}
+
+/// The defender's state over a run.
+#[derive(Debug, Clone)]
+pub struct Defender {
+    policy: Policy,
+    trigger: Trigger,
+    alarm: Alarm,
+    ident: Identifier,
+    /// The control the defender wants in force from the next step: the gain
+    /// (its epoch counts redesigns) and ground-more's grounded set and relay.
+    control: Control,
+    acted: bool,
+    pending: Vec<Pending>,
+    /// Steps at which countermeasures were decided.
+    pub countermeasure_steps: Vec<u64>,
+    /// Predicted rates after each event (measured by [`Defender::measure_rates`]).
+    pub rates: Vec<Rate>,
+    /// Every countermeasure decision (also in `events.jsonl`).
+    pub decisions: Vec<Event>,
+}
+
+impl Defender {
+    /// A defender with alarm window `window` and growth factor `gain`.
+    pub fn new(window: usize, gain: f64) -> Defender {
+        Defender {
+            policy: Policy::None,
+            trigger: Trigger::default(),
+            alarm: Alarm::new(window, gain),
+            ident: Identifier::default(),
+            control: Control::INITIAL,
+            acted: false,
+            pending: Vec::new(),
+            countermeasure_steps: Vec::new(),
+            rates: Vec::new(),
+            decisions: Vec::new(),
+        }
+    }
+
+    /// This defender with a countermeasure policy.
+    pub fn with_policy(mut self, policy: Policy) -> Defender {
+        self.policy = policy;
+        self
+    }
+
+    /// This defender with a trigger (when, and for ground-more how many).
+    pub fn with_trigger(mut self, trigger: Trigger) -> Defender {
+        self.trigger = trigger;
+        self
+    }
+
+    /// The default defender with the network's policy and trigger.
+    pub fn for_plan(net: &Network) -> Defender {
+        Defender::default()
+            .with_policy(net.policy)
+            .with_trigger(net.trigger)
+    }
+
+    /// The control the next step is computed under: the gain in force (its epoch
+    /// counts the redesigns) and, after a ground-more, the defensively grounded
+    /// set with the relayed leader state. A decision taken on the states of step
+    /// k is in it from then on: agents apply it when computing x(k + 1).
+    pub fn control(&self) -> Control {
+        self.control
+    }
+
+    /// The first consensus-loss alarm.
+    pub fn detection_step(&self) -> Option<u64> {
+        self.alarm.raised()
+    }
+
+    /// Identified agents, ascending, with the step each was first seen deviating.
+    pub fn identified(&self) -> &[(usize, u64)] {
+        &self.ident.identified
+    }
+
+    /// Identified agents that followed the law again, with the step.
+    pub fn rejoined(&self) -> &[(usize, u64)] {
+        &self.ident.rejoined
+    }
+
+    /// The law honest agents follow now: the network's, with the gain in force.
+    fn law_in_force(&self, net: &Network) -> Law {
+        let mut law = net.law;
+        if self.control.gain_epoch != 0 {
+            law.k = self.control.gain;
+        }
+        law
+    }
+
+    /// Observes the states `xs` of step `k` (every step, in order, from 0):
+    /// identification, the alarm, the leader's relay, and whether a
+    /// countermeasure is due. Quick; what takes long waits for
+    /// [`Defender::analyse`]. Returns what it noticed.
+    pub fn observe(&mut self, net: &Network, k: u64, xs: &[State]) -> Vec<Event> {
+        let mut events = Vec::new();
+        // The control in force for the step just observed: what was issued after
+        // the previous observation.
+        let issued = self.control;
+        let law = self.law_in_force(net);
+        let found = self.ident.observe(net, k, xs, &issued);
+        for &node in &found.back {
+            events.push(Event::Rejoined { step: k, node });
+        }
+        if found.changed() {
+            let deviant = self.ident.deviant().to_vec();
+            self.pending.push(Pending::Rate {
+                after: if deviant.is_empty() {
+                    RateAfter::Rejoined
+                } else {
+                    RateAfter::Grounded
+                },
+                step: k,
+                k: law.k[..net.dim()].to_vec(),
+                deviant,
+            });
+        }
+        if !found.nodes.is_empty() {
+            events.push(Event::Identified {
+                step: k,
+                nodes: found.nodes,
+                residuals: found.residuals,
+            });
+        }
+        let (d, _) = disagreement(xs, &net.offsets, net.dim());
+        let norm = xs
+            .iter()
+            .flat_map(|x| x[..net.dim()].iter())
+            .map(|v| v * v)
+            .sum::<f64>()
+            .sqrt();
+        events.extend(self.alarm.push(k, d, norm));
+        // Track the first identified agent: the leader a defensive grounding
+        // follows. Carried in every control; only the agents the defender
+        // grounds use it.
+        if let Some(relay) = self.ident.predict_leader(&law, xs) {
+            self.control.relay = relay;
+        }
+        // Act once, for the agents identified by then: on the first alarm, or at
+        // the trigger's step.
+        let due = match self.trigger.at {
+            Some(at) => k >= at,
+            None => self.alarm.raised().is_some(),
+        };
+        if due && !self.acted && !self.ident.deviant().is_empty() {
+            self.acted = true;
+            self.pending.push(Pending::Decide {
+                step: k,
+                law: Box::new(law),
+                deviant: self.ident.deviant().to_vec(),
+            });
+        }
+        events
+    }
+
+    /// Whether the last observation left analysis to do before the next step.
+    pub fn needs_analysis(&self) -> bool {
+        !self.pending.is_empty()
+    }
+
+    /// Does the analysis the last observation asked for — the predicted rates
+    /// (spectra) and the countermeasure (which may take long) — and applies the
+    /// decision to the control. Returns the decision's event, if any.
+    pub fn analyse(&mut self, net: &Network) -> Vec<Event> {
+        let mut events = Vec::new();
+        for p in std::mem::take(&mut self.pending) {
+            match p {
+                Pending::Rate {
+                    after,
+                    step,
+                    k,
+                    deviant,
+                } => {
+                    if let Some(predicted) = policy::loop_radius(net, &k, &deviant) {
+                        self.rates.push(Rate {
+                            after,
+                            step,
+                            predicted,
+                            measured: None,
+                        });
+                    }
+                }
+                Pending::Decide { step, law, deviant } => {
+                    let Some(d) =
+                        policy::decide(self.policy, &self.trigger, net, &deviant, &law, step)
+                    else {
+                        continue;
+                    };
+                    if let Some(g) = &d.gain {
+                        let mut gain = [0.0; MAX_DIM];
+                        gain[..g.len()].copy_from_slice(g);
+                        self.control.gain_epoch += 1;
+                        self.control.gain = gain;
+                    }
+                    if let Some(set) = d.grounded {
+                        self.control.grounded = set;
+                    }
+                    if let Some(predicted) = d.predicted {
+                        self.countermeasure_steps.push(step);
+                        self.rates.push(Rate {
+                            after: RateAfter::Countermeasure,
+                            step,
+                            predicted,
+                            measured: None,
+                        });
+                    }
+                    self.decisions.push(d.event.clone());
+                    events.push(d.event);
+                }
+            }
+        }
+        events
+    }
+
+    /// [`Defender::observe`] then, if asked, [`Defender::analyse`] on this thread:
+    /// what the in-process runners do.
+    pub fn observe_and_analyse(&mut self, net: &Network, k: u64, xs: &[State]) -> Vec<Event> {
+        let mut events = self.observe(net, k, xs);
+        if self.needs_analysis() {
+            events.extend(self.analyse(net));
+        }
+        events
+    }
+
+    /// Fits the measured rate of every predicted one from the observed D(k)
+    /// ([`rates::measure`]).
+    pub fn measure_rates(&mut self) {
+        rates::measure(&mut self.rates, &self.alarm.disagreement());
+    }
+}
+
+impl Default for Defender {
+    fn default() -> Self {
+        Defender::new(alarm::DEFAULT_WINDOW, alarm::DEFAULT_GAIN)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::plan::Plan;
+    use crate::reference::{run_steps, simulate};
+    use rundir::scenario::{NETWORK_SCENARIO, parse};
+    use std::path::Path;
+
+    fn watch(text: &str) -> (Defender, Vec<Event>) {
+        let plan = Plan::build(&parse(Path::new("t.toml"), text.to_string()).unwrap()).unwrap();
+        let mut def = Defender::for_plan(&plan);
+        let mut events = Vec::new();
+        simulate(&plan, &mut |k, xs| {
+            events.extend(def.observe_and_analyse(&plan, k, xs));
+            Ok(())
+        })
+        .unwrap();
+        (def, events)
+    }
+
+    fn platoon(n: usize, seed: u64) -> String {
+        format!(
+            "name = \"p\"\nsteps = 1500\n[graph]\nn = {n}\nd = 6\nseed = {seed}\n[dynamics]\n\
+             a = [[1.0, 1.0], [0.0, 1.0]]\nb = [0.0, 1.0]\nk = [0.0157, 0.1826]\n[initial]\nseed = {seed}\nscale = 5.0\n"
+        )
+    }
+
+    #[test]
+    fn no_false_alarm_on_the_nominal_paper_scenarios() {
+        for seed in [1051, 1, 2, 3, 4] {
+            let text = NETWORK_SCENARIO
+                .replace("seed = 1051", &format!("seed = {seed}"))
+                .replace("steps = 300", "steps = 600");
+            let (def, events) = watch(&text);
+            assert!(events.is_empty(), "6.2 network, seed {seed}: {events:?}");
+            assert!(def.identified().is_empty());
+        }
+        for (n, seed) in [(20, 1), (100, 1), (20, 7)] {
+            let (_, events) = watch(&platoon(n, seed));
+            assert!(events.is_empty(), "6.1 platoon N = {n}: {events:?}");
+        }
+    }
+
+    #[test]
+    fn redesign_recovers_the_double_integrator_at_the_predicted_rate() {
+        // Section 5, 2a on the section 6.1 platoon: node 6 frozen at step 40 (the
+        // network now follows a leader); the redesigned K for L̄({6}) makes D decay
+        // at the predicted grounded radius.
+        let text = platoon(20, 1).replace("steps = 1500", "steps = 700")
+            + "\n[[attack]]\nnode = 6\nat = 40\nmode = \"hijack\"\nk1 = [0.0157, 0.1826]\nc1 = 1.0\n";
+        let plan = Plan::build(&parse(Path::new("t.toml"), text).unwrap()).unwrap();
+        let mut def = Defender::default().with_policy(Policy::Redesign);
+        let mut events = Vec::new();
+        let mut steppers = plan.steppers();
+        run_steps(&plan, &mut steppers, |k, xs| {
+            events.extend(def.observe_and_analyse(&plan, k, xs));
+            Ok(def.control())
+        })
+        .unwrap();
+        def.measure_rates();
+        assert_eq!(def.identified(), vec![(6, 41)], "{events:?}");
+        assert!(
+            events
+                .iter()
+                .any(|e| matches!(e, Event::Countermeasure { .. })),
+            "{events:?}"
+        );
+        let cm = def
+            .rates
+            .iter()
+            .find(|r| r.after == RateAfter::Countermeasure)
+            .expect("countermeasure rate");
+        let measured = cm.measured.expect("measured");
+        assert!(cm.predicted < 1.0 && measured < 1.0, "{cm:?}");
+        assert!((measured - cm.predicted).abs() < 5e-3, "{cm:?}");
+    }
+
+    #[test]
+    fn a_disturbance_is_identified_then_rejoins_at_the_leaderless_rate() {
+        // Section 6.1, leaderless: vehicle 5 pushed during steps 10–20 leaves the
+        // law from step 11 and follows it again from step 22; what follows decays
+        // at the leaderless ρ, not at a grounded one.
+        let text = include_str!("../../../scenarios/section-6-1-leaderless-20.toml")
+            .replace("steps = 1500", "steps = 400");
+        let (mut def, events) = watch(&text);
+        assert_eq!(def.identified(), vec![(5, 11)]);
+        assert_eq!(def.rejoined(), vec![(5, 22)]);
+        assert!(
+            events.contains(&Event::Rejoined { step: 22, node: 5 }),
+            "{events:?}"
+        );
+        def.measure_rates();
+        let last = def.rates.last().expect("a rate");
+        assert_eq!((last.after, last.step), (RateAfter::Rejoined, 22));
+        let measured = last.measured.expect("measured");
+        assert!(
+            (measured - last.predicted).abs() < 5e-3 * last.predicted,
+            "{last:?}"
+        );
+        // The consensus mode (λ1 = 0, where A has eigenvalue 1) is not in it.
+        assert!(last.predicted < 0.95, "{last:?}");
+    }
+
+    #[test]
+    fn redesign_refuses_with_the_numbers_when_no_gain_exists() {
+        // The section 6.2 network: after one grounding M(A) = 1.07 ≥ δ̄ ≈ 1.056.
+        let text = NETWORK_SCENARIO.replace("steps = 300", "steps = 120")
+            + "\n[defence]\npolicy = \"redesign\"\n[[attack]]\nnode = 6\nat = 40\nmode = \"freeze\"\n";
+        let (def, events) = watch(&text);
+        assert!(def.countermeasure_steps.is_empty());
+        let refused = events.iter().find_map(|e| match e {
+            Event::CountermeasureRefused { reason, .. } => Some(reason.clone()),
+            _ => None,
+        });
+        let reason = refused.expect("a refusal event");
+        assert!(
+            reason.contains("M(A) = 1.07") && reason.contains("δ = 1.06"),
+            "{reason}"
+        );
+    }
+
+    #[test]
+    fn every_grounding_mode_is_identified_at_once_and_detected() {
+        for mode in [
+            "mode = \"freeze\"",
+            "mode = \"cut-input\"",
+            "mode = \"hijack\"\nk1 = [0.0448, 0.2045]\nc1 = 1.0",
+        ] {
+            let text = NETWORK_SCENARIO.replace("steps = 300", "steps = 400")
+                + &format!("\n[[attack]]\nnode = 6\nat = 40\n{mode}\n");
+            let (def, events) = watch(&text);
+            assert_eq!(def.identified(), vec![(6, 41)], "{mode}: {events:?}");
+            let det = def
+                .detection_step()
+                .unwrap_or_else(|| panic!("{mode}: not detected"));
+            assert!(det > 40, "{mode}: alarm before the attack");
+            eprintln!("{mode}: detected at step {det}");
+        }
+    }
+}
