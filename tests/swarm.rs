@@ -506,12 +506,19 @@ fn join_mode_with_agents_started_separately() {
     }
     simulate(&ts, &sc, &ts.out("ref"));
     assert_bit_equal(&ts.out("run"), &ts.out("ref"));
-    // An id out of range is refused by name.
+    // The run is over and its swarm gone: a late agent is told so, by name, and
+    // leaves nothing behind. (An id out of range while the swarm is up:
+    // `join_mode_rejects_an_out_of_range_id`.)
     let o = Command::new(workspace_bin("agent"))
-        .args(["--swarm", &ts.name, "--id", "8", "--join-timeout", "0.2"])
+        .args(["--swarm", &ts.name, "--id", "3", "--join-timeout", "0.2"])
         .output()
         .expect("agent");
-    assert_ne!(o.status.code(), Some(0));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains(&format!("swarm \"{}\" does not exist", ts.name)),
+        "{err}"
+    );
     ts.assert_clean();
 }
 
@@ -594,6 +601,34 @@ fn swarm_sh_launches_a_join_mode_swarm() {
         .output()
         .expect("swarm.sh");
     assert_eq!(o.status.code(), Some(2));
+}
+
+/// The step a running swarm has issued, as a valid attacker is told it (a
+/// release at a step the run never reaches: it changes nothing).
+fn swarm_step(ts: &TestSwarm) -> u64 {
+    let o = Command::new(workspace_bin("attacker"))
+        .args([
+            "--swarm",
+            &ts.name,
+            "--node",
+            "0",
+            "--at",
+            "1000000000",
+            "release",
+        ])
+        .output()
+        .expect("attacker");
+    let text = String::from_utf8_lossy(&o.stdout).into_owned();
+    assert!(
+        o.status.success(),
+        "{text}{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    text.split("the swarm is at step ")
+        .nth(1)
+        .and_then(|r| r.split(|c: char| !c.is_ascii_digit()).next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("no step in {text:?}"))
 }
 
 fn disagreement_series(out: &Path) -> Vec<f64> {
@@ -723,10 +758,12 @@ fn attacker_bad_input_is_exit_2_and_leaves_the_swarm_unharmed() {
         coord.try_wait().expect("try_wait").is_none(),
         "the coordinator stopped"
     );
-    let before = disagreement_series(&ts.out("run")).len();
+    // …and is still stepping: its clock moves (read through the attack port, as
+    // a valid attacker sees it; a release far in the future changes nothing).
+    let before = swarm_step(&ts);
     std::thread::sleep(Duration::from_millis(300));
-    let after = disagreement_series(&ts.out("run")).len();
-    assert!(after >= before, "the swarm stalled");
+    let after = swarm_step(&ts);
+    assert!(after > before, "the swarm stalled at step {before}");
     assert!(
         Command::new("kill")
             .args(["-TERM", &coord.id().to_string()])
@@ -743,20 +780,12 @@ fn attacker_bad_input_is_exit_2_and_leaves_the_swarm_unharmed() {
 
 #[test]
 fn two_attackers_at_once_both_take_effect() {
+    // Both attackers inject at once into a swarm that is set up but has no agent
+    // yet (join mode), so both orders are in the ring before step 0 whatever the
+    // machine's speed: the one-writer-at-a-time port must keep both.
     let ts = TestSwarm::new("twoatt");
     let sc = ts.scenario(12, 3, 60, "");
-    let mut coord = ts
-        .coordinator(&[
-            "run",
-            sc.to_str().expect("utf-8"),
-            "--out",
-            ts.out("run").to_str().expect("utf-8"),
-            "--hold",
-            "2",
-        ])
-        .stdout(Stdio::null())
-        .spawn()
-        .expect("spawn coordinator");
+    let mut coord = spawn_join_coordinator(&ts, &sc, "30");
     let spawn = |node: &str| {
         Command::new(workspace_bin("attacker"))
             .args([
@@ -777,7 +806,25 @@ fn two_attackers_at_once_both_take_effect() {
     let (mut a, mut b) = (spawn("1"), spawn("2,3"));
     assert!(wait_bounded(&mut a, Duration::from_secs(20)).success());
     assert!(wait_bounded(&mut b, Duration::from_secs(20)).success());
+    let mut agents: Vec<Child> = (0..12)
+        .map(|id| {
+            Command::new(workspace_bin("agent"))
+                .args([
+                    "--swarm",
+                    &ts.name,
+                    "--id",
+                    &id.to_string(),
+                    "--join-timeout",
+                    "20",
+                ])
+                .spawn()
+                .expect("spawn agent")
+        })
+        .collect();
     assert!(wait_bounded(&mut coord, Duration::from_secs(60)).success());
+    for agent in &mut agents {
+        assert!(wait_bounded(agent, Duration::from_secs(10)).success());
+    }
     let traj = std::fs::read_to_string(ts.out("run").join("trajectories.csv")).expect("read");
     for node in [1, 2, 3] {
         let at = |k: u64| {

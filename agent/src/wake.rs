@@ -7,8 +7,7 @@
 //! wake-up (set the timeout, receive, then switch the socket to non-blocking and
 //! back around a draining receive); here a wake-up is one `recv` and a
 //! notification one `send`. That is what a blocked swarm pays per agent-step
-//! (`coordinator bench --blocking`, N = 100 and 200, alternating runs: 9.2–12.5
-//! µs of CPU per agent-step against 11.3–16.8 with the event).
+//! (the README's Speed section has the two measured against each other).
 //!
 //! Only sleepers are sent anything. Before it blocks for the tick of step k an
 //! agent writes k into its state board's [`ARMED_KEY`] entry, fences ([`arm`]),

@@ -8,12 +8,14 @@
 //! 2. [`Order`] / [`Grounding`]: checked against a swarm ([`Attack::resolve`]:
 //!    ids, sizes, finiteness) into fixed-size values, defaults not yet taken
 //!    (a freeze without a value freezes the state held when it takes effect).
-//! 3. [`Mode`]: the law an agent follows at a step, from its [`Schedule`] of orders.
+//! 3. [`Mode`]: the law an agent follows at a step, from its [`Schedule`] of
+//!    orders, and [`step_mode`], how each mode computes the next state.
 //!
-//! A new grounding mode is a variant in each stage here, its wire code in the
-//! agent's protocol, and its flags in the attacker's command line.
+//! A new grounding mode is a variant in each stage here (and its arithmetic in
+//! [`step_mode`]), its wire code in the agent's protocol, and its flags in the
+//! attacker's command line: three files.
 
-use crate::step::{Law, Mode};
+use crate::step::{Law, affine, step};
 use crate::{Block, MAX_DIM, State};
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
@@ -305,6 +307,154 @@ impl Attack {
             AttackMode::Release => {}
         }
         args
+    }
+}
+
+/// How an agent computes its next state: the consensus law, or one of the paper's
+/// grounding modes (section 2.2), or the law plus a disturbance (section 6.1).
+// Fixed-size and Copy on purpose: no heap in the step loop; Ā is the large variant.
+#[allow(clippy::large_enum_variant)]
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Mode {
+    /// Eqs. (1), (2).
+    Law,
+    /// Mode 1: x_i(k) = c from the attack on (the state published for k0 + 1 and
+    /// after is `c`; with c = x_i(k0), the state simply stops).
+    Freeze {
+        /// The frozen value.
+        c: State,
+    },
+    /// Mode 2: u_i = 0, x_i(k+1) = Ā x_i(k).
+    CutInput {
+        /// Ā, row-major MAX_DIM×MAX_DIM block (A by default).
+        abar: Block,
+    },
+    /// Mode 3: u_i = −K1 x_i + c1, so x_i(k+1) = (A − BK1) x_i(k) + B c1.
+    Hijack {
+        /// K1.
+        k1: State,
+        /// c1.
+        c1: f64,
+    },
+    /// Not a grounding: the consensus law plus an additive input w.
+    Disturb {
+        /// w.
+        w: f64,
+    },
+}
+
+/// One step of agent i in `mode`. `Mode::Law` is exactly [`step`]: the same
+/// operations in the same order, so an unattacked agent's bits do not depend on
+/// which function computed them.
+pub fn step_mode<'a>(
+    law: &Law,
+    mode: &Mode,
+    x: &State,
+    h: &State,
+    neighbors: impl Iterator<Item = (&'a State, &'a State)>,
+) -> State {
+    match mode {
+        Mode::Law => step(law, x, h, neighbors),
+        Mode::Freeze { c } => *c,
+        Mode::CutInput { abar } => affine(abar, &law.b, x, 0.0, law.dim),
+        Mode::Hijack { k1, c1 } => {
+            // u = −K1 x + c1, then x⁺ = A x + B u: the law's own advance, so the
+            // grounded agent's arithmetic matches the paper's (A − BK1) x + B c1.
+            let mut kx = 0.0;
+            for c in 0..law.dim {
+                kx += k1[c] * x[c];
+            }
+            law.advance(x, -kx + c1)
+        }
+        Mode::Disturb { w } => {
+            let u = law.input(x, h, neighbors);
+            law.advance(x, u + w)
+        }
+    }
+}
+
+#[cfg(test)]
+mod mode_tests {
+    use super::*;
+
+    use crate::step::tests::s;
+
+    fn law() -> Law {
+        crate::step::tests::law_with(1.07, [0.0476, 0.2036])
+    }
+
+    #[test]
+    fn law_mode_is_bit_identical_to_step() {
+        let l = law();
+        let (x, h) = (s(&[0.3, -1.7]), s(&[]));
+        let nb = [s(&[1.1, 0.2]), s(&[-0.4, 2.5]), s(&[7.0, -3.0])];
+        let z = s(&[]);
+        let a = step(&l, &x, &h, nb.iter().map(|v| (v, &z)));
+        let b = step_mode(&l, &Mode::Law, &x, &h, nb.iter().map(|v| (v, &z)));
+        assert_eq!(a.map(f64::to_bits), b.map(f64::to_bits));
+    }
+
+    #[test]
+    fn freeze_and_cut_input_ignore_the_neighbours() {
+        let l = law();
+        let x = s(&[2.0, 1.0]);
+        let z = s(&[]);
+        let far = [s(&[100.0, 100.0])];
+        let c = s(&[5.0, 0.0]);
+        assert_eq!(
+            step_mode(&l, &Mode::Freeze { c }, &x, &z, far.iter().map(|v| (v, &z))),
+            c
+        );
+        // Cut input with Ā = A: x⁺ = A x exactly.
+        let cut = step_mode(
+            &l,
+            &Mode::CutInput { abar: l.a },
+            &x,
+            &z,
+            far.iter().map(|v| (v, &z)),
+        );
+        assert_eq!(cut[0], 1.07 * 2.0 + 1.0 * 1.0);
+        assert_eq!(cut[1], 1.0);
+    }
+
+    #[test]
+    fn hijack_converges_to_the_papers_set_point() {
+        // Section 6.1's lead vehicle: A double integrator, K1 = K, c1 = 1:
+        // c0 = (I − (A − BK1))⁻¹ B c1 = [c1/k1, 0].
+        let mut l = law();
+        l.a[0] = 1.0;
+        let k1 = s(&[0.0157, 0.1826]);
+        let mut x = s(&[3.0, -2.0]);
+        let z = s(&[]);
+        for _ in 0..5000 {
+            x = step_mode(
+                &l,
+                &Mode::Hijack { k1, c1: 1.0 },
+                &x,
+                &z,
+                std::iter::empty(),
+            );
+        }
+        assert!((x[0] - 1.0 / 0.0157).abs() < 1e-6, "{x:?}");
+        assert!(x[1].abs() < 1e-9);
+    }
+
+    #[test]
+    fn disturbance_adds_to_the_input() {
+        let l = law();
+        let x = s(&[1.0, 2.0]);
+        let z = s(&[]);
+        let nb = [s(&[2.0, 2.0])];
+        let base = step(&l, &x, &z, nb.iter().map(|v| (v, &z)));
+        let dist = step_mode(
+            &l,
+            &Mode::Disturb { w: 0.5 },
+            &x,
+            &z,
+            nb.iter().map(|v| (v, &z)),
+        );
+        assert_eq!(dist[0], base[0]);
+        assert!((dist[1] - base[1] - 0.5).abs() < 1e-15);
     }
 }
 

@@ -18,9 +18,10 @@ mod set;
 pub mod step;
 mod stepper;
 
+pub use attack::Mode;
 pub use attack::{Attack, AttackError, AttackMode, Effect, Grounding, Order, Resolved, Schedule};
 pub use set::{AgentSet, AgentSetError};
-pub use step::{Law, Mode};
+pub use step::Law;
 pub use stepper::{AgentStepper, Control, Neighbor, StepperError};
 
 /// Largest state dimension n (messages are fixed-size).

@@ -4,8 +4,8 @@
 //! [`AgentStepper`] per agent they compute, so a gain switch, a schedule lookup
 //! and the defender's freeze-with-relay happen in the same order everywhere.
 
-use crate::attack::{Order, Schedule};
-use crate::step::{Law, Mode, step_mode};
+use crate::attack::{Mode, Order, Schedule, step_mode};
+use crate::step::Law;
 use crate::{AgentSet, MAX_DIM, State};
 use thiserror::Error;
 

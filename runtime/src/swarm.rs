@@ -16,9 +16,9 @@
 //! costs next to nothing. With `spin_us = 0` nothing spins. A paced swarm's first
 //! nap is 7/8 of the shortest of the last steps ([`StepClock`]), so a step costs
 //! the coordinator about two wake-ups instead of one per nap from 20 µs up; not
-//! a free-running one, whose throughput that first, long nap cost (N = 100
-//! blocking: 1,017–1,117 steps/s against 1,289–1,446). Every 100 ms of waiting
-//! refreshes the heartbeat and checks the agents' health.
+//! a free-running one, whose throughput that first, long nap cost (the README's
+//! Speed section). Every 100 ms of waiting refreshes the heartbeat and checks
+//! the agents' health.
 //!
 //! **Cleanup.** Stop the agents (STOP tick), reap the children (kill after a grace
 //! period), remove dead nodes' resources, drop every service, then remove the
@@ -72,9 +72,10 @@ pub struct RunOptions {
 }
 
 /// What one agent-step of a paced swarm costs at most, all processes counted, for
-/// [`placement`]'s purposes: about 40 µs were measured at `--rate 50` on a 2-core
-/// virtual machine, nearly all of it waking a process that slept.
-const PACKED_AGENT_STEP: Duration = Duration::from_micros(50);
+/// [`placement`]'s purposes: a margin over what `scripts/bench-idle.sh` measured
+/// at `--rate 50` on a 2-core virtual machine (nearly all of it waking a process
+/// that slept).
+pub const PACKED_AGENT_STEP: Duration = Duration::from_micros(50);
 
 /// Where the agents of a swarm of `n` run ([`protocol::pin_cpu`]): unpinned when
 /// `pin` is off; all on one CPU with the coordinator when the clock is paced and
@@ -90,11 +91,10 @@ pub fn placement(pin: bool, rate_hz: Option<f64>, n: usize) -> u64 {
     }
 }
 
-/// Spin budget per agent (µs) of the default: a running swarm's step takes about
-/// 4–5 µs of CPU per agent on 2 cores, so a wait of one step's length catches
-/// the next state without the wake-up a block costs (≈ 15 µs here). Measured
-/// with `coordinator bench`: at N = 200, 200 µs gave 933–1,015 steps/s and 1,000 µs
-/// 1,237–1,452; at N = 100, 200 µs gave 2,005–2,630 and 500 µs 3,864–4,358.
+/// Spin budget per agent (µs) of the default: about one running step's CPU per
+/// agent, so a wait of one step's length catches the next state without the
+/// wake-up a block costs (chosen with `coordinator bench` against fixed
+/// budgets; the README's Speed section).
 pub const SPIN_US_PER_AGENT: u64 = 5;
 /// Bounds of the default spin budget (µs).
 pub const SPIN_US_RANGE: (u64, u64) = (200, 1_000);
@@ -154,7 +154,7 @@ const HEALTH_PERIOD: Duration = Duration::from_millis(protocol::HEARTBEAT_PERIOD
 /// listing of the swarm's nodes in join mode): often enough to name a dead agent
 /// well within the 5 s a user waits, rarely enough that a paced swarm's
 /// coordinator does not pay N system calls at every step.
-const SCAN_PERIOD: Duration = Duration::from_millis(500);
+pub const SCAN_PERIOD: Duration = Duration::from_millis(500);
 
 /// Why a run did not complete.
 #[derive(Debug, Error)]

@@ -428,14 +428,13 @@ pub fn group_followers(n: usize, group: usize) -> Vec<usize> {
 pub const PIN_NONE: u64 = 0;
 /// [`AgentPlan::pin`]: the agent runs on its wake group's CPU; groups round-robin
 /// over the CPUs, so a leader and the members it wakes share one, and a wake-up is
-/// a local one instead of an inter-processor interrupt (expensive on a virtual
-/// machine: `coordinator bench --blocking` ran 15–35 % faster pinned, and the
-/// default mode's p99 halved).
+/// a local one instead of an inter-processor interrupt, which is dear on a
+/// virtual machine (the README's Speed section: pinned against `--no-pin`).
 pub const PIN_BY_GROUP: u64 = 1;
 /// [`AgentPlan::pin`]: every agent, and the coordinator, runs on the first CPU —
 /// for a paced swarm whose steps fill a small part of the period: the whole
 /// step's cascade of wake-ups stays on one warm CPU and the other one sleeps
-/// (`scripts/bench-idle.sh`: a fifth less CPU at N = 20, `--rate 50`).
+/// (measured with `scripts/bench-idle.sh`; figures in the README).
 pub const PIN_PACKED: u64 = 2;
 
 /// The CPU (an index into the CPUs a process may run on, `cpus` of them) that an

@@ -6,7 +6,7 @@
 //! to the law again has rejoined.
 
 use crate::plan::Network;
-use law::step::step_mode;
+use law::attack::step_mode;
 use law::{AgentStepper, Control, Law, MAX_DIM, Mode, State};
 
 /// What one observation found.
