@@ -479,27 +479,30 @@ fn sigint_stops_in_order() {
     signal_case("int", "-INT", 130);
 }
 
+/// Starts agent processes `ids` of the swarm by hand (join mode).
+fn start_agents(ts: &TestSwarm, ids: impl Iterator<Item = usize>) -> Vec<Child> {
+    ids.map(|id| {
+        Command::new(workspace_bin("agent"))
+            .args([
+                "--swarm",
+                &ts.name,
+                "--id",
+                &id.to_string(),
+                "--join-timeout",
+                "20",
+            ])
+            .spawn()
+            .expect("spawn agent")
+    })
+    .collect()
+}
+
 #[test]
 fn join_mode_with_agents_started_separately() {
     let ts = TestSwarm::new("join");
     let sc = ts.scenario(8, 3, 100, "");
     let mut coord = spawn_join_coordinator(&ts, &sc, "30");
-    let mut agents: Vec<Child> = (0..8)
-        .rev()
-        .map(|id| {
-            Command::new(workspace_bin("agent"))
-                .args([
-                    "--swarm",
-                    &ts.name,
-                    "--id",
-                    &id.to_string(),
-                    "--join-timeout",
-                    "20",
-                ])
-                .spawn()
-                .expect("spawn agent")
-        })
-        .collect();
+    let mut agents = start_agents(&ts, (0..8).rev());
     assert!(wait_bounded(&mut coord, Duration::from_secs(60)).success());
     for a in &mut agents {
         assert!(wait_bounded(a, Duration::from_secs(10)).success());
@@ -806,21 +809,7 @@ fn two_attackers_at_once_both_take_effect() {
     let (mut a, mut b) = (spawn("1"), spawn("2,3"));
     assert!(wait_bounded(&mut a, Duration::from_secs(20)).success());
     assert!(wait_bounded(&mut b, Duration::from_secs(20)).success());
-    let mut agents: Vec<Child> = (0..12)
-        .map(|id| {
-            Command::new(workspace_bin("agent"))
-                .args([
-                    "--swarm",
-                    &ts.name,
-                    "--id",
-                    &id.to_string(),
-                    "--join-timeout",
-                    "20",
-                ])
-                .spawn()
-                .expect("spawn agent")
-        })
-        .collect();
+    let mut agents = start_agents(&ts, 0..12);
     assert!(wait_bounded(&mut coord, Duration::from_secs(60)).success());
     for agent in &mut agents {
         assert!(wait_bounded(agent, Duration::from_secs(10)).success());

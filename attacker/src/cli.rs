@@ -92,7 +92,7 @@ impl Cli {
                 input: *input,
                 until: *until,
             },
-            ModeArgs::Release => AttackMode::Release,
+            ModeArgs::Release => AttackMode::Release {},
         };
         Ok(Attack {
             nodes: parse_nodes(&self.node)?,
@@ -155,7 +155,7 @@ mod tests {
                 input: -0.75,
                 until: 90,
             },
-            AttackMode::Release,
+            AttackMode::Release {},
         ]
         .map(|mode| Attack {
             nodes: vec![6, 10],

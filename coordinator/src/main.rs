@@ -97,18 +97,23 @@ struct Common {
     /// Print the summary as JSON.
     #[arg(long)]
     json: bool,
-    /// The defender's countermeasure policy (overrides the scenario's `[defence]`).
-    #[arg(long, value_enum)]
-    policy: Option<PolicyArg>,
+    /// The defender's countermeasure policy (overrides the scenario's `[defence]`;
+    /// `robust` is chosen in the scenario: it shapes the plan's K before anything runs).
+    #[arg(long, value_parser = policy_parser())]
+    policy: Option<Policy>,
 }
 
-#[derive(Clone, Copy, clap::ValueEnum)]
-enum PolicyArg {
-    None,
-    Redesign,
-    GroundMore,
+/// `--policy`: the names of the policies that act at run time.
+fn policy_parser() -> impl clap::builder::TypedValueParser<Value = Policy> {
+    use clap::builder::TypedValueParser as _;
+    let names: Vec<&'static str> = Policy::ALL
+        .into_iter()
+        .filter(|p| p.acts_at_run_time())
+        .map(Policy::name)
+        .collect();
+    clap::builder::PossibleValuesParser::new(names)
+        .map(|name: String| Policy::from_name(&name).unwrap_or_default())
 }
-// `robust` is chosen in the scenario: it shapes the plan's K before anything runs.
 
 #[derive(Args, Clone)]
 struct Runtime {
@@ -256,11 +261,7 @@ use tracing_subscriber::Layer;
 fn prepare(common: &Common) -> Result<(LoadedScenario, Plan, PathBuf), ExitCode> {
     let (ls, mut plan) = commands::load_plan(common.scenario.as_deref()).map_err(|e| fail(&e))?;
     if let Some(p) = common.policy {
-        plan.network.policy = match p {
-            PolicyArg::None => Policy::None,
-            PolicyArg::Redesign => Policy::Redesign,
-            PolicyArg::GroundMore => Policy::GroundMore,
-        };
+        plan.network.policy = p;
         // The scenario's trigger was checked against its own policy.
         if let Err((field, why)) = plan.trigger.check(plan.policy, plan.steps, plan.n()) {
             eprintln!(

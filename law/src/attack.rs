@@ -29,13 +29,13 @@ pub enum AttackMode {
     /// Mode 1: x_i = c from `at` on (c: the state at `at` when absent).
     Freeze {
         /// c.
-        #[serde(default, skip_serializing_if = "Option::is_none")]
+        #[serde(default)]
         value: Option<Vec<f64>>,
     },
     /// Mode 2: u_i = 0, x_i(k+1) = Ā x_i(k) (Ā = A when absent).
     CutInput {
         /// Ā, row by row.
-        #[serde(default, skip_serializing_if = "Option::is_none")]
+        #[serde(default)]
         abar: Option<Vec<Vec<f64>>>,
     },
     /// Mode 3: u_i = −K1 x_i + c1.
@@ -52,8 +52,10 @@ pub enum AttackMode {
         /// Last disturbed step.
         until: u64,
     },
-    /// End an attack: back to the consensus law.
-    Release,
+    /// End an attack: back to the consensus law. (A struct variant with no
+    /// field, not a unit one: serde ignores extra keys beside a unit variant of
+    /// a tagged enum, and a stray `k1` must be refused here too.)
+    Release {},
 }
 
 /// What an attack mode does to the network.
@@ -78,7 +80,7 @@ impl AttackMode {
             AttackMode::CutInput { .. } => "cut-input",
             AttackMode::Hijack { .. } => "hijack",
             AttackMode::Disturb { .. } => "disturb",
-            AttackMode::Release => "release",
+            AttackMode::Release {} => "release",
         }
     }
 
@@ -89,7 +91,7 @@ impl AttackMode {
                 Effect::Grounds
             }
             AttackMode::Disturb { .. } => Effect::Disturbs,
-            AttackMode::Release => Effect::Releases,
+            AttackMode::Release {} => Effect::Releases,
         }
     }
 
@@ -253,7 +255,7 @@ impl Attack {
                     until: *until,
                 }
             }
-            AttackMode::Release => Grounding::Release,
+            AttackMode::Release {} => Grounding::Release,
         };
         Ok(Resolved {
             order: Order { at: self.at, what },
@@ -304,7 +306,7 @@ impl Attack {
                     until.to_string(),
                 ]);
             }
-            AttackMode::Release => {}
+            AttackMode::Release {} => {}
         }
         args
     }
@@ -640,24 +642,24 @@ mod resolve_tests {
     #[test]
     fn checks_nodes_and_sizes() {
         let p = law2();
-        assert!(raw(AttackMode::Release).resolve(20, &p).is_ok());
+        assert!(raw(AttackMode::Release {}).resolve(20, &p).is_ok());
         let e = Attack {
             nodes: vec![20],
-            ..raw(AttackMode::Release)
+            ..raw(AttackMode::Release {})
         }
         .resolve(20, &p)
         .unwrap_err();
         assert!(e.to_string().contains("node 20 does not exist"), "{e}");
         let e = Attack {
             nodes: vec![3, 3],
-            ..raw(AttackMode::Release)
+            ..raw(AttackMode::Release {})
         }
         .resolve(20, &p)
         .unwrap_err();
         assert!(e.to_string().contains("node 3 is listed twice"), "{e}");
         let e = Attack {
             nodes: vec![],
-            ..raw(AttackMode::Release)
+            ..raw(AttackMode::Release {})
         }
         .resolve(20, &p)
         .unwrap_err();
@@ -737,7 +739,7 @@ mod resolve_tests {
                 input: 1.0,
                 until: 3,
             },
-            AttackMode::Release,
+            AttackMode::Release {},
         ];
         for (m, name) in modes.iter().zip(AttackMode::NAMES) {
             assert_eq!(m.name(), name);
@@ -757,10 +759,21 @@ mod resolve_tests {
                 Effect::Releases
             ]
         );
-        // A parameter of another mode is refused, naming it.
-        let e = serde_json::from_str::<AttackMode>(r#"{"mode": "freeze", "k1": [1.0]}"#)
-            .unwrap_err()
-            .to_string();
-        assert!(e.contains("k1"), "{e}");
+        // A parameter of another mode is refused, naming it — release included.
+        for bad in [
+            r#"{"mode": "freeze", "k1": [1.0]}"#,
+            r#"{"mode": "release", "k1": [1.0]}"#,
+        ] {
+            let e = serde_json::from_str::<AttackMode>(bad)
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains("k1"), "{bad}: {e}");
+        }
+        // The optional parameters are written as null when absent, as the
+        // summary always wrote them.
+        assert_eq!(
+            serde_json::to_string(&AttackMode::Freeze { value: None }).unwrap(),
+            r#"{"mode":"freeze","value":null}"#
+        );
     }
 }

@@ -179,14 +179,15 @@ pub enum Policy {
 /// When and how much the defender acts, beyond what its policy does.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Trigger {
-    /// Act at the first step ≥ `at` at which an agent has been identified, instead
-    /// of on the first alarm (the paper's section 6.3 acts at k = 150).
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub at: Option<u64>,
+    // `add` before `at`: `plan.json` has always listed them in this order.
     /// ground-more: ground exactly this many more nodes (greedily), instead of as
     /// few as restore consensusability.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub add: Option<usize>,
+    /// Act at the first step ≥ `at` at which an agent has been identified, instead
+    /// of on the first alarm (the paper's section 6.3 acts at k = 150).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub at: Option<u64>,
 }
 
 impl Trigger {
@@ -237,6 +238,25 @@ impl Trigger {
 }
 
 impl Policy {
+    /// Every policy.
+    pub const ALL: [Policy; 4] = [
+        Policy::None,
+        Policy::Redesign,
+        Policy::GroundMore,
+        Policy::Robust,
+    ];
+
+    /// Whether the policy acts at run time (and so can be chosen for a run with
+    /// `--policy`); `robust` shapes the plan's K before anything runs.
+    pub fn acts_at_run_time(self) -> bool {
+        !matches!(self, Policy::Robust)
+    }
+
+    /// The policy of a name ([`Policy::name`]).
+    pub fn from_name(name: &str) -> Option<Policy> {
+        Policy::ALL.into_iter().find(|p| p.name() == name)
+    }
+
     /// The name scenario files and `--policy` use.
     pub fn name(self) -> &'static str {
         match self {

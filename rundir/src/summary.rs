@@ -37,7 +37,8 @@ pub enum Outcome {
     Failed,
 }
 
-/// `summary.json`.
+/// `summary.json`. The lists and the policy read as empty (none) when absent:
+/// run directories from before they were added still read.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Summary {
     /// The layout's version ([`FORMAT_VERSION`] when written by this build).
@@ -71,22 +72,29 @@ pub struct Summary {
     pub k: Vec<f64>,
     /// The scenario's attacks (what the attacker processes were given; the
     /// defender does not read this).
+    #[serde(default)]
     pub attacks: Vec<Attack>,
     /// The first consensus-loss alarm.
     pub detection_step: Option<u64>,
     /// Agents identified as grounded, with the step each was first seen deviating.
+    #[serde(default)]
     pub identified: Vec<NodeStep>,
     /// Identified agents that followed the law again, with the step.
+    #[serde(default)]
     pub rejoined: Vec<NodeStep>,
     /// The countermeasure policy.
+    #[serde(default)]
     pub policy: Policy,
     /// Steps whose states decided a countermeasure (applied from the next step).
+    #[serde(default)]
     pub countermeasure_steps: Vec<u64>,
     /// The countermeasure decisions with their numbers (nodes, K, δ̄, predicted
     /// radius): the `countermeasure` and `countermeasure-refused` events.
+    #[serde(default)]
     pub countermeasures: Vec<Event>,
     /// Growth/decay of D after each event, predicted by `topology` and measured
     /// (see [`crate::rates`]).
+    #[serde(default)]
     pub rates: Vec<Rate>,
     /// After a countermeasure: whether D decays again (measured rate < 1).
     #[serde(default, skip_serializing_if = "Option::is_none")]

@@ -514,6 +514,54 @@ mod tests {
                 "between 1 and 18",
             ),
         ];
+        let attack = |spec: &str| ("scale = 5.0", format!("scale = 5.0\n[[attack]]\n{spec}"));
+        let attacks = [
+            (
+                attack("node = 3\nat = 5\nmode = \"melt\""),
+                "attack[0]",
+                "unknown variant `melt`",
+            ),
+            (
+                attack("node = 3\nat = 5"),
+                "attack[0]",
+                "missing field `mode`",
+            ),
+            (
+                attack("node = 3\nat = 5\nmode = \"hijack\"\nk1 = [0.1, 0.2]"),
+                "attack[0]",
+                "missing field `c1`",
+            ),
+            (
+                attack("node = 3\nat = 5\nmode = \"freeze\"\nk1 = [0.1, 0.2]"),
+                "attack[0]",
+                "unknown field `k1`",
+            ),
+            (
+                attack("node = 3\nat = 5\nmode = \"release\"\nuntill = 9"),
+                "attack[0]",
+                "unknown field `untill`",
+            ),
+            (
+                attack("node = 20\nat = 5\nmode = \"freeze\""),
+                "attack[0]",
+                "node 20 does not exist",
+            ),
+            (
+                attack("nodes = [1]\nnode = 2\nat = 5\nmode = \"freeze\""),
+                "attack[0]",
+                "give node = N or nodes",
+            ),
+            (
+                attack("node = 1\nat = 5\nmode = \"freeze\"\nvalue = [1.0]"),
+                "attack[0]",
+                "has 1 entries",
+            ),
+        ];
+        for ((from, to), field, why) in attacks {
+            let e = plan(&NETWORK_SCENARIO.replace(from, &to)).unwrap_err();
+            assert_eq!(e.field, field, "{to}: {e}");
+            assert!(e.why.contains(why), "{to}: {e}");
+        }
         for (from, to, field, why) in cases {
             let e = plan(&NETWORK_SCENARIO.replace(from, to)).unwrap_err();
             assert_eq!(e.field, field, "{to}: {e}");

@@ -736,42 +736,56 @@ impl<'a> Swarm<'a> {
     fn observe(&mut self, rec: &mut Recorder, def: &mut Defender, k: u64) -> Result<(), RunError> {
         let plan: &'a Plan = self.plan;
         let xs = std::mem::take(&mut self.xs);
+        // A failure seen while the analysis ran is reported after its events
+        // are recorded: the decision it made is in the summary too.
+        let mut failure = None;
         let control = observe_step(rec, def, &plan.network, k, &xs, |def| {
             let t = Instant::now();
-            let events = self.analyse_alive(def, &plan.network, k);
+            let (events, seen) = self.analyse_alive(def, &plan.network, k)?;
             tracing::info!(
                 step = k,
                 ms = t.elapsed().as_millis() as u64,
                 "defender's analysis"
             );
-            events
+            failure = seen;
+            Ok::<_, RunError>(events)
         });
         self.xs = xs;
-        self.current = self.current.with_control(&control?);
+        let control = control?;
+        if let Some(e) = failure {
+            return Err(e);
+        }
+        self.current = self.current.with_control(&control);
         Ok(())
     }
 
+    /// Runs the defender's analysis on another thread until it is done, keeping
+    /// the heartbeat and supervision going on this one. Returns its events, and
+    /// the first failure supervision saw meanwhile (a signal, a dead agent): the
+    /// analysis cannot be cut short, and the heartbeat goes on after such a
+    /// failure too, so that the agents are stopped in order, not by silence.
     fn analyse_alive(
         &mut self,
         def: &mut Defender,
         net: &crate::plan::Network,
         step: u64,
-    ) -> Result<Vec<Event>, RunError> {
+    ) -> Result<(Vec<Event>, Option<RunError>), RunError> {
         std::thread::scope(|s| {
             let worker = s.spawn(|| def.analyse(net));
             let mut nap = Duration::from_micros(20);
-            let mut alive = Ok(());
+            let mut failure = None;
             while !worker.is_finished() {
                 std::thread::sleep(nap);
                 nap = (nap * 2).min(HEALTH_PERIOD / 2);
-                // The analysis cannot be cut short: a failure seen meanwhile (a
-                // signal, a dead agent) is reported once it is done.
-                if alive.is_ok() {
-                    alive = self.health(step);
+                if failure.is_none() {
+                    failure = self.health(step).err();
+                } else {
+                    let t = self.current;
+                    self.publish_tick(t);
                 }
             }
             let events = worker.join().map_err(|_| RunError::Analysis { step })?;
-            alive.map(|()| events)
+            Ok((events, failure))
         })
     }
 

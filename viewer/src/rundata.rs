@@ -88,6 +88,21 @@ impl RunData {
             .scenario;
         let n = graph.n();
         let dim = summary.dim;
+        // Node ids index the states: one the graph lacks is a malformed summary.
+        let named = summary.attacks.iter().flat_map(|a| a.nodes.iter()).chain(
+            summary.countermeasures.iter().flat_map(|e| match e {
+                Event::Countermeasure { nodes, added, .. } => {
+                    nodes.iter().chain(added.iter()).collect::<Vec<_>>()
+                }
+                _ => Vec::new(),
+            }),
+        );
+        if let Some(bad) = named.into_iter().find(|&&v| v >= n) {
+            return Err(PlotError::input(
+                &dir.join(files::SUMMARY),
+                format!("names node {bad}, but the graph has {n} nodes"),
+            ));
+        }
         let mut offsets = vec![[0.0; MAX_DIM]; n];
         if let Some(f) = &scenario.formation {
             for (o, h) in offsets.iter_mut().zip(&f.offsets) {

@@ -55,6 +55,9 @@ pub struct Defender {
     /// The control the defender wants in force from the next step: the gain
     /// (its epoch counts redesigns) and ground-more's grounded set and relay.
     control: Control,
+    /// The identified leader's predicted next state (the control carries it
+    /// once the defender grounds agents to follow it).
+    relay: State,
     acted: bool,
     pending: Vec<Pending>,
     /// Steps at which countermeasures were decided.
@@ -74,6 +77,7 @@ impl Defender {
             alarm: Alarm::new(window, gain),
             ident: Identifier::default(),
             control: Control::INITIAL,
+            relay: [0.0; MAX_DIM],
             acted: false,
             pending: Vec::new(),
             countermeasure_steps: Vec::new(),
@@ -176,10 +180,12 @@ impl Defender {
             .sqrt();
         events.extend(self.alarm.push(k, d, norm));
         // Track the first identified agent: the leader a defensive grounding
-        // follows. Carried in every control; only the agents the defender
-        // grounds use it.
+        // follows; the control carries it once there is a grounding to follow it.
         if let Some(relay) = self.ident.predict_leader(&law, xs) {
-            self.control.relay = relay;
+            self.relay = relay;
+            if !self.control.grounded.is_empty() {
+                self.control.relay = relay;
+            }
         }
         // Act once, for the agents identified by then: on the first alarm, or at
         // the trigger's step.
@@ -239,6 +245,7 @@ impl Defender {
                     }
                     if let Some(set) = d.grounded {
                         self.control.grounded = set;
+                        self.control.relay = self.relay;
                     }
                     if let Some(predicted) = d.predicted {
                         self.countermeasure_steps.push(step);
