@@ -353,16 +353,23 @@ fn spawn_join_coordinator(ts: &TestSwarm, sc: &Path, join_timeout: &str) -> Chil
 
 /// Starts a long, paced run and waits until all agents are up.
 fn start_long_run(ts: &TestSwarm, n: usize) -> Child {
+    start_long_run_with(ts, n, &[])
+}
+
+fn start_long_run_with(ts: &TestSwarm, n: usize, extra: &[&str]) -> Child {
     let sc = ts.scenario(n, 6, 100_000, "k = [0.0476, 0.2036]");
+    let out = ts.out("run");
+    let mut args = vec![
+        "run",
+        sc.to_str().expect("utf-8"),
+        "--out",
+        out.to_str().expect("utf-8"),
+        "--rate",
+        "200",
+    ];
+    args.extend_from_slice(extra);
     let child = ts
-        .coordinator(&[
-            "run",
-            sc.to_str().expect("utf-8"),
-            "--out",
-            ts.out("run").to_str().expect("utf-8"),
-            "--rate",
-            "200",
-        ])
+        .coordinator(&args)
         .stdout(Stdio::null())
         .stderr(Stdio::piped())
         .spawn()
@@ -1013,5 +1020,171 @@ fn a_countermeasure_longer_than_the_agents_patience_keeps_them_alive() {
     );
     simulate(&ts, &sc, &ts.out("ref"));
     assert_bit_equal(&out, &ts.out("ref"));
+    ts.assert_clean();
+}
+
+#[test]
+fn a_second_coordinator_of_a_running_swarm_is_refused_and_harms_nothing() {
+    let ts = TestSwarm::new("second");
+    let mut coord = start_long_run(&ts, 10);
+    let run = ts.out("run");
+    let files = ["plan.json", "graph.json", "scenario.toml"];
+    let before: Vec<Vec<u8>> = files
+        .iter()
+        .map(|f| std::fs::read(run.join(f)).expect("live file"))
+        .collect();
+    let log_before = std::fs::metadata(run.join("run.log"))
+        .expect("run.log")
+        .len();
+    // The same swarm name into the same directory, for another N.
+    let sc = ts.scenario(12, 3, 50, "");
+    let o = ts
+        .coordinator(&[
+            "run",
+            sc.to_str().expect("utf-8"),
+            "--out",
+            run.to_str().expect("utf-8"),
+        ])
+        .output()
+        .expect("second coordinator");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("is already running"), "{err}");
+    // The live run's files are as they were, and it goes on.
+    for (f, b) in files.iter().zip(&before) {
+        assert_eq!(
+            &std::fs::read(run.join(f)).expect("read"),
+            b,
+            "{f} was rewritten"
+        );
+    }
+    assert!(
+        std::fs::metadata(run.join("run.log"))
+            .expect("run.log")
+            .len()
+            >= log_before
+    );
+    assert!(
+        !std::fs::read(run.join("summary.json")).is_ok_and(|s| !s.is_empty()),
+        "a summary appeared"
+    );
+    let step = swarm_step(&ts);
+    std::thread::sleep(Duration::from_millis(200));
+    assert!(swarm_step(&ts) > step, "the live run stalled");
+    assert!(
+        Command::new("kill")
+            .args(["-TERM", &coord.id().to_string()])
+            .status()
+            .expect("kill")
+            .success()
+    );
+    assert_eq!(
+        wait_bounded(&mut coord, Duration::from_secs(10)).code(),
+        Some(143)
+    );
+    let traj = std::fs::read(run.join("trajectories.csv")).expect("trajectories");
+    assert!(
+        !traj.contains(&0u8),
+        "NUL bytes in the live run's trajectories"
+    );
+    ts.assert_clean();
+}
+
+fn signal_pid(sig: &str, pid: u32) {
+    assert!(
+        Command::new("kill")
+            .args([sig, &pid.to_string()])
+            .status()
+            .expect("kill")
+            .success()
+    );
+}
+
+#[test]
+fn a_stopped_agent_is_the_one_the_step_timeout_names() {
+    let ts = TestSwarm::new("stopped");
+    let mut coord = start_long_run_with(&ts, 20, &["--step-timeout", "1"]);
+    let pid = ts.agent_pid(0).expect("agent 0");
+    signal_pid("-STOP", pid);
+    let status = wait_bounded(&mut coord, Duration::from_secs(20));
+    let err = stderr_of(&mut coord);
+    assert_eq!(status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("agents 0 did not deliver step"),
+        "not exactly agent 0: {err}"
+    );
+    // A stopped process is still killed and reaped.
+    let _ = Command::new("kill")
+        .args(["-CONT", &pid.to_string()])
+        .status();
+    assert!(ts.wait_no_processes(Duration::from_secs(10)).is_empty());
+    ts.assert_clean();
+}
+
+#[test]
+fn a_stalled_coordinator_says_so_instead_of_blaming_an_agent() {
+    let ts = TestSwarm::new("stallco");
+    let mut coord = start_long_run(&ts, 10);
+    // Stopped for longer than the agents' patience: they give up on it.
+    signal_pid("-STOP", coord.id());
+    std::thread::sleep(Duration::from_millis(
+        agent::protocol::COORDINATOR_SILENCE_MS + 1_500,
+    ));
+    signal_pid("-CONT", coord.id());
+    let status = wait_bounded(&mut coord, Duration::from_secs(20));
+    let err = stderr_of(&mut coord);
+    assert_eq!(status.code(), Some(1), "{err}");
+    assert!(err.contains("the coordinator itself was stalled"), "{err}");
+    assert!(!err.contains("died"), "an agent was blamed: {err}");
+    ts.assert_clean();
+}
+
+#[test]
+fn simulate_stops_on_a_signal_and_says_so() {
+    let ts = TestSwarm::new("simsig");
+    let sc = ts.scenario(20, 6, 50_000_000, "k = [0.0476, 0.2036]");
+    let out = ts.out("ref");
+    let mut child = ts
+        .coordinator(&[
+            "simulate",
+            sc.to_str().expect("utf-8"),
+            "--out",
+            out.to_str().expect("utf-8"),
+        ])
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("simulate");
+    let t = Instant::now();
+    while !out.join("trajectories.csv").exists() {
+        assert!(
+            t.elapsed() < Duration::from_secs(20),
+            "simulate did not start"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    std::thread::sleep(Duration::from_millis(300));
+    signal_pid("-TERM", child.id());
+    let status = wait_bounded(&mut child, Duration::from_secs(10));
+    let err = stderr_of(&mut child);
+    assert_eq!(status.code(), Some(143), "{err}");
+    assert!(err.contains("interrupted by signal 15"), "{err}");
+    let s = summary(&out);
+    assert_eq!(s["outcome"], "interrupted", "{s}");
+    let done = s["steps_completed"].as_u64().expect("steps");
+    assert!(done > 0 && done < 50_000_000, "{s}");
+    // What was recorded is whole: D(k) for every step up to the last.
+    assert_eq!(disagreement_series(&out).len() as u64, done + 1);
+}
+
+#[test]
+fn a_closed_terminal_stops_the_run_in_order() {
+    // SIGHUP is what a closed terminal sends: the run stops as on SIGTERM.
+    let ts = TestSwarm::new("hup");
+    let mut coord = start_long_run(&ts, 10);
+    signal_pid("-HUP", coord.id());
+    let status = wait_bounded(&mut coord, Duration::from_secs(10));
+    assert_eq!(status.code(), Some(129), "{}", stderr_of(&mut coord));
+    assert_eq!(summary(&ts.out("run"))["outcome"], "interrupted");
     ts.assert_clean();
 }

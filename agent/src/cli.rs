@@ -14,13 +14,30 @@ pub fn init_stderr_logging() {
         .init();
 }
 
-/// A non-negative, finite number of seconds given for `flag`.
+/// The longest wait any flag may ask for: a day. Longer is a typo (and past
+/// what a `Duration` of f64 seconds holds, a panic).
+pub const MAX_SECONDS: f64 = 86_400.0;
+
+/// A number of seconds given for `flag`: finite, within 0..=[`MAX_SECONDS`].
 pub fn seconds(flag: &str, v: f64) -> Result<Duration, String> {
-    if v.is_finite() && v >= 0.0 {
+    if v.is_finite() && (0.0..=MAX_SECONDS).contains(&v) {
         Ok(Duration::from_secs_f64(v))
     } else {
         Err(format!(
-            "{flag} must be a non-negative number of seconds, not {v}"
+            "{flag} must be a number of seconds within 0..={MAX_SECONDS}, not {v}"
+        ))
+    }
+}
+
+/// A pace given for `flag`, in steps per second: a step at most every
+/// [`MAX_SECONDS`], at least every microsecond.
+pub fn rate(flag: &str, v: f64) -> Result<f64, String> {
+    if v.is_finite() && (1.0 / MAX_SECONDS..=1e6).contains(&v) {
+        Ok(v)
+    } else {
+        Err(format!(
+            "{flag} must be a number of steps per second within {:e}..=1e6, not {v}",
+            1.0 / MAX_SECONDS
         ))
     }
 }
@@ -34,5 +51,11 @@ mod tests {
         assert_eq!(seconds("--t", 1.5), Ok(Duration::from_millis(1500)));
         assert!(seconds("--t", -1.0).is_err());
         assert!(seconds("--t", f64::NAN).unwrap_err().contains("--t"));
+        assert!(seconds("--t", 1e300).unwrap_err().contains("--t"));
+        assert_eq!(seconds("--t", MAX_SECONDS), Ok(Duration::from_secs(86_400)));
+        assert_eq!(rate("--r", 50.0), Ok(50.0));
+        for bad in [1e-300, 0.0, -1.0, f64::INFINITY, 1e7] {
+            assert!(rate("--r", bad).unwrap_err().contains("--r"), "{bad}");
+        }
     }
 }

@@ -34,6 +34,12 @@ fn bad_arguments_exit_2() {
     assert!(err.contains("invalid swarm name"), "{err}");
     let (code, _, _) = agent(&["--swarm", "x", "--id", "-1"]);
     assert_eq!(code, Some(2));
-    let (code, err, _) = agent(&["--swarm", "x", "--id", "0", "--join-timeout", "nan"]);
-    assert_eq!(code, Some(2), "{err}");
+    for bad in ["nan", "1e300", "inf"] {
+        let (code, err, _) = agent(&["--swarm", "x", "--id", "0", "--join-timeout", bad]);
+        assert_eq!(code, Some(2), "{bad}: {err}");
+        assert!(
+            err.contains("--join-timeout") && !err.contains("panicked"),
+            "{err}"
+        );
+    }
 }

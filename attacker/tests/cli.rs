@@ -64,3 +64,25 @@ fn malformed_arguments_exit_2() {
         assert_eq!(code, Some(2), "{args:?}: {err}");
     }
 }
+
+#[test]
+fn an_out_of_bounds_duration_is_exit_2_naming_the_flag() {
+    for bad in ["1e300", "nan"] {
+        let (code, err) = attacker(&[
+            "--swarm",
+            "x",
+            "--node",
+            "1",
+            "--at",
+            "5",
+            "release",
+            "--join-timeout",
+            bad,
+        ]);
+        assert_eq!(code, Some(2), "{bad}: {err}");
+        assert!(
+            err.contains("--join-timeout") && !err.contains("panicked"),
+            "{err}"
+        );
+    }
+}

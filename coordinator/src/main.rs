@@ -182,13 +182,7 @@ struct BenchArgs {
 }
 
 fn options(rt: &Runtime, join: bool, rate: Option<f64>, hold: f64) -> Result<RunOptions, String> {
-    if let Some(r) = rate
-        && !(r.is_finite() && r > 0.0)
-    {
-        return Err(format!(
-            "--rate must be a positive number of steps per second, not {r}"
-        ));
-    }
+    let rate = rate.map(|r| agent::cli::rate("--rate", r)).transpose()?;
     let beside = |name: &str| -> Result<PathBuf, String> {
         Ok(std::env::current_exe()
             .map_err(|e| format!("cannot locate this binary: {e}"))?
@@ -258,8 +252,13 @@ fn init_logging(log_file: Option<&Path>) {
 use tracing_subscriber::Layer;
 
 /// Loads the scenario, makes the run directory and starts logging into it.
-fn prepare(common: &Common) -> Result<(LoadedScenario, Plan, PathBuf), ExitCode> {
+fn prepare(common: &Common, swarm: bool) -> Result<(LoadedScenario, Plan, PathBuf), ExitCode> {
     let (ls, mut plan) = commands::load_plan(common.scenario.as_deref()).map_err(|e| fail(&e))?;
+    // Before any file is touched: the live run of a swarm of this name (whose
+    // directory may well be the default one here) must not be harmed.
+    if swarm && let Err(e) = runtime::swarm::ensure_not_running(&plan.name) {
+        return Err(fail(&CommandError::Run(e)));
+    }
     if let Some(p) = common.policy {
         plan.network.policy = p;
         // The scenario's trigger was checked against its own policy.
@@ -287,7 +286,9 @@ fn prepare(common: &Common) -> Result<(LoadedScenario, Plan, PathBuf), ExitCode>
 fn fail(e: &CommandError) -> ExitCode {
     eprintln!("coordinator: error: {e}");
     ExitCode::from(match e {
-        CommandError::Scenario(_) | CommandError::Usage(_) => 2,
+        CommandError::Scenario(_)
+        | CommandError::Usage(_)
+        | CommandError::Run(RunError::AlreadyRunning { .. }) => 2,
         CommandError::Run(RunError::Interrupted { signal, .. }) => (128 + signal) as u8,
         _ => 1,
     })
@@ -304,7 +305,12 @@ fn fail_view(e: &ViewError) -> ExitCode {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let signal = Arc::new(AtomicUsize::new(0));
-    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+    // SIGHUP (a closed terminal) stops a run as SIGTERM does: in order.
+    for sig in [
+        signal_hook::consts::SIGINT,
+        signal_hook::consts::SIGTERM,
+        signal_hook::consts::SIGHUP,
+    ] {
         if let Err(e) = signal_hook::flag::register_usize(sig, Arc::clone(&signal), sig as usize) {
             eprintln!("coordinator: error: installing the signal handler: {e}");
             return ExitCode::from(1);
@@ -356,7 +362,7 @@ fn main() -> ExitCode {
             Err(e) => fail_view(&e),
         },
         Cmd::Simulate(a) => {
-            let (ls, plan, dir) = match prepare(&a.common) {
+            let (ls, plan, dir) = match prepare(&a.common, false) {
                 Ok(x) => x,
                 Err(code) => return code,
             };
@@ -365,7 +371,7 @@ fn main() -> ExitCode {
                 steps = plan.steps,
                 "reference simulation"
             );
-            match commands::simulate(&ls, &plan, &dir) {
+            match commands::simulate(&ls, &plan, &dir, &signal) {
                 Ok(s) => {
                     out(&if a.common.json {
                         json(&s)
@@ -385,7 +391,7 @@ fn main() -> ExitCode {
                     return ExitCode::from(2);
                 }
             };
-            let (ls, plan, dir) = match prepare(&a.common) {
+            let (ls, plan, dir) = match prepare(&a.common, true) {
                 Ok(x) => x,
                 Err(code) => return code,
             };

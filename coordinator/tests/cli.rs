@@ -152,3 +152,39 @@ fn every_shipped_scenario_is_valid() {
     }
     assert!(checked >= 2, "only {checked} scenarios found");
 }
+
+#[test]
+fn durations_and_rates_out_of_bounds_are_exit_2_and_create_nothing() {
+    let dir = Scratch::new("durations");
+    let name = format!("dur{}", std::process::id());
+    let sc = dir.file(
+        "s.toml",
+        &GOOD.replace("name = \"demo\"", &format!("name = \"{name}\"")),
+    );
+    let out = dir.0.join("out");
+    for (flag, bad) in [
+        ("--rate", "1e-300"),
+        ("--rate", "1e300"),
+        ("--rate", "0"),
+        ("--hold", "1e300"),
+        ("--step-timeout", "1e300"),
+        ("--join-timeout", "1e300"),
+        ("--hold", "-1"),
+    ] {
+        let arg = format!("{flag}={bad}");
+        let (code, _, err) = coordinator(&[
+            "run",
+            sc.to_str().expect("utf-8"),
+            "--out",
+            out.to_str().expect("utf-8"),
+            &arg,
+        ]);
+        assert_eq!(code, Some(2), "{flag} {bad}: {err}");
+        assert!(
+            err.contains(flag) && !err.contains("panicked"),
+            "{flag} {bad}: {err}"
+        );
+        assert!(!out.exists(), "{flag} {bad}: the run directory was created");
+        assert!(nothing_created(&name), "{flag} {bad}: shared memory left");
+    }
+}

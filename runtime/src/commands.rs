@@ -112,8 +112,14 @@ fn summary(
     }
 }
 
-/// `coordinator simulate`: the in-process reference.
-pub fn simulate(ls: &LoadedScenario, plan: &Plan, out: &Path) -> Result<Summary, CommandError> {
+/// `coordinator simulate`: the in-process reference. Stops after the step being
+/// recorded when `signal` is set (the summary then says "interrupted").
+pub fn simulate(
+    ls: &LoadedScenario,
+    plan: &Plan,
+    out: &Path,
+    signal: &AtomicUsize,
+) -> Result<Summary, CommandError> {
     let t = Instant::now();
     let mut rec = recorder(out, plan, ls)?;
     let io = |err| CommandError::Output {
@@ -121,12 +127,24 @@ pub fn simulate(ls: &LoadedScenario, plan: &Plan, out: &Path) -> Result<Summary,
         err,
     };
     let mut def = Defender::for_plan(plan);
-    reference::simulate_into(plan, &mut rec, &mut def).map_err(io)?;
+    let result = reference::simulate_into(plan, &mut rec, &mut def, signal);
     def.measure_rates();
     let wall = t.elapsed();
-    let s = summary(plan, &rec, &def, RunMode::Reference, wall, wall, plan.steps);
-    rec.write_summary(&s).map_err(io)?;
-    Ok(s)
+    let steps = rec.last_step.unwrap_or(0);
+    let mut s = summary(plan, &rec, &def, RunMode::Reference, wall, wall, steps);
+    match result {
+        Ok(()) => {
+            rec.write_summary(&s).map_err(io)?;
+            Ok(s)
+        }
+        Err(RunError::Io(err)) => Err(io(err)),
+        Err(e) => {
+            s.outcome = Outcome::Interrupted;
+            s.error = Some(e.to_string());
+            rec.write_summary(&s).map_err(io)?;
+            Err(e.into())
+        }
+    }
 }
 
 /// `coordinator run`: the real swarm. The summary is written whatever happens; on
@@ -139,10 +157,25 @@ pub fn run(
     signal: &AtomicUsize,
 ) -> Result<(Summary, RunStats), Box<(Summary, CommandError)>> {
     let t = Instant::now();
-    let mut rec =
-        recorder(out, plan, ls).map_err(|e| Box::new((summary_without_recording(plan, out), e)))?;
+    // The swarm first: a coordinator that finds its swarm running must not
+    // touch the live run's directory.
+    let swarm = match Swarm::create(plan, opts, signal) {
+        Err(e @ RunError::AlreadyRunning { .. }) => {
+            return Err(Box::new((summary_without_recording(plan, out), e.into())));
+        }
+        other => other,
+    };
+    let mut rec = match recorder(out, plan, ls) {
+        Ok(r) => r,
+        Err(e) => {
+            if let Ok(s) = swarm {
+                s.shutdown();
+            }
+            return Err(Box::new((summary_without_recording(plan, out), e)));
+        }
+    };
     let mut def = Defender::for_plan(plan);
-    let result = match Swarm::create(plan, opts, signal) {
+    let result = match swarm {
         Ok(mut swarm) => {
             let r = swarm.run(&mut rec, &mut def);
             swarm.shutdown();
@@ -281,7 +314,7 @@ pub fn bench(
         };
         let (_s, stats) = run(&ls, &plan, &dir, opts, signal).map_err(|b| b.1)?;
         let t = Instant::now();
-        simulate(&ls, &plan, &scratch.join(format!("{name}-ref")))?;
+        simulate(&ls, &plan, &scratch.join(format!("{name}-ref")), signal)?;
         let ref_time = t.elapsed().as_secs_f64();
         let mut lat = stats.latencies_ns.clone();
         lat.sort_unstable();

@@ -5,7 +5,9 @@
 use crate::defence::Defender;
 use crate::plan::Plan;
 use crate::record::{Recorder, observe_step};
+use crate::swarm::RunError;
 use law::{AgentStepper, Control, State};
+use std::sync::atomic::{AtomicUsize, Ordering};
 
 /// Runs `steppers` (one per agent) over the plan's steps from x(0). `on_step`
 /// gets the states of every step k and returns the control under which x(k + 1)
@@ -44,18 +46,35 @@ pub fn simulate(
 
 /// Runs the plan in-process into a recorder, with the defender acting exactly as
 /// it does for the swarm: a control it decides on the states of step k takes
-/// effect when x(k + 1) is computed.
+/// effect when x(k + 1) is computed. A signal (its number in `signal`, set by
+/// the binary's handler) stops it after the step being recorded.
 pub fn simulate_into(
     plan: &Plan,
     rec: &mut Recorder,
     defender: &mut Defender,
-) -> std::io::Result<()> {
+    signal: &AtomicUsize,
+) -> Result<(), RunError> {
     let mut steppers = plan.steppers();
-    run_steps(plan, &mut steppers, |k, xs| {
-        observe_step(rec, defender, &plan.network, k, xs, |d| {
+    let mut stopped = None;
+    let r = run_steps(plan, &mut steppers, |k, xs| {
+        let control = observe_step(rec, defender, &plan.network, k, xs, |d| {
             Ok::<_, std::io::Error>(d.analyse(&plan.network))
-        })
-    })
+        })?;
+        match signal.load(Ordering::Relaxed) {
+            0 => Ok(control),
+            s => {
+                stopped = Some(RunError::Interrupted {
+                    signal: s as i32,
+                    step: k,
+                });
+                Err(std::io::Error::other("interrupted"))
+            }
+        }
+    });
+    match (stopped, r) {
+        (Some(e), _) => Err(e),
+        (None, r) => r.map_err(RunError::Io),
+    }
 }
 
 #[cfg(test)]

@@ -217,6 +217,19 @@ pub enum RunError {
         /// Seconds waited.
         waited: f64,
     },
+    /// Occurs when the coordinator itself did not run for longer than the agents
+    /// wait for it (stopped with SIGSTOP, or starved of CPU).
+    #[error(
+        "the coordinator itself was stalled for {seconds:.1} s at step {step} \
+         (agents give up after {} s of silence)",
+        protocol::COORDINATOR_SILENCE_MS as f64 / 1000.0
+    )]
+    CoordinatorStalled {
+        /// The step being run.
+        step: u64,
+        /// How long it did not run.
+        seconds: f64,
+    },
     /// Occurs when a state carries the wrong step number (a protocol violation).
     #[error("agent {id} delivered step {found} where step {expected} was due")]
     WrongStep {
@@ -304,6 +317,8 @@ pub struct Swarm<'a> {
     children: Vec<Option<Child>>,
     signal: &'a AtomicUsize,
     heartbeat: u64,
+    /// When the tick (and so the heartbeat) was last written.
+    last_beat: Instant,
     current: Tick,
     last_scan: Instant,
     xs: Vec<State>,
@@ -339,6 +354,41 @@ fn create_services(
         leaders,
         _attack: attack,
     })
+}
+
+/// Refuses when a coordinator of swarm `swarm` is alive, touching nothing: what
+/// a run checks before it creates a single file, so that a second coordinator
+/// of a running swarm cannot harm the live run's directory.
+pub fn ensure_not_running(swarm: &str) -> Result<(), RunError> {
+    let cfg = protocol::swarm_config(swarm).map_err(IpcError::from)?;
+    if !std::path::Path::new(&protocol::swarm_root(swarm)).exists() {
+        return Ok(());
+    }
+    let mut coordinator = None;
+    let _ = Node::<Ipc>::list(&cfg, |state| {
+        if let NodeState::Alive(view) = &state
+            && view
+                .details()
+                .as_ref()
+                .is_some_and(|d| d.name().as_str() == protocol::COORDINATOR_NODE)
+        {
+            coordinator = Some(
+                view.id()
+                    .pid::<Ipc>()
+                    .map(|p| p.value() as u32)
+                    .unwrap_or(0),
+            );
+            return CallbackProgression::Stop;
+        }
+        CallbackProgression::Continue
+    });
+    match coordinator {
+        Some(pid) => Err(RunError::AlreadyRunning {
+            swarm: swarm.to_string(),
+            pid,
+        }),
+        None => Ok(()),
+    }
 }
 
 /// Removes what a dead run of this swarm left behind. Refuses when a coordinator of
@@ -448,6 +498,7 @@ impl<'a> Swarm<'a> {
             children: (0..plan.n()).map(|_| None).collect(),
             signal,
             heartbeat: 0,
+            last_beat: Instant::now(),
             current: Tick::INITIAL,
             last_scan: Instant::now(),
             steps: StepClock::default(),
@@ -486,6 +537,7 @@ impl<'a> Swarm<'a> {
 
     fn publish_tick(&mut self, tick: Tick) {
         self.heartbeat += 1;
+        self.last_beat = Instant::now();
         self.current = Tick {
             heartbeat: self.heartbeat,
             gain_epoch: self.current.gain_epoch,
@@ -564,6 +616,17 @@ impl<'a> Swarm<'a> {
 
     /// Heartbeat, signals, and (every [`SCAN_PERIOD`]) whether any agent died.
     fn health(&mut self, step: u64) -> Result<(), RunError> {
+        // Nothing here goes a heartbeat period without publishing the tick; a
+        // gap past the agents' patience means this process itself did not run
+        // (stopped, or starved): its agents gave up on it, through no fault of
+        // theirs.
+        let silent = self.last_beat.elapsed();
+        if silent >= Duration::from_millis(protocol::COORDINATOR_SILENCE_MS) {
+            return Err(RunError::CoordinatorStalled {
+                step,
+                seconds: silent.as_secs_f64(),
+            });
+        }
         let t = self.current;
         self.publish_tick(t);
         self.check_signal(step)?;
@@ -663,14 +726,20 @@ impl<'a> Swarm<'a> {
             }
             if t0.elapsed() >= timeout {
                 let waited = t0.elapsed().as_secs_f64();
+                // Exactly the entries that lack the step (the stack stops at the
+                // first one that does; those above it may have delivered).
+                let states = &self.svc().states;
+                let lacking: Vec<usize> = (0..self.plan.n())
+                    .filter(|&i| states[i].reader().sample(target).step != target)
+                    .collect();
                 return Err(if joining {
                     RunError::JoinTimeout {
-                        missing: abbreviate(&pending),
+                        missing: abbreviate(&lacking),
                         waited,
                     }
                 } else {
                     RunError::StepTimeout {
-                        ids: abbreviate(&pending),
+                        ids: abbreviate(&lacking),
                         step: target,
                         waited,
                     }
