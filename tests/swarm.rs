@@ -1188,3 +1188,19 @@ fn a_closed_terminal_stops_the_run_in_order() {
     assert_eq!(summary(&ts.out("run"))["outcome"], "interrupted");
     ts.assert_clean();
 }
+
+#[test]
+fn a_swarm_of_the_largest_size_starts_runs_and_equals_the_reference() {
+    // MAX_AGENTS processes on two cores: spawning them takes seconds, longer
+    // than an agent waits for a silent coordinator — the heartbeat goes on
+    // while they are spawned.
+    let ts = TestSwarm::new("max");
+    let sc = ts.scenario(agent::protocol::MAX_AGENTS, 6, 20, "k = [0.0476, 0.2036]");
+    run_against_reference(&ts, &sc);
+    let s = summary(&ts.out("run"));
+    assert_eq!(
+        s["n_agents"].as_u64(),
+        Some(agent::protocol::MAX_AGENTS as u64)
+    );
+    ts.assert_clean();
+}
