@@ -1204,3 +1204,93 @@ fn a_swarm_of_the_largest_size_starts_runs_and_equals_the_reference() {
     );
     ts.assert_clean();
 }
+
+#[test]
+fn the_recording_reaches_the_disk_while_the_run_goes_on() {
+    // At most a second of a run waits in memory: a crash loses no more.
+    let ts = TestSwarm::new("flush");
+    let mut coord = start_long_run(&ts, 10);
+    std::thread::sleep(Duration::from_millis(2_000));
+    let traj = std::fs::read_to_string(ts.out("run").join("trajectories.csv")).expect("read");
+    let lines: Vec<&str> = traj.lines().collect();
+    // 10 agents at 200 steps/s for over a second: well over 100 steps on disk.
+    assert!(lines.len() > 1_000, "{} lines on disk mid-run", lines.len());
+    let whole = traj.ends_with('\n') && lines[1..].iter().all(|l| l.split(',').count() == 4);
+    assert!(whole, "a partial line on disk");
+    signal_pid("-TERM", coord.id());
+    assert_eq!(
+        wait_bounded(&mut coord, Duration::from_secs(10)).code(),
+        Some(143)
+    );
+    ts.assert_clean();
+}
+
+#[test]
+fn agents_started_by_hand_exit_non_zero_after_a_failed_run() {
+    // A join-mode run that fails (one agent stopped: the step times out) ends
+    // its agents with ABORT, not STOP: a launcher script sees the failure in
+    // every agent's exit status, not only the coordinator's.
+    let ts = TestSwarm::new("abort");
+    let sc = ts.scenario(4, 3, 1_000_000, "k = [0.0476, 0.2036]");
+    let mut coord = ts
+        .coordinator(&[
+            "run",
+            sc.to_str().expect("utf-8"),
+            "--out",
+            ts.out("run").to_str().expect("utf-8"),
+            "--join",
+            "--rate",
+            "200",
+            "--step-timeout",
+            "1",
+        ])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("coordinator");
+    let mut agents: Vec<Child> = (0..4)
+        .map(|id| {
+            Command::new(workspace_bin("agent"))
+                .args(["--swarm", &ts.name, "--id", &id.to_string()])
+                .stderr(Stdio::piped())
+                .spawn()
+                .expect("agent")
+        })
+        .collect();
+    let t = Instant::now();
+    while !ts.out("run").join("trajectories.csv").exists() {
+        assert!(t.elapsed() < Duration::from_secs(20), "no run");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    std::thread::sleep(Duration::from_millis(300));
+    signal_pid("-STOP", agents[3].id());
+    // The step times out after 1 s and the others are told ABORT; agent 3
+    // resumes as soon as agent 0 has gone, within the coordinator's grace
+    // period for hand-started agents, so it too sees the ABORT and the
+    // coordinator can remove everything.
+    let t = Instant::now();
+    while agents[0].try_wait().expect("try_wait").is_none() {
+        assert!(t.elapsed() < Duration::from_secs(20), "agent 0 never ended");
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    signal_pid("-CONT", agents[3].id());
+    assert_eq!(
+        wait_bounded(&mut coord, Duration::from_secs(20)).code(),
+        Some(1)
+    );
+    for (id, a) in agents.iter_mut().enumerate() {
+        let status = wait_bounded(a, Duration::from_secs(10));
+        let err = stderr_of(a);
+        assert!(
+            !status.success(),
+            "agent {id} exited 0 after a failed run: {err}"
+        );
+        if id < 3 {
+            assert!(
+                err.contains("ended the run before its end"),
+                "agent {id}: {err}"
+            );
+        }
+    }
+    ts.assert_clean();
+}

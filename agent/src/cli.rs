@@ -5,7 +5,10 @@ use std::time::Duration;
 
 /// Logs to stderr through `tracing`, filtered by `RUST_LOG` (default: warnings).
 pub fn init_stderr_logging() {
+    use std::io::IsTerminal;
+    // Colour only for a person at a terminal: not into a file or a pipe.
     tracing_subscriber::fmt()
+        .with_ansi(std::io::stderr().is_terminal())
         .with_writer(std::io::stderr)
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env()

@@ -76,6 +76,14 @@ pub enum AgentError {
         /// Silence observed.
         silence_ms: u64,
     },
+    /// Occurs when the coordinator ended the run before it was complete.
+    #[error("agent {id}: the coordinator ended the run before its end (at step {step})")]
+    Aborted {
+        /// This agent.
+        id: usize,
+        /// Last step computed.
+        step: u64,
+    },
     /// Occurs when SIGINT or SIGTERM asked the agent to stop.
     #[error("agent {id}: terminated by signal at step {step}")]
     Terminated {
@@ -269,6 +277,9 @@ pub fn step_loop(
             let t = transport.tick();
             if t.command == protocol::Command::STOP {
                 return Ok(Outcome { steps: k });
+            }
+            if t.command == protocol::Command::ABORT {
+                return Err(AgentError::Aborted { id, step: k });
             }
             if t.command == protocol::Command::RUN && t.step == k {
                 break t;

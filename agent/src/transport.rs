@@ -20,7 +20,8 @@ use std::time::Duration;
 pub trait Transport {
     /// The tick the coordinator wrote last. A group leader's transport also
     /// passes a tick it has not seen before on to the followers that sleep for
-    /// it (all of them for STOP): the wake-up tree is the transport's business.
+    /// it (all of them for STOP and ABORT): the wake-up tree is the transport's
+    /// business.
     fn tick(&mut self) -> Tick;
 
     /// What neighbour `n`'s board holds for `step` (the caller checks that
@@ -147,7 +148,7 @@ impl Transport for SharedMemory {
         {
             r.relayed = (t.step, t.command);
             r.followers
-                .notify(|m| t.command == Command::STOP || r.armed[m].armed() == t.step);
+                .notify(|m| t.command.ends() || r.armed[m].armed() == t.step);
         }
         t
     }

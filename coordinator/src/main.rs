@@ -232,7 +232,10 @@ fn init_logging(log_file: Option<&Path>) {
         tracing_subscriber::EnvFilter::try_from_default_env()
             .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(default))
     };
+    use std::io::IsTerminal;
+    // Colour only for a person at a terminal: not into a file or a pipe.
     let stderr = tracing_subscriber::fmt::layer()
+        .with_ansi(std::io::stderr().is_terminal())
         .with_writer(std::io::stderr)
         .with_filter(filter("warn"));
     let file = log_file

@@ -17,6 +17,11 @@ use law::{MAX_DIM, State};
 use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+/// The longest a recorded step waits in memory: a run killed outright loses at
+/// most this much of its recording.
+pub const FLUSH_PERIOD: Duration = Duration::from_secs(1);
 use thiserror::Error;
 
 /// `scenario.toml`.
@@ -175,6 +180,7 @@ pub struct RunWriter {
     dis: BufWriter<File>,
     events: BufWriter<File>,
     line: String,
+    flushed: Instant,
 }
 
 impl RunWriter {
@@ -202,6 +208,7 @@ impl RunWriter {
             dis,
             events: BufWriter::new(File::create(dir.join(EVENTS))?),
             line: String::with_capacity(256),
+            flushed: Instant::now(),
         })
     }
 
@@ -223,31 +230,40 @@ impl RunWriter {
             self.line.push('\n');
             self.traj.write_all(self.line.as_bytes())?;
         }
-        writeln!(self.dis, "{k},{d}")
+        writeln!(self.dis, "{k},{d}")?;
+        if self.flushed.elapsed() >= FLUSH_PERIOD {
+            self.flush()?;
+        }
+        Ok(())
     }
 
-    /// Appends an event.
+    /// Appends an event, and flushes: an event is on disk with the steps it
+    /// speaks of as soon as it is noticed.
     pub fn event(&mut self, e: &Event) -> std::io::Result<()> {
-        writeln!(self.events, "{}", serde_json::to_string(e)?)
+        writeln!(self.events, "{}", serde_json::to_string(e)?)?;
+        self.flush()
     }
 
     /// Flushes the streams (the recording so far is then valid).
     pub fn flush(&mut self) -> std::io::Result<()> {
         self.traj.flush()?;
+        self.dis.flush()?;
         self.events.flush()?;
-        self.dis.flush()
+        self.flushed = Instant::now();
+        Ok(())
     }
 
-    /// Flushes, then writes `summary.json` (with this build's format version).
+    /// Flushes, then writes `summary.json` (with this build's format version)
+    /// atomically: into a temporary file renamed over it, so that a reader never
+    /// sees half a summary.
     pub fn summary(&mut self, summary: &Summary) -> std::io::Result<()> {
         self.flush()?;
         let s = Summary {
             format: FORMAT_VERSION,
             ..summary.clone()
         };
-        std::fs::write(
-            self.dir.join(SUMMARY),
-            serde_json::to_string_pretty(&s)? + "\n",
-        )
+        let tmp = self.dir.join(format!(".{SUMMARY}.tmp"));
+        std::fs::write(&tmp, serde_json::to_string_pretty(&s)? + "\n")?;
+        std::fs::rename(&tmp, self.dir.join(SUMMARY))
     }
 }

@@ -169,7 +169,7 @@ pub fn run(
         Ok(r) => r,
         Err(e) => {
             if let Ok(s) = swarm {
-                s.shutdown();
+                s.shutdown(false);
             }
             return Err(Box::new((summary_without_recording(plan, out), e)));
         }
@@ -178,7 +178,7 @@ pub fn run(
     let result = match swarm {
         Ok(mut swarm) => {
             let r = swarm.run(&mut rec, &mut def);
-            swarm.shutdown();
+            swarm.shutdown(r.is_ok());
             r
         }
         Err(e) => Err(e),

@@ -560,9 +560,7 @@ impl<'a> Swarm<'a> {
             ..
         }) = self.services.as_mut()
         {
-            go.notify(|l| {
-                tick.command == Command::STOP || states[leaders[l]].reader().armed() == tick.step
-            });
+            go.notify(|l| tick.command.ends() || states[leaders[l]].reader().armed() == tick.step);
         }
     }
 
@@ -945,11 +943,17 @@ impl<'a> Swarm<'a> {
     }
 
     /// Stops the agents, reaps and cleans up. Always called, also after errors.
-    pub fn shutdown(mut self) {
+    /// `completed`: whether every step was run (STOP), or not (ABORT: agents
+    /// started by hand then exit non-zero).
+    pub fn shutdown(mut self, completed: bool) {
         if self.services.is_some() {
             self.publish_tick(Tick {
                 step: self.current.step,
-                command: Command::STOP,
+                command: if completed {
+                    Command::STOP
+                } else {
+                    Command::ABORT
+                },
                 ..Tick::INITIAL
             });
             self.fire_go();

@@ -82,8 +82,16 @@ impl Command {
     pub const WAIT: Command = Command(0);
     /// Compute the next state from the states of `Tick::step`.
     pub const RUN: Command = Command(1);
-    /// Exit now.
+    /// Exit now: the run is complete.
     pub const STOP: Command = Command(2);
+    /// Exit now: the run ended without completing (it failed or was
+    /// interrupted); an agent started by hand exits non-zero.
+    pub const ABORT: Command = Command(3);
+
+    /// Whether the command ends the agents (STOP or ABORT).
+    pub fn ends(self) -> bool {
+        self == Command::STOP || self == Command::ABORT
+    }
 }
 
 /// The clock: written by the coordinator only.
