@@ -1294,3 +1294,36 @@ fn agents_started_by_hand_exit_non_zero_after_a_failed_run() {
     }
     ts.assert_clean();
 }
+
+#[test]
+fn a_swarm_under_another_shm_base_leaves_nothing_in_dev_shm() {
+    // iceoryx2 puts some files in /dev/shm whatever the root: with
+    // GROUNDING_SWARM_SHM set they must go too.
+    let ts = TestSwarm::new("shmbase");
+    let base = ts.dir.join("shm");
+    std::fs::create_dir_all(&base).expect("mkdir");
+    let sc = ts.scenario(6, 3, 20, "");
+    let o = ts
+        .coordinator(&[
+            "run",
+            sc.to_str().expect("utf-8"),
+            "--out",
+            ts.out("run").to_str().expect("utf-8"),
+        ])
+        .env("GROUNDING_SWARM_SHM", &base)
+        .output()
+        .expect("coordinator");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let prefix = agent::protocol::swarm_prefix(&ts.name);
+    for dir in [Path::new("/dev/shm"), base.as_path()] {
+        let left: Vec<String> = std::fs::read_dir(dir)
+            .expect("read shm")
+            .flatten()
+            .map(|e| e.file_name().to_string_lossy().into_owned())
+            .filter(|f| f.starts_with(&prefix))
+            .collect();
+        assert!(left.is_empty(), "left in {}: {left:?}", dir.display());
+    }
+    assert!(!base.join("grounding-swarm").join(&ts.name).exists());
+    ts.assert_clean();
+}

@@ -454,12 +454,21 @@ pub fn clean_stale(swarm: &str) -> Result<(), RunError> {
 }
 
 /// Removes the swarm's files directly in the shm base (its prefix is unique to it).
+/// Removes the swarm's prefixed files from the shm base and from `/dev/shm`
+/// itself: iceoryx2 puts some (its `…global_mgmt`) there whatever the root, so
+/// with `GROUNDING_SWARM_SHM` set both hold files of the swarm.
 fn remove_prefixed_shm(swarm: &str) {
     let prefix = protocol::swarm_prefix(swarm);
-    if let Ok(entries) = std::fs::read_dir(protocol::shm_base()) {
-        for e in entries.flatten() {
-            if e.file_name().to_string_lossy().starts_with(&prefix) {
-                let _ = std::fs::remove_file(e.path());
+    let mut dirs = vec![protocol::shm_base()];
+    if dirs[0] != protocol::SHM_BASE {
+        dirs.push(protocol::SHM_BASE.to_string());
+    }
+    for dir in dirs {
+        if let Ok(entries) = std::fs::read_dir(&dir) {
+            for e in entries.flatten() {
+                if e.file_name().to_string_lossy().starts_with(&prefix) {
+                    let _ = std::fs::remove_file(e.path());
+                }
             }
         }
     }
