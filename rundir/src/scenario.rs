@@ -303,10 +303,12 @@ impl LoadedScenario {
 /// Reads and parses a scenario file (syntax and unknown keys; values are checked
 /// when the plan is built).
 pub fn load(path: &Path) -> Result<LoadedScenario, ScenarioError> {
-    let text = std::fs::read_to_string(path).map_err(|e| ScenarioError {
-        file: path.display().to_string(),
-        field: "file".into(),
-        why: e.to_string(),
+    let text = crate::files::read_bounded(path, crate::files::MAX_INPUT_FILE).map_err(|e| {
+        ScenarioError {
+            file: path.display().to_string(),
+            field: "file".into(),
+            why: e.to_string(),
+        }
     })?;
     parse(path, text)
 }

@@ -91,11 +91,24 @@ fn build_graph(ls: &LoadedScenario) -> Result<Graph, ScenarioError> {
                 return Err(ls.error("graph.seed", "a seed makes no sense with graph.file"));
             }
             let path = ls.resolve(file);
-            let text = std::fs::read_to_string(&path)
+            let text = rundir::files::read_bounded(&path, rundir::files::MAX_INPUT_FILE)
                 .map_err(|e| ls.error("graph.file", format!("{}: {e}", path.display())))?;
             Graph::from_json(&text).map_err(|e| ls.error("graph.file", e.to_string()))?
         }
         (None, Some(n), Some(d)) => {
+            // The runtime's limits before any work: a huge n is refused at once.
+            if !(2..=MAX_AGENTS).contains(&n) {
+                return Err(ls.error(
+                    "graph.n",
+                    format!("{n} nodes; the runtime takes 2..={MAX_AGENTS}"),
+                ));
+            }
+            if d > MAX_DEGREE {
+                return Err(ls.error(
+                    "graph.d",
+                    format!("degree {d}; messages hold at most {MAX_DEGREE} neighbours"),
+                ));
+            }
             generate::random_regular(n, d, g.seed.unwrap_or(1), RegularMethod::Auto)
                 .map_err(|e| ls.error("graph.d", e.to_string()))?
         }
@@ -557,7 +570,27 @@ mod tests {
                 "has 1 entries",
             ),
         ];
-        for ((from, to), field, why) in attacks {
+        let huge = [
+            (
+                ("n = 20\nd = 6", "n = 100000000\nd = 6".to_string()),
+                "graph.n",
+                "2..=1024",
+            ),
+            (
+                ("n = 20\nd = 6", "n = 64\nd = 40".to_string()),
+                "graph.d",
+                "at most 32",
+            ),
+            (
+                (
+                    "n = 20\nd = 6\nseed = 1051",
+                    "file = \"/dev/zero\"".to_string(),
+                ),
+                "graph.file",
+                "not a regular file",
+            ),
+        ];
+        for ((from, to), field, why) in attacks.into_iter().chain(huge) {
             let e = plan(&NETWORK_SCENARIO.replace(from, &to)).unwrap_err();
             assert_eq!(e.field, field, "{to}: {e}");
             assert!(e.why.contains(why), "{to}: {e}");

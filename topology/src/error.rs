@@ -157,6 +157,15 @@ pub enum Error {
     /// Occurs when a parameter of a computation is out of its range (e.g. a sweep with no seeds).
     #[error("invalid argument: {0}")]
     InvalidArgument(String),
+    /// Occurs when a graph would have more nodes than [`crate::graph::MAX_NODES`]:
+    /// refused before anything is allocated for it.
+    #[error("a graph of {n} nodes is larger than this tool takes ({max})")]
+    TooManyNodes {
+        /// Nodes asked for.
+        n: usize,
+        /// The largest graph.
+        max: usize,
+    },
     /// Occurs when a graph file is not valid JSON of the expected shape.
     #[error("graph file: {0}")]
     GraphFormat(String),

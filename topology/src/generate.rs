@@ -46,6 +46,7 @@ pub const STEGER_WORMALD_MAX_TRIES: usize = 1_000;
 
 /// Checks that a d-regular graph on n nodes exists and is asked sensibly.
 pub fn check_regular_params(n: usize, d: usize) -> Result<()> {
+    crate::graph::check_sizes(n, n.checked_mul(d).map(|e| e / 2))?;
     let fail = |why| Err(Error::InvalidRegular { n, d, why });
     if d < 1 {
         return fail("d must be at least 1");
@@ -222,6 +223,7 @@ pub fn complete(n: usize) -> Result<Graph> {
             why: format!("n = {n}, needs n >= 2"),
         });
     }
+    crate::graph::check_sizes(n, n.checked_mul(n - 1).map(|e| e / 2))?;
     let edges: Vec<_> = (0..n)
         .flat_map(|i| (i + 1..n).map(move |j| (i, j)))
         .collect();
@@ -237,6 +239,7 @@ pub fn circulant(n: usize, offsets: &[usize]) -> Result<Graph> {
     if n < 3 {
         return Err(bad(format!("n = {n}, needs n >= 3")));
     }
+    crate::graph::check_sizes(n, n.checked_mul(offsets.len()))?;
     if offsets.is_empty() {
         return Err(bad("no offsets given".into()));
     }

@@ -24,10 +24,41 @@ struct GraphFile {
     edges: Vec<[usize; 2]>,
 }
 
+/// The largest graph any function here builds: a hundred times the largest the
+/// analysis is measured at (N = 100,000), and far below what memory holds. A
+/// larger `n` (a typo, a fuzzed file) is refused before anything is allocated.
+pub const MAX_NODES: usize = 10_000_000;
+
+/// The most edges any function here builds (a random 6-regular graph of
+/// [`MAX_NODES`] has 3·10⁷).
+pub const MAX_EDGES: usize = 100_000_000;
+
+/// Refuses `n` above [`MAX_NODES`].
+pub fn check_size(n: usize) -> Result<()> {
+    if n > MAX_NODES {
+        return Err(Error::TooManyNodes { n, max: MAX_NODES });
+    }
+    Ok(())
+}
+
+/// Refuses a graph of `n` nodes and `edges` edges (possibly overflowing, as
+/// `None`) beyond [`MAX_NODES`] or [`MAX_EDGES`], before it is built.
+pub fn check_sizes(n: usize, edges: Option<usize>) -> Result<()> {
+    check_size(n)?;
+    match edges {
+        Some(e) if e <= MAX_EDGES => Ok(()),
+        _ => Err(Error::InvalidArgument(format!(
+            "a graph of {n} nodes with that many edges is larger than this tool takes \
+             ({MAX_EDGES} edges)"
+        ))),
+    }
+}
+
 impl Graph {
     /// Builds a graph from an edge list, rejecting self-loops, duplicate edges and
     /// ids ≥ n with an error that names the edge.
     pub fn from_edges(n: usize, edges: &[(usize, usize)]) -> Result<Self> {
+        check_sizes(n, Some(edges.len()))?;
         let mut adj = vec![Vec::new(); n];
         let mut norm = Vec::with_capacity(edges.len());
         for &(i, j) in edges {
@@ -244,6 +275,20 @@ impl GroundSet {
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn huge_graphs_are_refused_before_anything_is_allocated() {
+        let e = Graph::from_json(r#"{"n": 1000000000000, "edges": []}"#).unwrap_err();
+        assert!(matches!(e, Error::TooManyNodes { .. }), "{e}");
+        assert!(crate::generate::complete(1_000_000).is_err());
+        assert!(
+            crate::generate::random_regular(1 << 40, 6, 1, crate::generate::RegularMethod::Auto)
+                .is_err()
+        );
+        assert!(
+            crate::generate::circulant(MAX_NODES, &[1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11]).is_err()
+        );
+    }
+
     use super::*;
 
     #[test]

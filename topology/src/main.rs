@@ -287,12 +287,33 @@ struct CheegerArgs {
     json: bool,
 }
 
+/// The most bytes read from a graph file: a random 6-regular graph of
+/// `graph::MAX_NODES` nodes fits with room to spare.
+const MAX_GRAPH_FILE: u64 = 1 << 30;
+
 fn read_graph(path: &str) -> Result<Graph> {
-    let text = if path == "-" {
-        std::io::read_to_string(std::io::stdin()).context("reading the graph from stdin")?
+    use std::io::Read;
+    let mut text = String::new();
+    let what = if path == "-" {
+        std::io::stdin()
+            .take(MAX_GRAPH_FILE + 1)
+            .read_to_string(&mut text)
+            .context("reading the graph from stdin")?;
+        "stdin".to_string()
     } else {
-        std::fs::read_to_string(path).with_context(|| format!("reading graph file {path}"))?
+        // A device or a pipe (/dev/zero) is not a graph file: refused, not read.
+        let meta = std::fs::metadata(path).with_context(|| format!("reading graph file {path}"))?;
+        if !meta.is_file() {
+            anyhow::bail!("graph file {path} is not a regular file");
+        }
+        std::fs::File::open(path)
+            .and_then(|f| f.take(MAX_GRAPH_FILE + 1).read_to_string(&mut text))
+            .with_context(|| format!("reading graph file {path}"))?;
+        format!("graph file {path}")
     };
+    if text.len() as u64 > MAX_GRAPH_FILE {
+        anyhow::bail!("{what} is larger than {MAX_GRAPH_FILE} bytes");
+    }
     Graph::from_json(&text).with_context(|| format!("in {path}"))
 }
 

@@ -325,3 +325,23 @@ fn sweep_json_rows_and_bad_sizes() {
         assert!(stderr(&o).starts_with("topology: error:"), "{}", stderr(&o));
     }
 }
+
+#[test]
+fn a_device_or_a_huge_graph_is_refused_at_once() {
+    let o = topology(&["analyze", "--graph", "/dev/zero"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_ne!(o.status.code(), Some(0));
+    assert!(err.contains("not a regular file"), "{err}");
+    let o = with_stdin(
+        &["analyze", "--graph", "-"],
+        r#"{"n": 1000000000000, "edges": []}"#,
+    );
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_ne!(o.status.code(), Some(0));
+    assert!(err.contains("larger than this tool takes"), "{err}");
+    assert!(!err.contains("panicked"), "{err}");
+    let o = topology(&["generate", "--n", "100000000000", "--d", "6"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_ne!(o.status.code(), Some(0));
+    assert!(err.contains("larger than this tool takes"), "{err}");
+}
