@@ -83,7 +83,10 @@ fn bad_scenarios_name_the_field_and_create_nothing() {
             good.replace("# k = [0.0476, 0.2036]", "k = [0.1, 0.2, 0.3]"),
             "dynamics.k",
         ),
-        (good.replace("steps = 300", "steps = \"many\""), "toml"),
+        (
+            good.replace("steps = 300", "steps = \"many\""),
+            "steps (line",
+        ),
     ];
     for (i, (text, want)) in cases.iter().enumerate() {
         let path = dir.file(&format!("s{i}.toml"), text);

@@ -319,7 +319,7 @@ pub fn parse(path: &Path, text: String) -> Result<LoadedScenario, ScenarioError>
         file: path.display().to_string(),
         field: e
             .span()
-            .map(|s| format!("toml (byte {})", s.start))
+            .map(|s| locate(&text, s.start))
             .unwrap_or_else(|| "toml".into()),
         why: e.message().to_string(),
     })?;
@@ -330,6 +330,42 @@ pub fn parse(path: &Path, text: String) -> Result<LoadedScenario, ScenarioError>
     })
 }
 
+/// Names the place of byte `at` of a scenario's text: the key written there
+/// under its table (`graph.n`, `attack[1].at`), with the line and column — what
+/// a syntax or type error points at.
+fn locate(text: &str, at: usize) -> String {
+    let at = at.min(text.len());
+    let before = &text[..at];
+    let line_no = before.matches('\n').count() + 1;
+    let line_start = before.rfind('\n').map_or(0, |i| i + 1);
+    let column = before[line_start..].chars().count() + 1;
+    let line = text[line_start..].lines().next().unwrap_or("");
+    // The table: the last header above; arrays of tables are counted.
+    let mut table = String::new();
+    let mut counts: std::collections::HashMap<String, usize> = Default::default();
+    for l in text[..line_start].lines() {
+        let l = l.trim();
+        if let Some(name) = l.strip_prefix("[[").and_then(|r| r.split("]]").next()) {
+            let name = name.trim().to_string();
+            let i = counts.entry(name.clone()).or_insert(0);
+            table = format!("{name}[{i}]");
+            *i += 1;
+        } else if let Some(name) = l.strip_prefix('[').and_then(|r| r.split(']').next()) {
+            table = name.trim().to_string();
+        }
+    }
+    let key = line
+        .split_once('=')
+        .map(|(k, _)| k.trim())
+        .filter(|k| !k.is_empty() && !k.starts_with('#') && !k.starts_with('['));
+    let field = match (table.is_empty(), key) {
+        (_, None) if table.is_empty() => "toml".to_string(),
+        (_, None) => table,
+        (true, Some(k)) => k.to_string(),
+        (false, Some(k)) => format!("{table}.{k}"),
+    };
+    format!("{field} (line {line_no}, column {column})")
+}
 /// The default scenario (what `run` and `simulate` do without a file, and the
 /// main job): the paper's section 6.3 story on the section 6.2 network — node 0
 /// frozen at step 50, the defender detecting, identifying and grounding more.
@@ -349,6 +385,21 @@ mod tests {
         assert_eq!(s.scenario.attacks.len(), 1);
         let s = parse(Path::new("network.toml"), NETWORK_SCENARIO.to_string()).unwrap();
         assert_eq!(s.scenario.graph.n, Some(20));
+    }
+
+    #[test]
+    fn type_errors_and_duplicates_name_the_key_line_and_column() {
+        let text = NETWORK_SCENARIO.replace("n = 20", "n = \"twenty\"");
+        let e = parse(Path::new("x.toml"), text).unwrap_err();
+        assert!(e.field.starts_with("graph.n (line 7, column"), "{e}");
+        let text = NETWORK_SCENARIO.replace("d = 6", "d = 6\nd = 7");
+        let e = parse(Path::new("x.toml"), text).unwrap_err();
+        assert!(e.field.starts_with("graph.d (line 9,"), "{e}");
+        assert!(e.why.contains("duplicate key"), "{e}");
+        let text =
+            format!("{NETWORK_SCENARIO}\n[[attack]]\nnode = 1\nat = -5\nmode = \"freeze\"\n");
+        let e = parse(Path::new("x.toml"), text).unwrap_err();
+        assert!(e.field.starts_with("attack[0].at (line"), "{e}");
     }
 
     #[test]
