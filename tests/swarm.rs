@@ -1142,7 +1142,19 @@ fn a_stalled_coordinator_says_so_instead_of_blaming_an_agent() {
 #[test]
 fn simulate_stops_on_a_signal_and_says_so() {
     let ts = TestSwarm::new("simsig");
-    let sc = ts.scenario(20, 6, 50_000_000, "k = [0.0476, 0.2036]");
+    // The double integrator: states stay finite however long it runs (an
+    // unstable A would leave f64 within the 300 ms and end the run by itself).
+    let sc = ts.dir.join("long.toml");
+    std::fs::write(
+        &sc,
+        format!(
+            "name = \"{}\"\nsteps = 50000000\n[graph]\nn = 20\nd = 6\nseed = 1\n[dynamics]\n\
+             a = [[1.0, 1.0], [0.0, 1.0]]\nb = [0.0, 1.0]\nk = [0.0157, 0.1826]\n\
+             [initial]\nseed = 1\nscale = 5.0\n",
+            ts.name
+        ),
+    )
+    .expect("write");
     let out = ts.out("ref");
     let mut child = ts
         .coordinator(&[
@@ -1325,5 +1337,48 @@ fn a_swarm_under_another_shm_base_leaves_nothing_in_dev_shm() {
         assert!(left.is_empty(), "left in {}: {left:?}", dir.display());
     }
     assert!(!base.join("grounding-swarm").join(&ts.name).exists());
+    ts.assert_clean();
+}
+
+#[test]
+fn a_state_that_leaves_f64_ends_the_run_with_the_step_named() {
+    // A = [[10, 1], [0, 10]], K = 0: every state grows tenfold a step and leaves f64
+    // near step 308 — in the swarm and the reference alike, at the same step,
+    // with the same recording up to it; no flood of identifications.
+    let ts = TestSwarm::new("overflow");
+    let text = format!(
+        "name = \"{}\"\nsteps = 1000\n[graph]\nn = 8\nd = 3\nseed = 1\n[dynamics]\n\
+         a = [[10.0, 1.0], [0.0, 10.0]]\nb = [0.0, 1.0]\nk = [0.0, 0.0]\n[initial]\nseed = 1\nscale = 5.0\n",
+        ts.name
+    );
+    let sc = ts.dir.join("overflow.toml");
+    std::fs::write(&sc, text).expect("write");
+    let (status, err) = run_to_end(&ts, &sc, &ts.out("run"), &[]);
+    assert_eq!(status.code(), Some(1), "{err}");
+    assert!(err.contains("overflow at step"), "{err}");
+    let o = ts
+        .coordinator(&[
+            "simulate",
+            sc.to_str().expect("utf-8"),
+            "--out",
+            ts.out("ref").to_str().expect("utf-8"),
+        ])
+        .output()
+        .expect("simulate");
+    let ref_err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{ref_err}");
+    let step = |e: &str| {
+        e.split("overflow at step ")
+            .nth(1)
+            .and_then(|r| r.split(':').next())
+            .map(String::from)
+    };
+    assert_eq!(step(&err), step(&ref_err), "{err} / {ref_err}");
+    assert_bit_equal(&ts.out("run"), &ts.out("ref"));
+    for dir in ["run", "ref"] {
+        let s = summary(&ts.out(dir));
+        assert_eq!(s["outcome"], "failed", "{s}");
+        assert!(s["identified"].as_array().is_some_and(Vec::is_empty), "{s}");
+    }
     ts.assert_clean();
 }

@@ -139,7 +139,11 @@ pub fn simulate(
         }
         Err(RunError::Io(err)) => Err(io(err)),
         Err(e) => {
-            s.outcome = Outcome::Interrupted;
+            s.outcome = if matches!(e, RunError::Interrupted { .. }) {
+                Outcome::Interrupted
+            } else {
+                Outcome::Failed
+            };
             s.error = Some(e.to_string());
             rec.write_summary(&s).map_err(io)?;
             Err(e.into())

@@ -5,6 +5,7 @@
 
 use crate::defence::Defender;
 use crate::plan::{Network, Plan};
+use crate::swarm::RunError;
 use law::{Control, State};
 use rundir::files::RunWriter;
 use rundir::summary::{Event, Summary};
@@ -108,15 +109,29 @@ impl Recorder {
 /// runs [`Defender::analyse`] however the runner must (the swarm keeps its
 /// heartbeat going meanwhile) — and the recorder records what it noticed.
 /// Returns the control the next step is computed under.
-pub fn observe_step<E: From<std::io::Error>>(
+///
+/// A state that left f64 (∞ or NaN: an unstable network run long enough, or an
+/// attack of huge values) ends the run there, recorded, with the agents named:
+/// past it nothing the defender could conclude would mean anything.
+pub fn observe_step(
     rec: &mut Recorder,
     defender: &mut Defender,
     net: &Network,
     k: u64,
     xs: &[State],
-    analyse: impl FnOnce(&mut Defender) -> Result<Vec<Event>, E>,
-) -> Result<Control, E> {
+    analyse: impl FnOnce(&mut Defender) -> Result<Vec<Event>, RunError>,
+) -> Result<Control, RunError> {
     rec.record(k, xs)?;
+    let dim = net.dim();
+    let overflowed: Vec<usize> = (0..xs.len())
+        .filter(|&i| xs[i][..dim].iter().any(|v| !v.is_finite()))
+        .collect();
+    if !overflowed.is_empty() {
+        return Err(RunError::Overflow {
+            step: k,
+            agents: crate::swarm::abbreviate(&overflowed),
+        });
+    }
     let events = defender.observe(net, k, xs);
     rec.events(&events)?;
     if defender.needs_analysis() {

@@ -57,17 +57,31 @@ pub fn simulate_into(
     let mut steppers = plan.steppers();
     let mut stopped = None;
     let r = run_steps(plan, &mut steppers, |k, xs| {
-        let control = observe_step(rec, defender, &plan.network, k, xs, |d| {
-            Ok::<_, std::io::Error>(d.analyse(&plan.network))
-        })?;
+        // A run that ends early keeps its error beside the io::Result
+        // `run_steps` speaks.
+        let ended = |e: RunError| {
+            let io = std::io::Error::other(e.to_string());
+            (e, io)
+        };
+        let control = match observe_step(rec, defender, &plan.network, k, xs, |d| {
+            Ok(d.analyse(&plan.network))
+        }) {
+            Ok(c) => c,
+            Err(e) => {
+                let (e, io) = ended(e);
+                stopped = Some(e);
+                return Err(io);
+            }
+        };
         match signal.load(Ordering::Relaxed) {
             0 => Ok(control),
             s => {
-                stopped = Some(RunError::Interrupted {
+                let (e, io) = ended(RunError::Interrupted {
                     signal: s as i32,
                     step: k,
                 });
-                Err(std::io::Error::other("interrupted"))
+                stopped = Some(e);
+                Err(io)
             }
         }
     });

@@ -258,6 +258,14 @@ pub enum RunError {
         /// Last step recorded.
         step: u64,
     },
+    /// Occurs when a state left f64 (∞ or NaN): the run ends at that step.
+    #[error("overflow at step {step}: the states of agents {agents} are no longer finite")]
+    Overflow {
+        /// The step whose states overflowed.
+        step: u64,
+        /// The agents, abbreviated.
+        agents: String,
+    },
     /// Occurs when the defender's analysis failed (a bug: it panicked).
     #[error("the defender's analysis of step {step} failed")]
     Analysis {
@@ -269,7 +277,8 @@ pub enum RunError {
     Io(#[from] std::io::Error),
 }
 
-fn abbreviate(ids: &[usize]) -> String {
+/// Ids as an error names them: the first eight, and how many in all.
+pub(crate) fn abbreviate(ids: &[usize]) -> String {
     let shown: Vec<String> = ids.iter().take(8).map(usize::to_string).collect();
     if ids.len() > 8 {
         format!("{} … ({} in all)", shown.join(", "), ids.len())
