@@ -324,3 +324,52 @@ fn bad_input_is_exit_2_naming_the_path() {
     // Nothing written into the bad directory.
     assert_eq!(std::fs::read_dir(&empty).expect("read").count(), 0);
 }
+
+#[test]
+fn a_run_that_overflowed_is_still_drawn() {
+    // States up to 1e307, then NaN: the run ended on its overflow; its figures
+    // are drawn (no infinite axis, no endless tick search) and say what they can.
+    let s = Scratch::new("overflow");
+    let sc = s.0.join("huge.toml");
+    std::fs::write(
+        &sc,
+        "name = \"plothuge\"\nsteps = 1000\n[graph]\nn = 8\nd = 3\nseed = 1\n[dynamics]\n\
+         a = [[10.0, 1.0], [0.0, 10.0]]\nb = [0.0, 1.0]\nk = [0.0, 0.0]\n\
+         [initial]\nseed = 1\nscale = 5.0\n",
+    )
+    .expect("write");
+    let dir = s.0.join("run");
+    let o = run(
+        "coordinator",
+        &[
+            "simulate",
+            sc.to_str().expect("utf-8"),
+            "--out",
+            dir.to_str().expect("utf-8"),
+        ],
+    );
+    assert_eq!(
+        o.status.code(),
+        Some(1),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let mut child = Command::new(workspace_bin("coordinator"))
+        .args(["plot", dir.to_str().expect("utf-8")])
+        .stdout(std::process::Stdio::null())
+        .spawn()
+        .expect("plot");
+    let t = std::time::Instant::now();
+    let status = loop {
+        if let Some(st) = child.try_wait().expect("try_wait") {
+            break st;
+        }
+        if t.elapsed() > std::time::Duration::from_secs(60) {
+            let _ = child.kill();
+            panic!("plot of an overflowed run did not finish");
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    };
+    assert!(status.success());
+    assert!(dir.join("states.png").exists() && dir.join("report.md").exists());
+}

@@ -149,20 +149,38 @@ fn marker_color(k: MarkerKind) -> RGBColor {
 
 /// A data range with a margin; never empty.
 fn padded(lo: f64, hi: f64, log: bool) -> (f64, f64) {
+    // Axes stay within ±AXIS_LIMIT: a range that reaches f64's end (a run that
+    // overflowed) has no finite padding, and an infinite axis has no ticks.
+    const AXIS_LIMIT: f64 = f64::MAX / 8.0;
+    let clamp = |v: f64, floor: f64| {
+        if v.is_nan() {
+            floor
+        } else {
+            v.clamp(floor, AXIS_LIMIT)
+        }
+    };
     if log {
-        let (lo, hi) = (lo.max(1e-300), hi.max(1e-300));
+        let (lo, hi) = (clamp(lo, 1e-300), clamp(hi, 1e-300));
         if hi <= lo {
-            return (lo / 10.0, lo * 10.0);
+            return (lo / 10.0, clamp(lo * 10.0, 1e-300));
         }
         let m = (hi / lo).powf(0.05);
-        (lo / m, hi * m)
+        (clamp(lo / m, 1e-300), clamp(hi * m, 1e-300))
     } else {
         if hi.partial_cmp(&lo) != Some(std::cmp::Ordering::Greater) {
-            let c = if lo.is_finite() { lo } else { 0.0 };
-            return (c - 1.0, c + 1.0);
+            // Nothing (lo = ∞, hi = −∞) or a single value: one unit around it.
+            let c = if lo.is_finite() {
+                clamp(lo, -AXIS_LIMIT)
+            } else {
+                0.0
+            };
+            // One unit, unless a unit is lost in c's rounding (|c| ≫ 1).
+            let w = if c + 1.0 == c { 0.05 * c.abs() } else { 1.0 };
+            return (c - w, c + w);
         }
+        let (lo, hi) = (clamp(lo, -AXIS_LIMIT), clamp(hi, -AXIS_LIMIT));
         let m = 0.05 * (hi - lo);
-        (lo - m, hi + m)
+        (clamp(lo - m, -AXIS_LIMIT), clamp(hi + m, -AXIS_LIMIT))
     }
 }
 
@@ -784,4 +802,31 @@ pub fn plot_eigenratio(sweep_json: &Path, stem: &Path) -> Result<Vec<PathBuf>, P
         return Err(PlotError::input(sweep_json, "the sweep has no rows"));
     }
     save(&EigenratioFigure { sweep: &sweep }, stem)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::padded;
+
+    #[test]
+    fn axes_stay_finite_and_ordered_whatever_the_data() {
+        for log in [false, true] {
+            for (lo, hi) in [
+                (1.0, 2.0),
+                (-1e308, 1e308),
+                (f64::MAX, f64::MAX),
+                (f64::INFINITY, f64::NEG_INFINITY),
+                (1e-320, 1e308),
+                (3.0, 3.0),
+            ] {
+                let (a, b) = padded(lo, hi, log);
+                assert!(
+                    a.is_finite() && b.is_finite() && a < b,
+                    "{lo}, {hi}, log {log}: {a}, {b}"
+                );
+            }
+        }
+        // Ordinary ranges are padded by 5 % as ever.
+        assert_eq!(padded(0.0, 10.0, false), (-0.5, 10.5));
+    }
 }
