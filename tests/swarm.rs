@@ -774,17 +774,7 @@ fn attacker_bad_input_is_exit_2_and_leaves_the_swarm_unharmed() {
     std::thread::sleep(Duration::from_millis(300));
     let after = swarm_step(&ts);
     assert!(after > before, "the swarm stalled at step {before}");
-    assert!(
-        Command::new("kill")
-            .args(["-TERM", &coord.id().to_string()])
-            .status()
-            .expect("kill")
-            .success()
-    );
-    assert_eq!(
-        wait_bounded(&mut coord, Duration::from_secs(10)).code(),
-        Some(143)
-    );
+    terminate(&mut coord);
     ts.assert_clean();
 }
 
@@ -1071,23 +1061,22 @@ fn a_second_coordinator_of_a_running_swarm_is_refused_and_harms_nothing() {
     let step = swarm_step(&ts);
     std::thread::sleep(Duration::from_millis(200));
     assert!(swarm_step(&ts) > step, "the live run stalled");
-    assert!(
-        Command::new("kill")
-            .args(["-TERM", &coord.id().to_string()])
-            .status()
-            .expect("kill")
-            .success()
-    );
-    assert_eq!(
-        wait_bounded(&mut coord, Duration::from_secs(10)).code(),
-        Some(143)
-    );
+    terminate(&mut coord);
     let traj = std::fs::read(run.join("trajectories.csv")).expect("trajectories");
     assert!(
         !traj.contains(&0u8),
         "NUL bytes in the live run's trajectories"
     );
     ts.assert_clean();
+}
+
+/// SIGTERM to a running coordinator: it stops in order, exit 143.
+fn terminate(coord: &mut Child) {
+    signal_pid("-TERM", coord.id());
+    assert_eq!(
+        wait_bounded(coord, Duration::from_secs(10)).code(),
+        Some(143)
+    );
 }
 
 fn signal_pid(sig: &str, pid: u32) {
@@ -1229,11 +1218,7 @@ fn the_recording_reaches_the_disk_while_the_run_goes_on() {
     assert!(lines.len() > 1_000, "{} lines on disk mid-run", lines.len());
     let whole = traj.ends_with('\n') && lines[1..].iter().all(|l| l.split(',').count() == 4);
     assert!(whole, "a partial line on disk");
-    signal_pid("-TERM", coord.id());
-    assert_eq!(
-        wait_bounded(&mut coord, Duration::from_secs(10)).code(),
-        Some(143)
-    );
+    terminate(&mut coord);
     ts.assert_clean();
 }
 

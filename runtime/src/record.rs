@@ -122,10 +122,17 @@ pub fn observe_step(
     analyse: impl FnOnce(&mut Defender) -> Result<Vec<Event>, RunError>,
 ) -> Result<Control, RunError> {
     rec.record(k, xs)?;
-    let dim = net.dim();
-    let overflowed: Vec<usize> = (0..xs.len())
-        .filter(|&i| xs[i][..dim].iter().any(|v| !v.is_finite()))
-        .collect();
+    // D(k) and ‖ē‖ sum every state: a state that left f64 makes one of them
+    // non-finite, so the states are scanned only then, to name the agents.
+    let overflowed: Vec<usize> =
+        if rec.last_disagreement.is_finite() && rec.last_mean_norm.is_finite() {
+            Vec::new()
+        } else {
+            let dim = net.dim();
+            (0..xs.len())
+                .filter(|&i| xs[i][..dim].iter().any(|v| !v.is_finite()))
+                .collect()
+        };
     if !overflowed.is_empty() {
         return Err(RunError::Overflow {
             step: k,
