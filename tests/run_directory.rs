@@ -136,7 +136,8 @@ fn a_diverging_run_has_no_settling_time() {
 /// Section 6.3's default scenario — node 0 frozen, the alarm, the identification,
 /// a ground-more with its numbers and the measured rates — written by the
 /// runtime, read back through `rundir`'s types and written again: the same bytes,
-/// for `summary.json`, every line of `events.jsonl` and `plan.json`. A field the
+/// for `summary.json`, every line of `events.jsonl` and `attacks.jsonl`, and
+/// `plan.json`. A field the
 /// writer has and the reader lacks (or reads differently) fails here.
 #[test]
 fn a_defended_attacked_run_reads_back_to_the_byte() {
@@ -175,6 +176,14 @@ fn a_defended_attacked_run_reads_back_to_the_byte() {
         assert_eq!(&serde_json::to_string(e).unwrap(), line);
     }
 
+    // attacks.jsonl: the scenario's one attack, as the swarm's relay records it.
+    let attacks = files::read_attacks(&dir).unwrap();
+    assert_eq!(attacks.len(), 1);
+    assert_eq!(attacks, summary.applied_attacks);
+    assert_eq!(attacks[0].applied, Some(summary.attacks[0].at));
+    let line = std::fs::read_to_string(dir.join(files::ATTACKS)).unwrap();
+    assert_eq!(serde_json::to_string(&attacks[0]).unwrap() + "\n", line);
+
     let facts = files::read_plan(&dir).unwrap();
     assert_eq!(facts, plan.facts());
     let text = std::fs::read_to_string(dir.join(files::PLAN)).unwrap();
@@ -207,6 +216,12 @@ fn a_newer_format_or_a_renamed_field_is_refused_by_name() {
     let e = files::read_summary(&dir).unwrap_err().to_string();
     assert!(e.contains("outcome"), "{e}");
     // A file without the version (written before it existed) still reads.
-    std::fs::write(&path, good.replacen("\"format\": 1,", "", 1)).unwrap();
+    let without = good.replacen(
+        &format!("\"format\": {},", rundir::summary::FORMAT_VERSION),
+        "",
+        1,
+    );
+    assert_ne!(without, good);
+    std::fs::write(&path, without).unwrap();
     assert_eq!(files::read_summary(&dir).unwrap().format, 0);
 }

@@ -226,6 +226,24 @@ fn assert_bit_equal(a: &Path, b: &Path) {
             assert_eq!(u.to_bits(), v.to_bits());
         }
     }
+    // The same orders applied at the same steps (the swarm's carry the
+    // attacker processes' pids, which the reference has not).
+    assert_eq!(applied_attacks(a, false), applied_attacks(b, false));
+}
+
+/// The records of `attacks.jsonl`, with or without the senders' pids.
+fn applied_attacks(dir: &Path, with_pid: bool) -> Vec<serde_json::Value> {
+    std::fs::read_to_string(dir.join("attacks.jsonl"))
+        .expect("attacks.jsonl")
+        .lines()
+        .map(|l| {
+            let mut v: serde_json::Value = serde_json::from_str(l).expect("json line");
+            if !with_pid {
+                v.as_object_mut().expect("object").remove("pid");
+            }
+            v
+        })
+        .collect()
 }
 
 fn summary(out: &Path) -> serde_json::Value {
@@ -740,17 +758,16 @@ fn attacker_bad_input_is_exit_2_and_leaves_the_swarm_unharmed() {
         ),
         (
             vec![
-                "--swarm",
-                "nosuchswarm",
-                "--node",
-                "1",
-                "--at",
-                "5",
-                "release",
-                "--join-timeout",
-                "0.2",
+                "--swarm", &name, "--node", "3", "--at", "9999999", "freeze", "--value", "1e300,0",
             ],
-            "not running",
+            "--value is too large",
+        ),
+        (
+            vec![
+                "--swarm", &name, "--node", "3", "--at", "9999999", "disturb", "--input", "-1e200",
+                "--until", "99999999",
+            ],
+            "--input is too large",
         ),
         (
             vec!["--swarm", &name, "--node", "x", "--at", "5", "release"],
@@ -763,6 +780,26 @@ fn attacker_bad_input_is_exit_2_and_leaves_the_swarm_unharmed() {
         assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
         assert!(err.contains(want), "{args:?}: {err}");
     }
+    // A swarm of which nothing exists is refused at once, not after the
+    // 5 s join timeout (the bound is half of it: a wide margin on a busy machine).
+    let t = Instant::now();
+    let o = attacker(&[
+        "--swarm",
+        "nosuchswarm",
+        "--node",
+        "1",
+        "--at",
+        "5",
+        "release",
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr).into_owned();
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("not running (nothing of it exists"), "{err}");
+    assert!(
+        t.elapsed() < Duration::from_millis(2500),
+        "took {:?}",
+        t.elapsed()
+    );
     // The swarm kept running through all of it.
     assert!(
         coord.try_wait().expect("try_wait").is_none(),
@@ -797,6 +834,8 @@ fn two_attackers_at_once_both_take_effect() {
                 "20",
                 "freeze",
                 "--join-timeout",
+                "10",
+                "--wait-for-swarm",
                 "10",
             ])
             .stdout(Stdio::null())
@@ -1365,5 +1404,316 @@ fn a_state_that_leaves_f64_ends_the_run_with_the_step_named() {
         assert_eq!(s["outcome"], "failed", "{s}");
         assert!(s["identified"].as_array().is_some_and(Vec::is_empty), "{s}");
     }
+    ts.assert_clean();
+}
+
+/// A child killed when dropped (a test's helper process that no swarm marker finds).
+struct KillOnDrop(Child);
+
+impl Drop for KillOnDrop {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+/// Starts `attacker --swarm NAME ARGS…` and returns its output.
+fn attack(ts: &TestSwarm, args: &[&str]) -> std::process::Output {
+    Command::new(workspace_bin("attacker"))
+        .args(["--swarm", &ts.name])
+        .args(args)
+        .output()
+        .expect("attacker")
+}
+
+/// State rows of `node` in a run's trajectories, by step.
+fn node_rows(out: &Path, node: usize) -> Vec<String> {
+    std::fs::read_to_string(out.join("trajectories.csv"))
+        .expect("trajectories.csv")
+        .lines()
+        .skip(1)
+        .filter_map(|l| {
+            let mut f = l.splitn(3, ',');
+            let (_, agent, x) = (f.next()?, f.next()?, f.next()?);
+            (agent.parse::<usize>().ok()? == node).then(|| x.to_string())
+        })
+        .collect()
+}
+
+#[test]
+fn a_late_order_for_several_nodes_applies_at_one_step_on_all_and_is_recorded() {
+    let ts = TestSwarm::new("latemulti");
+    let mut coord = start_long_run(&ts, 12);
+    // Step 1 has long passed: the order is late, and all three targets must
+    // apply it at the one step the coordinator stamps on it.
+    let o = attack(&ts, &["--node", "2,5,9", "--at", "1", "freeze"]);
+    let out = String::from_utf8_lossy(&o.stdout).into_owned();
+    assert!(
+        o.status.success(),
+        "{out}{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let applied: usize = out
+        .split("every target applies it from step ")
+        .nth(1)
+        .and_then(|r| r.split(|c: char| !c.is_ascii_digit()).next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("no late step in {out:?}"));
+    std::thread::sleep(Duration::from_millis(300));
+    terminate(&mut coord);
+    let run = ts.out("run");
+    for node in [2, 5, 9] {
+        let rows = node_rows(&run, node);
+        assert!(rows.len() > applied + 20, "too few steps recorded");
+        // Frozen at x(applied): x(applied + 1) = x(applied) = … to the end.
+        assert_ne!(
+            rows[applied - 1],
+            rows[applied],
+            "node {node} frozen too early"
+        );
+        assert!(
+            rows[applied..].iter().all(|r| *r == rows[applied]),
+            "node {node} not frozen from step {applied}"
+        );
+    }
+    // The ground truth, in attacks.jsonl and the summary alike.
+    let recorded = applied_attacks(&run, true);
+    assert_eq!(recorded.len(), 1, "{recorded:?}");
+    let r = &recorded[0];
+    assert_eq!(r["attack"]["nodes"], serde_json::json!([2, 5, 9]));
+    assert_eq!(r["attack"]["at"], 1);
+    assert_eq!(r["attack"]["mode"]["mode"], "freeze");
+    assert_eq!(r["applied"], applied);
+    assert_eq!(r["source"]["kind"], "attacker");
+    assert!(r["pid"].as_u64().is_some_and(|p| p > 0));
+    assert_eq!(
+        summary(&run)["applied_attacks"],
+        serde_json::json!(recorded)
+    );
+    ts.assert_clean();
+}
+
+#[test]
+fn no_accepted_order_is_lost_and_a_full_port_is_refused() {
+    // A swarm set up with no agent yet (join mode): nothing reads the orders,
+    // so the coordinator delivers one ring of them, the port holds one more
+    // ring, and the next attacker is refused with exit 1.
+    let ts = TestSwarm::new("ring");
+    let slots = agent::protocol::ATTACK_SLOTS;
+    let sc = ts.scenario(6, 3, 60, "");
+    let mut coord = spawn_join_coordinator(&ts, &sc, "60");
+    let t = Instant::now();
+    while !Path::new(&agent::protocol::swarm_root(&ts.name)).exists() {
+        assert!(t.elapsed() < Duration::from_secs(20), "swarm not set up");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    // Two rings of orders, in batches of 4 attackers at a time (the swarm's
+    // services take a few attached processes beyond the agents). Every order
+    // but one is a release far in the future (no effect); order 100, which
+    // waits on the port until agents run, freezes node 4 from step 30.
+    let order = |i: usize| -> Vec<String> {
+        let base = ["--join-timeout", "0.5"].map(String::from).to_vec();
+        let what: Vec<&str> = if i == 100 {
+            vec!["--node", "4", "--at", "30", "freeze"]
+        } else {
+            vec!["--node", "1", "--at", "1000000", "release"]
+        };
+        base.into_iter()
+            .chain(what.into_iter().map(String::from))
+            .collect()
+    };
+    for batch in (0..2 * slots).collect::<Vec<_>>().chunks(4) {
+        let children: Vec<(usize, Child)> = batch
+            .iter()
+            .map(|&i| {
+                let c = Command::new(workspace_bin("attacker"))
+                    .args(["--swarm", &ts.name])
+                    .args(order(i))
+                    .stdout(Stdio::piped())
+                    .stderr(Stdio::piped())
+                    .spawn()
+                    .expect("attacker");
+                (i, c)
+            })
+            .collect();
+        for (i, c) in children {
+            let o = c.wait_with_output().expect("attacker");
+            assert!(
+                o.status.success(),
+                "order {i}: {}",
+                String::from_utf8_lossy(&o.stderr)
+            );
+        }
+    }
+    let o = attack(
+        &ts,
+        &[
+            "--join-timeout",
+            "0.5",
+            "--node",
+            "1",
+            "--at",
+            "5",
+            "release",
+        ],
+    );
+    let err = String::from_utf8_lossy(&o.stderr).into_owned();
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(err.contains("the attack port is full"), "{err}");
+    // Agents come: every accepted order is delivered, none overwritten.
+    let mut agents = start_agents(&ts, 0..6);
+    assert!(wait_bounded(&mut coord, Duration::from_secs(60)).success());
+    for a in &mut agents {
+        assert!(wait_bounded(a, Duration::from_secs(10)).success());
+    }
+    let run = ts.out("run");
+    let recorded = applied_attacks(&run, true);
+    assert_eq!(recorded.len(), 2 * slots);
+    for (i, r) in recorded.iter().enumerate() {
+        assert_eq!(r["sequence"], i as u64);
+        assert_eq!(r["applied"], r["attack"]["at"], "order {i}: {r}");
+    }
+    let frozen = recorded
+        .iter()
+        .filter(|r| r["attack"]["mode"]["mode"] == "freeze")
+        .count();
+    assert_eq!(frozen, 1);
+    let rows = node_rows(&run, 4);
+    assert_ne!(rows[29], rows[30], "node 4 frozen too early");
+    assert!(
+        rows[30..].iter().all(|r| *r == rows[30]),
+        "node 4 not frozen from 30"
+    );
+    ts.assert_clean();
+}
+
+#[test]
+fn a_killed_attacker_holding_the_port_does_not_disable_it() {
+    let ts = TestSwarm::new("deadwriter");
+    let mut coord = start_long_run(&ts, 8);
+    // An attacker that took the port's one writer, killed while holding it.
+    let mut holder = KillOnDrop(
+        Command::new(grounding_swarm::workspace_example("hold_writer"))
+            .arg(&ts.name)
+            .stdout(Stdio::piped())
+            .spawn()
+            .expect("hold_writer"),
+    );
+    let mut line = String::new();
+    use std::io::BufRead;
+    std::io::BufReader::new(holder.0.stdout.take().expect("stdout"))
+        .read_line(&mut line)
+        .expect("read");
+    assert_eq!(line.trim(), "holding");
+    // While it lives, an attacker waits for its turn, and says so at the end.
+    let o = attack(
+        &ts,
+        &[
+            "--join-timeout",
+            "0.5",
+            "--node",
+            "3",
+            "--at",
+            "1000000",
+            "release",
+        ],
+    );
+    assert_eq!(
+        o.status.code(),
+        Some(1),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    signal_pid("-KILL", holder.0.id());
+    let _ = holder.0.wait();
+    // Dead, its writer is reclaimed: the next attacker gets through.
+    let o = attack(&ts, &["--node", "3", "--at", "1000000", "release"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    terminate(&mut coord);
+    assert_eq!(applied_attacks(&ts.out("run"), true).len(), 1);
+    ts.assert_clean();
+}
+
+#[test]
+fn an_attached_attacker_does_not_stop_the_clean_up() {
+    let ts = TestSwarm::new("attached");
+    let mut coord = start_long_run(&ts, 8);
+    let mut holder = KillOnDrop(
+        Command::new(grounding_swarm::workspace_example("hold_writer"))
+            .arg(&ts.name)
+            .stdout(Stdio::piped())
+            .spawn()
+            .expect("hold_writer"),
+    );
+    let mut line = String::new();
+    use std::io::BufRead;
+    std::io::BufReader::new(holder.0.stdout.take().expect("stdout"))
+        .read_line(&mut line)
+        .expect("read");
+    assert_eq!(line.trim(), "holding");
+    terminate(&mut coord);
+    // Still attached, and yet nothing of the swarm is left.
+    assert!(holder.0.try_wait().expect("try_wait").is_none());
+    let f = ts.shm_leftovers();
+    assert!(f.is_empty(), "shared memory left: {f:?}");
+    drop(holder);
+    ts.assert_clean();
+}
+
+#[test]
+fn a_forking_attacker_bin_cannot_hold_the_coordinator() {
+    // An attacker binary that leaves a descendant holding its stderr: the
+    // coordinator used to wait for the pipe to close (here 60 s).
+    let ts = TestSwarm::new("forking");
+    let script = ts.dir.join("attacker.sh");
+    std::fs::write(
+        &script,
+        format!(
+            "#!/bin/sh\nsleep 61.25 &\nexec {} \"$@\"\n",
+            workspace_bin("attacker").display()
+        ),
+    )
+    .expect("write");
+    assert!(
+        Command::new("chmod")
+            .args(["+x", script.to_str().expect("utf-8")])
+            .status()
+            .expect("chmod")
+            .success()
+    );
+    let sc = ts.scenario(8, 3, 80, "k = [0.0476, 0.2036]");
+    let text = std::fs::read_to_string(&sc).expect("read")
+        + "\n[[attack]]\nnode = 2\nat = 20\nmode = \"freeze\"\n";
+    std::fs::write(&sc, text).expect("write");
+    let t = Instant::now();
+    let (status, err) = run_to_end(
+        &ts,
+        &sc,
+        &ts.out("run"),
+        &["--attacker-bin", script.to_str().expect("utf-8")],
+    );
+    assert!(status.success(), "{err}");
+    assert!(
+        t.elapsed() < Duration::from_secs(30),
+        "took {:?}",
+        t.elapsed()
+    );
+    simulate(&ts, &sc, &ts.out("ref"));
+    assert_bit_equal(&ts.out("run"), &ts.out("ref"));
+    let rec = applied_attacks(&ts.out("run"), true);
+    assert_eq!(
+        rec[0]["source"],
+        serde_json::json!({"kind": "scenario", "index": 0})
+    );
+    // …and its descendant is gone with its process group.
+    let left: Vec<String> = std::fs::read_dir("/proc")
+        .into_iter()
+        .flatten()
+        .flatten()
+        .filter_map(|e| std::fs::read(e.path().join("cmdline")).ok())
+        .map(|c| String::from_utf8_lossy(&c).into_owned())
+        .filter(|c| c.contains("61.25"))
+        .collect();
+    assert!(left.is_empty(), "left behind: {left:?}");
     ts.assert_clean();
 }

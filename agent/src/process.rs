@@ -330,7 +330,7 @@ pub fn step_loop(
         }
         // Orders received by now take effect at their step (or now, if late); the
         // stepper's schedule decides the law.
-        let lost = transport.orders(&mut |wire| {
+        let lost = transport.orders(tick.orders, &mut |wire| {
             if wire.targets(id)
                 && let Some(order) = wire.order()
             {
@@ -347,7 +347,7 @@ pub fn step_loop(
             }
         });
         if lost > 0 {
-            tracing::warn!(id, lost, "attack orders overwritten before they were read");
+            tracing::error!(id, lost, "attack orders overwritten before they were read");
         }
         let epoch = stepper.gain_epoch();
         x = stepper.step(k, &x, &tick.control(), |n| &xs[n.slot]);
@@ -401,12 +401,12 @@ mod tests {
             std::thread::sleep(Duration::from_micros(50));
             Ok(())
         }
-        fn orders(&mut self, take: &mut dyn FnMut(AttackOrder)) -> u64 {
+        fn orders(&mut self, upto: u64, take: &mut dyn FnMut(AttackOrder)) -> u64 {
             let orders = self.swarm.orders.lock().unwrap();
-            for o in &orders[self.seen..] {
+            for o in &orders[self.seen..upto as usize] {
                 take(*o);
             }
-            self.seen = orders.len();
+            self.seen = upto as usize;
             0
         }
     }
@@ -490,6 +490,7 @@ mod tests {
                 step: k,
                 command: Command::RUN,
                 heartbeat: k + 1,
+                orders: 1,
                 ..Tick::INITIAL
             }
             .with_control(&control_at(k));

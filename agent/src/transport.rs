@@ -8,7 +8,7 @@
 //! ([`crate::protocol`]) and the wake sockets ([`crate::wake`]).
 
 use crate::protocol::{
-    self, AttackInbox, AttackOrder, ClockReader, Command, IpcError, StateReader, StateSample,
+    self, AttackOrder, ClockReader, Command, IpcError, OrderInbox, StateReader, StateSample,
     StateWriter, Tick, ipc,
 };
 use crate::wake::{self, WakeListener, WakeNotifier, Woken};
@@ -39,9 +39,11 @@ pub trait Transport {
     /// Blocks until a wake-up, a signal, or at most [`WAIT_SLICE`].
     fn wait(&mut self) -> Result<(), IpcError>;
 
-    /// Hands the attack orders that arrived since the last call to `take`,
-    /// oldest first; returns how many were lost before they could be read.
-    fn orders(&mut self, take: &mut dyn FnMut(AttackOrder)) -> u64;
+    /// Hands the attack orders delivered since the last call, up to the tick's
+    /// count `upto` ([`Tick::orders`]), to `take`, oldest first; returns how
+    /// many were lost before they could be read (none while the relay keeps
+    /// its bound).
+    fn orders(&mut self, upto: u64, take: &mut dyn FnMut(AttackOrder)) -> u64;
 }
 
 /// Slice of a blocking wait. Every slice costs a wake-up (one `recv`), so an idle
@@ -66,14 +68,14 @@ pub struct SharedMemory {
     clock: ClockReader,
     wake: WakeListener,
     relay: Option<Relay>,
-    attacks: AttackInbox,
+    attacks: OrderInbox,
 }
 
 impl SharedMemory {
     /// Opens agent `id`'s ports on `node` for a swarm of `n` agents: its own state
     /// board (taking its writer), its neighbours' (`neighbors`, in the order the
     /// law sums them), the clock, its wake socket, its followers' if it leads
-    /// wake group `group`, and the attack port.
+    /// wake group `group`, and the delivered attack orders.
     pub fn open(
         node: &Node<Ipc>,
         swarm: &str,
@@ -112,8 +114,8 @@ impl SharedMemory {
             }
             None => None,
         };
-        // The fault-injection port: a compromised node's channel, opened by every agent.
-        let attacks = AttackInbox::open(node, swarm)?;
+        // The orders the relay delivers from the fault-injection port.
+        let attacks = OrderInbox::open(node, swarm)?;
         Ok(SharedMemory {
             own,
             neighbors,
@@ -174,7 +176,7 @@ impl Transport for SharedMemory {
         Ok(())
     }
 
-    fn orders(&mut self, take: &mut dyn FnMut(AttackOrder)) -> u64 {
-        self.attacks.drain(take)
+    fn orders(&mut self, upto: u64, take: &mut dyn FnMut(AttackOrder)) -> u64 {
+        self.attacks.drain(upto, take)
     }
 }

@@ -22,9 +22,14 @@ pub struct Cli {
     /// First step of the attack (x(at+1) is the first state it shapes).
     #[arg(long)]
     pub at: u64,
-    /// Seconds to wait for the swarm to be running.
+    /// Seconds to wait for a swarm that is being set up to be ready, and for the
+    /// coordinator to take the order.
     #[arg(long, default_value_t = 5.0, global = true)]
     pub join_timeout: f64,
+    /// Seconds to wait for the swarm to appear at all (0: a swarm of which
+    /// nothing exists is refused at once).
+    #[arg(long, default_value_t = 0.0, global = true)]
+    pub wait_for_swarm: f64,
     /// The mode.
     #[command(subcommand)]
     pub mode: ModeArgs,

@@ -132,6 +132,17 @@ pub enum AttackError {
     /// Occurs when a parameter is NaN or infinite.
     #[error("{0} contains NaN or infinity")]
     NotFinite(&'static str),
+    /// Occurs when a parameter is finite but so large that one step of its effect
+    /// leaves [`STATE_LIMIT`]: the states would overflow the disagreement D(k).
+    #[error(
+        "{what} is too large: it puts {effect:.1e} into one step's state, beyond the limit {STATE_LIMIT:e} (larger states overflow the disagreement D(k))"
+    )]
+    TooLarge {
+        /// Which parameter.
+        what: &'static str,
+        /// Its effect on one step (its magnitude times its coupling into a state).
+        effect: f64,
+    },
     /// Occurs when `until` precedes `at`.
     #[error("--until {until} is before --at {at}")]
     UntilBeforeAt {
@@ -158,6 +169,30 @@ fn vector(what: &'static str, v: &[f64], dim: usize) -> Result<State, AttackErro
     Ok(s)
 }
 
+/// The largest state magnitude an attack may inject into one step. D(k) sums
+/// squared deviations over up to [`crate::MAX_AGENTS`] agents and [`MAX_DIM`]
+/// components; states beyond about 1e152 make it overflow, so an attack whose
+/// one-step effect exceeds this cannot leave the run finite, and is refused.
+pub const STATE_LIMIT: f64 = 1e150;
+
+/// ‖v‖∞ of the first `dim` entries.
+fn max_abs(v: &[f64]) -> f64 {
+    v.iter().fold(0.0, |m: f64, x| m.max(x.abs()))
+}
+
+/// Refuses a parameter whose effect on one step (magnitude × coupling) leaves
+/// [`STATE_LIMIT`]; the product is formed so that it cannot overflow itself.
+fn bounded(what: &'static str, magnitude: f64, coupling: f64) -> Result<(), AttackError> {
+    let coupling = coupling.max(1.0);
+    if magnitude > STATE_LIMIT / coupling {
+        return Err(AttackError::TooLarge {
+            what,
+            effect: magnitude * coupling,
+        });
+    }
+    Ok(())
+}
+
 /// An attack checked against a swarm. Warnings (not errors) come beside the order.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Resolved {
@@ -173,9 +208,18 @@ pub struct Resolved {
 
 impl Attack {
     /// Checks the attack against a swarm of `n_agents` agents following `law`
-    /// (its dimension, A and B).
-    pub fn resolve(&self, n_agents: usize, law: &Law) -> Result<Resolved, AttackError> {
+    /// (its dimension, A, B and K), whose largest degree is `max_degree`: ids,
+    /// sizes, finiteness, and that no value's one-step effect leaves
+    /// [`STATE_LIMIT`] (a frozen value reaches each neighbour through BK, up to
+    /// `max_degree` times; c1 and w through B; K1 and Ā multiply the state).
+    pub fn resolve(
+        &self,
+        n_agents: usize,
+        max_degree: usize,
+        law: &Law,
+    ) -> Result<Resolved, AttackError> {
         let dim = law.dim;
+        let b_norm = max_abs(&law.b[..dim]);
         let mut nodes = self.nodes.clone();
         nodes.sort_unstable();
         if nodes.is_empty() {
@@ -192,12 +236,17 @@ impl Attack {
         let mut warnings = Vec::new();
         let mut steady_state = None;
         let what = match &self.mode {
-            AttackMode::Freeze { value } => Grounding::Freeze {
-                c: value
+            AttackMode::Freeze { value } => {
+                let c = value
                     .as_deref()
                     .map(|v| vector("--value", v, dim))
-                    .transpose()?,
-            },
+                    .transpose()?;
+                if let Some(c) = &c {
+                    let bk = b_norm * law.k[..dim].iter().map(|x| x.abs()).sum::<f64>();
+                    bounded("--value", max_abs(&c[..dim]), bk * max_degree as f64)?;
+                }
+                Grounding::Freeze { c }
+            }
             AttackMode::CutInput { abar } => Grounding::CutInput {
                 abar: match abar {
                     None => None,
@@ -212,6 +261,8 @@ impl Attack {
                         let mut m = [0.0; MAX_DIM * MAX_DIM];
                         for (r, row) in rows.iter().enumerate() {
                             let v = vector("--abar (a row)", row, dim)?;
+                            let sum: f64 = v[..dim].iter().map(|x| x.abs()).sum();
+                            bounded("--abar", sum, 1.0)?;
                             m[r * MAX_DIM..r * MAX_DIM + dim].copy_from_slice(&v[..dim]);
                         }
                         Some(m)
@@ -223,6 +274,8 @@ impl Attack {
                 if !c1.is_finite() {
                     return Err(AttackError::NotFinite("--c1"));
                 }
+                bounded("--k1", k1[..dim].iter().map(|x| x.abs()).sum(), b_norm)?;
+                bounded("--c1", c1.abs(), b_norm)?;
                 let a = nalgebra::DMatrix::from_fn(dim, dim, |i, j| law.a[i * MAX_DIM + j]);
                 let b = nalgebra::DMatrix::from_column_slice(dim, 1, &law.b[..dim]);
                 let k = nalgebra::DMatrix::from_row_slice(1, dim, &k1[..dim]);
@@ -244,6 +297,7 @@ impl Attack {
                 if !input.is_finite() {
                     return Err(AttackError::NotFinite("--input"));
                 }
+                bounded("--input", input.abs(), b_norm)?;
                 if *until < self.at {
                     return Err(AttackError::UntilBeforeAt {
                         at: self.at,
@@ -504,6 +558,38 @@ pub struct Order {
     pub what: Grounding,
 }
 
+impl Order {
+    /// The order as a user would write it, for targets `nodes` of a swarm of
+    /// state dimension `dim`: the inverse of [`Attack::resolve`] (what a run
+    /// directory records of an order that travelled the wire).
+    pub fn written(&self, nodes: Vec<usize>, dim: usize) -> Attack {
+        let v = |s: &State| s[..dim].to_vec();
+        let mode = match &self.what {
+            Grounding::Freeze { c } => AttackMode::Freeze {
+                value: c.as_ref().map(v),
+            },
+            Grounding::CutInput { abar } => AttackMode::CutInput {
+                abar: abar.as_ref().map(|m| {
+                    (0..dim)
+                        .map(|r| m[r * MAX_DIM..r * MAX_DIM + dim].to_vec())
+                        .collect()
+                }),
+            },
+            Grounding::Hijack { k1, c1 } => AttackMode::Hijack { k1: v(k1), c1: *c1 },
+            Grounding::Disturb { w, until } => AttackMode::Disturb {
+                input: *w,
+                until: *until,
+            },
+            Grounding::Release => AttackMode::Release {},
+        };
+        Attack {
+            nodes,
+            at: self.at,
+            mode,
+        }
+    }
+}
+
 /// The orders of one agent, and the mode in force: the one place that says which
 /// law an agent follows at step k. The agent process and the reference simulator
 /// both step through it, so attacked runs stay bit-equal too.
@@ -640,34 +726,148 @@ mod resolve_tests {
     }
 
     #[test]
+    fn an_order_is_written_back_as_the_attack_it_came_from() {
+        let p = law2();
+        for mode in [
+            AttackMode::Freeze { value: None },
+            AttackMode::Freeze {
+                value: Some(vec![1.5, -2.0]),
+            },
+            AttackMode::CutInput { abar: None },
+            AttackMode::CutInput {
+                abar: Some(vec![vec![1.0, 0.5], vec![0.0, 0.9]]),
+            },
+            AttackMode::Hijack {
+                k1: vec![0.1, 0.7],
+                c1: 0.3,
+            },
+            AttackMode::Disturb {
+                input: 0.25,
+                until: 80,
+            },
+            AttackMode::Release {},
+        ] {
+            let a = Attack {
+                nodes: vec![3, 6],
+                at: 50,
+                mode,
+            };
+            let r = a.resolve(20, 6, &p).unwrap();
+            assert_eq!(r.order.written(r.nodes.clone(), 2), a);
+        }
+    }
+
+    #[test]
+    fn values_whose_one_step_effect_leaves_the_state_limit_are_refused() {
+        let mut p = law2();
+        p.k[0] = 0.5;
+        p.k[1] = 0.5;
+        // A frozen value reaches each of up to 6 neighbours through BK (‖BK‖ = 1).
+        let freeze = |c: f64| {
+            raw(AttackMode::Freeze {
+                value: Some(vec![c, 0.0]),
+            })
+            .resolve(20, 6, &p)
+        };
+        assert!(freeze(1e149).is_ok());
+        let e = freeze(1e150).unwrap_err();
+        assert!(
+            matches!(
+                e,
+                AttackError::TooLarge {
+                    what: "--value",
+                    ..
+                }
+            ),
+            "{e}"
+        );
+        assert!(e.to_string().contains("6.0e150"), "{e}");
+        assert!(freeze(-f64::MAX).is_err());
+        let e = raw(AttackMode::Disturb {
+            input: 1e200,
+            until: 60,
+        })
+        .resolve(20, 6, &p)
+        .unwrap_err();
+        assert!(
+            matches!(
+                e,
+                AttackError::TooLarge {
+                    what: "--input",
+                    ..
+                }
+            ),
+            "{e}"
+        );
+        let e = raw(AttackMode::Hijack {
+            k1: vec![0.0, 1e300],
+            c1: 0.0,
+        })
+        .resolve(20, 6, &p)
+        .unwrap_err();
+        assert!(
+            matches!(e, AttackError::TooLarge { what: "--k1", .. }),
+            "{e}"
+        );
+        let e = raw(AttackMode::Hijack {
+            k1: vec![0.0, 0.0],
+            c1: 1e151,
+        })
+        .resolve(20, 6, &p)
+        .unwrap_err();
+        assert!(
+            matches!(e, AttackError::TooLarge { what: "--c1", .. }),
+            "{e}"
+        );
+        let e = raw(AttackMode::CutInput {
+            abar: Some(vec![vec![1e300, 0.0], vec![0.0, 1.0]]),
+        })
+        .resolve(20, 6, &p)
+        .unwrap_err();
+        assert!(
+            matches!(e, AttackError::TooLarge { what: "--abar", .. }),
+            "{e}"
+        );
+        // Large but sane values pass.
+        assert!(
+            raw(AttackMode::Disturb {
+                input: 1e6,
+                until: 60
+            })
+            .resolve(20, 6, &p)
+            .is_ok()
+        );
+    }
+
+    #[test]
     fn checks_nodes_and_sizes() {
         let p = law2();
-        assert!(raw(AttackMode::Release {}).resolve(20, &p).is_ok());
+        assert!(raw(AttackMode::Release {}).resolve(20, 6, &p).is_ok());
         let e = Attack {
             nodes: vec![20],
             ..raw(AttackMode::Release {})
         }
-        .resolve(20, &p)
+        .resolve(20, 6, &p)
         .unwrap_err();
         assert!(e.to_string().contains("node 20 does not exist"), "{e}");
         let e = Attack {
             nodes: vec![3, 3],
             ..raw(AttackMode::Release {})
         }
-        .resolve(20, &p)
+        .resolve(20, 6, &p)
         .unwrap_err();
         assert!(e.to_string().contains("node 3 is listed twice"), "{e}");
         let e = Attack {
             nodes: vec![],
             ..raw(AttackMode::Release {})
         }
-        .resolve(20, &p)
+        .resolve(20, 6, &p)
         .unwrap_err();
         assert!(e.to_string().contains("no node to attack"), "{e}");
         let e = raw(AttackMode::Freeze {
             value: Some(vec![1.0]),
         })
-        .resolve(20, &p)
+        .resolve(20, 6, &p)
         .unwrap_err();
         assert!(
             matches!(
@@ -683,20 +883,20 @@ mod resolve_tests {
         let e = raw(AttackMode::Freeze {
             value: Some(vec![1.0, f64::NAN]),
         })
-        .resolve(20, &p)
+        .resolve(20, 6, &p)
         .unwrap_err();
         assert!(matches!(e, AttackError::NotFinite(_)));
         let e = raw(AttackMode::Disturb {
             input: 1.0,
             until: 10,
         })
-        .resolve(20, &p)
+        .resolve(20, 6, &p)
         .unwrap_err();
         assert!(matches!(e, AttackError::UntilBeforeAt { .. }));
         let e = raw(AttackMode::CutInput {
             abar: Some(vec![vec![1.0, 0.0]]),
         })
-        .resolve(20, &p)
+        .resolve(20, 6, &p)
         .unwrap_err();
         assert!(matches!(e, AttackError::Dimension { .. }));
     }
@@ -709,7 +909,7 @@ mod resolve_tests {
             k1: vec![0.0157, 0.1826],
             c1: 1.0,
         })
-        .resolve(20, &p)
+        .resolve(20, 6, &p)
         .unwrap();
         assert!(r.warnings.is_empty());
         let c0 = r.steady_state.unwrap();
@@ -721,7 +921,7 @@ mod resolve_tests {
             k1: vec![-1.0, 0.0],
             c1: 1.0,
         })
-        .resolve(20, &p)
+        .resolve(20, 6, &p)
         .unwrap();
         assert!(r.warnings[0].contains("not Schur"));
     }

@@ -9,10 +9,11 @@
 //! | `trajectories.csv` | `step,agent,x1,…,xn`, long format, shortest round-trip decimals (so equal files ⇔ equal bits) |
 //! | `disagreement.csv` | `step,disagreement`: D(k) = ‖e(k) − 1⊗ē(k)‖, e_i = x_i − h_i |
 //! | `events.jsonl` | [`Event`]s, one JSON object a line, with its step |
+//! | `attacks.jsonl` | [`AppliedAttack`]s: every attack order the agents received, its source and the step applied |
 //! | `summary.json` | [`Summary`]: N, steps, final disagreement, wall time, the defender's conclusions, how it ended |
 //! | `run.log` | the coordinator's log |
 
-use crate::summary::{Event, FORMAT_VERSION, PlanFacts, Summary};
+use crate::summary::{AppliedAttack, Event, FORMAT_VERSION, PlanFacts, Summary};
 use law::{MAX_DIM, State};
 use std::fs::File;
 use std::io::{BufWriter, Write};
@@ -36,6 +37,8 @@ pub const TRAJECTORIES: &str = "trajectories.csv";
 pub const DISAGREEMENT: &str = "disagreement.csv";
 /// `events.jsonl`.
 pub const EVENTS: &str = "events.jsonl";
+/// `attacks.jsonl`.
+pub const ATTACKS: &str = "attacks.jsonl";
 /// `summary.json`.
 pub const SUMMARY: &str = "summary.json";
 /// `run.log`.
@@ -110,14 +113,26 @@ pub fn read_summary(dir: &Path) -> Result<Summary, RunDirError> {
 
 /// Reads `events.jsonl`; a malformed line is named by its number.
 pub fn read_events(dir: &Path) -> Result<Vec<Event>, RunDirError> {
-    let path = dir.join(EVENTS);
-    read(&path)?
+    read_lines(&dir.join(EVENTS))
+}
+
+/// Reads `attacks.jsonl` (empty for a run directory older than the file).
+pub fn read_attacks(dir: &Path) -> Result<Vec<AppliedAttack>, RunDirError> {
+    let path = dir.join(ATTACKS);
+    if !path.exists() {
+        return Ok(Vec::new());
+    }
+    read_lines(&path)
+}
+
+fn read_lines<T: serde::de::DeserializeOwned>(path: &Path) -> Result<Vec<T>, RunDirError> {
+    read(path)?
         .lines()
         .enumerate()
         .filter(|(_, l)| !l.trim().is_empty())
         .map(|(i, l)| {
             serde_json::from_str(l)
-                .map_err(|e| RunDirError::new(&path, format!("line {}: {e}", i + 1)))
+                .map_err(|e| RunDirError::new(path, format!("line {}: {e}", i + 1)))
         })
         .collect()
 }
@@ -199,6 +214,7 @@ pub struct RunWriter {
     traj: BufWriter<File>,
     dis: BufWriter<File>,
     events: BufWriter<File>,
+    attacks: BufWriter<File>,
     line: String,
     flushed: Instant,
 }
@@ -227,6 +243,7 @@ impl RunWriter {
             traj,
             dis,
             events: BufWriter::new(File::create(dir.join(EVENTS))?),
+            attacks: BufWriter::new(File::create(dir.join(ATTACKS))?),
             line: String::with_capacity(256),
             flushed: Instant::now(),
         })
@@ -264,11 +281,18 @@ impl RunWriter {
         self.flush()
     }
 
+    /// Appends an attack order the agents received, and flushes.
+    pub fn attack(&mut self, a: &AppliedAttack) -> std::io::Result<()> {
+        writeln!(self.attacks, "{}", serde_json::to_string(a)?)?;
+        self.flush()
+    }
+
     /// Flushes the streams (the recording so far is then valid).
     pub fn flush(&mut self) -> std::io::Result<()> {
         self.traj.flush()?;
         self.dis.flush()?;
         self.events.flush()?;
+        self.attacks.flush()?;
         self.flushed = Instant::now();
         Ok(())
     }

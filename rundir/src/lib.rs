@@ -3,8 +3,8 @@
 //! The project's file formats that outside programs read and write, each typed
 //! both ways (`Serialize + Deserialize`) in this one crate: the scenario format
 //! ([`scenario`]) and the run directory ([`files`] names and reads every file,
-//! [`summary`] holds the types of `summary.json`, `events.jsonl` and
-//! `plan.json`; [`rates`] defines how a measured rate is fitted). The runtime
+//! [`summary`] holds the types of `summary.json`, `events.jsonl`,
+//! `attacks.jsonl` and `plan.json`; [`rates`] defines how a measured rate is fitted). The runtime
 //! writes with these types, the viewer and the scripts read with them: renaming
 //! a field is a compile error on both sides, and a round-trip test holds them.
 //!

@@ -12,8 +12,9 @@ use topology::analysis::{ser_f64_inf, ser_vec_inf};
 
 /// The version of the run directory's layout that `summary.json`'s `format`
 /// names. Readers accept this one and older; files written before the field
-/// existed read as 0 (their layout is version 1's without the field).
-pub const FORMAT_VERSION: u32 = 1;
+/// existed read as 0 (their layout is version 1's without the field). Version 2
+/// added `attacks.jsonl` and the summary's `applied_attacks`.
+pub const FORMAT_VERSION: u32 = 2;
 
 /// How the run was made.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -74,6 +75,10 @@ pub struct Summary {
     /// defender does not read this).
     #[serde(default)]
     pub attacks: Vec<Attack>,
+    /// Every attack order the swarm's agents received, with the step they
+    /// applied it at: the scenario's and any other attacker's (`attacks.jsonl`).
+    #[serde(default)]
+    pub applied_attacks: Vec<AppliedAttack>,
     /// The first consensus-loss alarm.
     pub detection_step: Option<u64>,
     /// Agents identified as grounded, with the step each was first seen deviating.
@@ -115,6 +120,40 @@ impl Summary {
             .iter()
             .rfind(|e| matches!(e, Event::Countermeasure { .. }))
     }
+}
+
+/// Who sent an attack order.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
+pub enum OrderSource {
+    /// The scenario's `[[attack]]` number `index`, handed to an attacker process
+    /// by the coordinator before step 0.
+    Scenario {
+        /// Index in the scenario's attack list.
+        index: usize,
+    },
+    /// An attacker process someone else started.
+    Attacker,
+}
+
+/// One line of `attacks.jsonl`: an attack order as the agents received it — the
+/// ground truth beside what the defender concluded (which never sees it).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct AppliedAttack {
+    /// The order's number on the swarm's attack port (0, 1, … in arrival order).
+    pub sequence: u64,
+    /// Who sent it.
+    pub source: OrderSource,
+    /// The sending process's id, as it gave it (none in the reference simulator).
+    pub pid: Option<u32>,
+    /// The order as written; its `at` is the step asked for.
+    pub attack: Attack,
+    /// The step from which every target applied it (`attack.at`, or the first
+    /// step not yet issued when it arrived after that); none when refused.
+    pub applied: Option<u64>,
+    /// Why the coordinator refused to deliver it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub refused: Option<String>,
 }
 
 /// An agent and a step (identified, rejoined).

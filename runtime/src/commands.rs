@@ -86,6 +86,7 @@ fn summary(
         join_time_s: None,
         k: plan.k(),
         attacks: plan.attacks.clone(),
+        applied_attacks: rec.applied_attacks.clone(),
         detection_step: def.detection_step(),
         identified: def
             .identified()
@@ -241,6 +242,7 @@ fn summary_without_recording(plan: &Plan, out: &Path) -> Summary {
         join_time_s: None,
         k: plan.k(),
         attacks: plan.attacks.clone(),
+        applied_attacks: Vec::new(),
         detection_step: None,
         identified: Vec::new(),
         rejoined: Vec::new(),

@@ -5,7 +5,9 @@
 //! in-process ([`reference`]); either way each step's states are pushed to the
 //! recorder ([`record`], which writes the run directory through
 //! [`rundir::files::RunWriter`]) and to the defender ([`defence`]), which answers
-//! with the control of the next step. [`commands`] are the `run`, `simulate` and
+//! with the control of the next step. Attack orders reach the swarm's agents
+//! through the coordinator's [`relay`], which the defender never sees.
+//! [`commands`] are the `run`, `simulate` and
 //! `bench` commands as functions.
 //!
 //! **Invariant:** no plotting here; the viewer crate reads what this writes.
@@ -15,4 +17,5 @@ pub mod defence;
 pub mod plan;
 pub mod record;
 pub mod reference;
+pub mod relay;
 pub mod swarm;

@@ -4,7 +4,7 @@
 use agent::protocol::{self, AgentPlan, MAX_AGENTS, MAX_DEGREE, MAX_DIM};
 use law::{AgentStepper, Attack, AttackMode, Law, State};
 use rundir::scenario::{LoadedScenario, Policy, ScenarioError, Trigger};
-use rundir::summary::{GainSource, PlanFacts};
+use rundir::summary::{AppliedAttack, GainSource, OrderSource, PlanFacts};
 use topology::generate::{self, RegularMethod};
 use topology::{Dynamics, Graph, Method, synthesis};
 
@@ -323,7 +323,7 @@ impl Plan {
             let field = format!("attack[{i}]");
             let attack = attack_of(spec).map_err(|why| ls.error(&field, why))?;
             attack
-                .resolve(network.n(), &network.law)
+                .resolve(network.n(), network.graph.max_degree(), &network.law)
                 .map_err(|e| ls.error(&field, e.to_string()))?;
             attacks.push(attack);
         }
@@ -337,13 +337,38 @@ impl Plan {
         let mut s = self.network.honest_steppers();
         for attack in &self.attacks {
             // Checked when the plan was built.
-            if let Ok(r) = attack.resolve(self.n(), &self.law) {
+            if let Ok(r) = attack.resolve(self.n(), self.graph.max_degree(), &self.law) {
                 for &v in &r.nodes {
                     s[v].push(r.order);
                 }
             }
         }
         s
+    }
+}
+
+impl Plan {
+    /// The scenario's attacks as `attacks.jsonl` records them when nothing else
+    /// attacks the swarm: in order, each from the process the coordinator
+    /// started for it, applied at the step it names.
+    pub fn scenario_orders(&self) -> Vec<AppliedAttack> {
+        self.attacks
+            .iter()
+            .enumerate()
+            .filter_map(|(index, attack)| {
+                let r = attack
+                    .resolve(self.n(), self.graph.max_degree(), &self.law)
+                    .ok()?;
+                Some(AppliedAttack {
+                    sequence: index as u64,
+                    source: OrderSource::Scenario { index },
+                    pid: None,
+                    attack: r.order.written(r.nodes, self.dim()),
+                    applied: Some(attack.at),
+                    refused: None,
+                })
+            })
+            .collect()
     }
 }
 

@@ -8,7 +8,7 @@ use crate::plan::{Network, Plan};
 use crate::swarm::RunError;
 use law::{Control, State};
 use rundir::files::RunWriter;
-use rundir::summary::{Event, Summary};
+use rundir::summary::{AppliedAttack, Event, Summary};
 use std::path::Path;
 
 /// Relative floor under which the disagreement counts as consensus reached.
@@ -25,6 +25,8 @@ pub struct Recorder {
     pub last_disagreement: f64,
     /// ‖ē‖ of the last step recorded (for the relative convergence test).
     pub last_mean_norm: f64,
+    /// The attack orders the agents received, as recorded.
+    pub applied_attacks: Vec<AppliedAttack>,
 }
 
 /// D = ‖e − 1⊗ē‖ and ‖ē‖ with e_i = x_i − h_i.
@@ -61,6 +63,7 @@ impl Recorder {
             last_step: None,
             last_disagreement: f64::NAN,
             last_mean_norm: f64::NAN,
+            applied_attacks: Vec::new(),
         })
     }
 
@@ -85,6 +88,14 @@ impl Recorder {
             tracing::info!(step = e.step(), event = ?e, "defender");
             self.files.event(e)?;
         }
+        Ok(())
+    }
+
+    /// Records an attack order the agents received (into `attacks.jsonl`): the
+    /// ground truth, which the defender is not handed.
+    pub fn attack(&mut self, a: AppliedAttack) -> std::io::Result<()> {
+        self.files.attack(&a)?;
+        self.applied_attacks.push(a);
         Ok(())
     }
 

@@ -54,6 +54,11 @@ pub fn simulate_into(
     defender: &mut Defender,
     signal: &AtomicUsize,
 ) -> Result<(), RunError> {
+    // The scenario's attacks, as the swarm's relay records them when nothing
+    // else attacks it: each applied at the step it names.
+    for a in plan.scenario_orders() {
+        rec.attack(a)?;
+    }
     let mut steppers = plan.steppers();
     let mut stopped = None;
     let r = run_steps(plan, &mut steppers, |k, xs| {

@@ -27,14 +27,15 @@
 use crate::defence::Defender;
 use crate::plan::Plan;
 use crate::record::{Recorder, observe_step};
+use crate::relay::Relay;
 use agent::protocol::{
-    self, AttackBoard, ClockBoard, Command, IpcError, PlanBoard, StateBoard, Tick,
+    self, AttackBoard, ClockBoard, Command, IpcError, OrderBoard, PlanBoard, StateBoard, Tick,
 };
 use agent::wake::WakeNotifier;
 use iceoryx2::node::NodeView;
 use iceoryx2::prelude::*;
 use law::State;
-use rundir::summary::Event;
+use rundir::summary::{AppliedAttack, Event};
 use std::os::unix::process::CommandExt;
 use std::path::PathBuf;
 use std::process::{Child, Stdio};
@@ -277,6 +278,19 @@ pub enum RunError {
     Io(#[from] std::io::Error),
 }
 
+/// How long a scenario attack's attacker process may take.
+pub const ATTACKER_DEADLINE: Duration = Duration::from_secs(10);
+
+/// Kills process group `pgid` (an attacker process and whatever it started);
+/// `kill(1)` does it, as this workspace has no unsafe code for `kill(2)`.
+fn kill_group(pgid: u32) {
+    let _ = std::process::Command::new("kill")
+        .args(["-KILL", "--", &format!("-{pgid}")])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .status();
+}
+
 /// Ids as an error names them: the first eight, and how many in all.
 pub(crate) fn abbreviate(ids: &[usize]) -> String {
     let shown: Vec<String> = ids.iter().take(8).map(usize::to_string).collect();
@@ -313,7 +327,8 @@ struct Services {
     /// The group leaders' wake sockets, in the order of `leaders`.
     go: WakeNotifier,
     leaders: Vec<usize>,
-    _attack: AttackBoard,
+    attack: AttackBoard,
+    orders: OrderBoard,
 }
 
 /// One running swarm, owned by the coordinator.
@@ -332,6 +347,9 @@ pub struct Swarm<'a> {
     last_scan: Instant,
     xs: Vec<State>,
     steps: StepClock,
+    relay: Relay,
+    /// Orders delivered and not yet handed to the recorder.
+    received: Vec<AppliedAttack>,
 }
 
 fn create_services(
@@ -355,13 +373,15 @@ fn create_services(
     let leaders = protocol::group_leaders(n);
     let go = WakeNotifier::new(leaders.iter().map(|&i| protocol::wake_socket(swarm, i)));
     let attack = AttackBoard::create(node, swarm, n)?;
+    let orders = OrderBoard::create(node, swarm, n)?;
     Ok(Services {
         plan: plan_board,
         states,
         clock,
         go,
         leaders,
-        _attack: attack,
+        attack,
+        orders,
     })
 }
 
@@ -521,6 +541,8 @@ impl<'a> Swarm<'a> {
             last_scan: Instant::now(),
             steps: StepClock::default(),
             xs: vec![[0.0; protocol::MAX_DIM]; plan.n()],
+            relay: Relay::default(),
+            received: Vec::new(),
         };
         // Spinning pays only when the next event follows within the budget; a paced
         // clock's period is far longer, so a paced swarm never spins.
@@ -558,6 +580,7 @@ impl<'a> Swarm<'a> {
         self.last_beat = Instant::now();
         self.current = Tick {
             heartbeat: self.heartbeat,
+            orders: self.relay.delivered(),
             gain_epoch: self.current.gain_epoch,
             gain: self.current.gain,
             grounded: self.current.grounded,
@@ -565,6 +588,42 @@ impl<'a> Swarm<'a> {
             ..tick
         };
         self.svc().clock.publish(self.current);
+    }
+
+    /// Takes the orders attackers appended, as many as the agents have room for,
+    /// and delivers each stamped with the step its targets apply it at (`next`:
+    /// the first step not yet issued). The next tick written counts them.
+    fn relay_orders(&mut self, next: u64) {
+        let Some(svc) = self.services.as_ref() else {
+            return;
+        };
+        let waiting = svc.attack.count().saturating_sub(self.relay.delivered());
+        for _ in 0..waiting.min(self.relay.room()) {
+            let wire = svc.attack.order(self.relay.delivered());
+            let (delivered, record) = self.relay.admit(&wire, next, self.plan);
+            svc.orders.deliver(delivered);
+            match &record.refused {
+                Some(why) => {
+                    tracing::warn!(sequence = record.sequence, why, "attack order refused")
+                }
+                None => tracing::info!(
+                    sequence = record.sequence,
+                    nodes = ?record.attack.nodes,
+                    at = record.attack.at,
+                    applied = record.applied,
+                    "attack order relayed"
+                ),
+            }
+            self.received.push(record);
+        }
+    }
+
+    /// Hands the relayed orders to the recorder.
+    fn record_orders(&mut self, rec: &mut Recorder) -> std::io::Result<()> {
+        for a in self.received.drain(..) {
+            rec.attack(a)?;
+        }
+        Ok(())
     }
 
     /// Wakes the group leaders that sleep for the tick just written (all of them
@@ -642,6 +701,10 @@ impl<'a> Swarm<'a> {
                 step,
                 seconds: silent.as_secs_f64(),
             });
+        }
+        if self.current.command == Command::WAIT {
+            // Before step 0 no agent is computing: orders go out as they come.
+            self.relay_orders(0);
         }
         let t = self.current;
         self.publish_tick(t);
@@ -766,7 +829,11 @@ impl<'a> Swarm<'a> {
 
     /// Hands each scenario attack to an attacker process, in order, before step 0:
     /// the orders travel through the fault-injection port like any attacker's, and
-    /// arrive before the steps they name, so the run stays reproducible.
+    /// are relayed before step 0 with the steps they name, so the run stays
+    /// reproducible. Each attacker has [`ATTACKER_DEADLINE`]; its stderr is read
+    /// on another thread, so a descendant that keeps the pipe open cannot hold
+    /// the coordinator, and its process group is killed once it is over time or
+    /// has left such a descendant.
     fn launch_attacks(&mut self) -> Result<(), RunError> {
         for (index, raw) in self.plan.attacks.iter().enumerate() {
             let mut child = std::process::Command::new(&self.opts.attacker_bin)
@@ -775,36 +842,89 @@ impl<'a> Swarm<'a> {
                 .stdin(Stdio::null())
                 .stdout(Stdio::null())
                 .stderr(Stdio::piped())
+                .process_group(0)
                 .spawn()
                 .map_err(|err| RunError::Attacker {
                     index,
                     status: "not started".into(),
                     stderr: format!("{}: {err}", self.opts.attacker_bin.display()),
                 })?;
-            let deadline = Instant::now() + Duration::from_secs(10);
+            let pid = child.id();
+            self.relay.scenario_attacker(pid, index);
+            let stderr = child.stderr.take().map(|mut e| {
+                std::thread::spawn(move || {
+                    use std::io::Read;
+                    let mut text = String::new();
+                    let _ = e.read_to_string(&mut text);
+                    text
+                })
+            });
+            let deadline = Instant::now() + ATTACKER_DEADLINE;
             let status = loop {
                 if let Some(st) = child.try_wait()? {
-                    break st;
+                    break Some(st);
                 }
                 if Instant::now() >= deadline {
+                    kill_group(pid);
                     let _ = child.kill();
-                    break child.wait()?;
+                    let _ = child.wait();
+                    break None;
                 }
-                // Keep the heartbeat going while the attacker joins.
+                // Keep the heartbeat going (and relay its order) while it works.
                 self.health(0)?;
                 std::thread::sleep(Duration::from_millis(5));
             };
-            if !status.success() {
-                let mut stderr = String::new();
-                if let Some(mut e) = child.stderr.take() {
-                    use std::io::Read;
-                    let _ = e.read_to_string(&mut stderr);
+            // What it said, if its pipe closes soon: a descendant may hold it.
+            let said = stderr.and_then(|reader| {
+                let until = Instant::now() + Duration::from_millis(500);
+                while !reader.is_finished() && Instant::now() < until {
+                    std::thread::sleep(Duration::from_millis(5));
                 }
-                return Err(RunError::Attacker {
-                    index,
-                    status: status.to_string(),
-                    stderr: stderr.trim().to_string(),
-                });
+                if reader.is_finished() {
+                    reader.join().ok()
+                } else {
+                    kill_group(pid);
+                    None
+                }
+            });
+            let said = said.unwrap_or_default().trim().to_string();
+            match status {
+                Some(st) if st.success() => {
+                    // Exit 0 means its receipt came: the relay has the order.
+                    self.relay_orders(0);
+                    let arrived = self
+                        .received
+                        .iter()
+                        .any(|a| a.source == rundir::summary::OrderSource::Scenario { index });
+                    if !arrived {
+                        return Err(RunError::Attacker {
+                            index,
+                            status: st.to_string(),
+                            stderr: format!(
+                                "it exited successfully, but its order did not arrive on the attack port{}",
+                                if said.is_empty() {
+                                    String::new()
+                                } else {
+                                    format!(": {said}")
+                                }
+                            ),
+                        });
+                    }
+                }
+                Some(st) => {
+                    return Err(RunError::Attacker {
+                        index,
+                        status: st.to_string(),
+                        stderr: said,
+                    });
+                }
+                None => {
+                    return Err(RunError::Attacker {
+                        index,
+                        status: format!("killed after {} s", ATTACKER_DEADLINE.as_secs_f64()),
+                        stderr: said,
+                    });
+                }
             }
             tracing::info!(index, nodes = ?raw.nodes, at = raw.at, "scenario attack injected");
         }
@@ -819,6 +939,7 @@ impl<'a> Swarm<'a> {
     /// [`protocol::COORDINATOR_SILENCE_MS`], wait for it; the clock does not move
     /// meanwhile, so the decision applies at the same step as in the reference.
     fn observe(&mut self, rec: &mut Recorder, def: &mut Defender, k: u64) -> Result<(), RunError> {
+        self.record_orders(rec)?;
         let plan: &'a Plan = self.plan;
         let xs = std::mem::take(&mut self.xs);
         // A failure seen while the analysis ran is reported after its events
@@ -889,6 +1010,15 @@ impl<'a> Swarm<'a> {
     /// Joins, runs every step, records. Returns the run's measurements; on error the
     /// recording so far is flushed by the caller.
     pub fn run(&mut self, rec: &mut Recorder, def: &mut Defender) -> Result<RunStats, RunError> {
+        let r = self.run_steps(rec, def);
+        // Whatever ended the run, every order the agents received is recorded.
+        let recorded = self.record_orders(rec);
+        let stats = r?;
+        recorded?;
+        Ok(stats)
+    }
+
+    fn run_steps(&mut self, rec: &mut Recorder, def: &mut Defender) -> Result<RunStats, RunError> {
         let mut stats = RunStats::default();
         let t_join = Instant::now();
         if !self.opts.join {
@@ -926,6 +1056,7 @@ impl<'a> Swarm<'a> {
                 self.idle_until(t_loop + p.mul_f64(k as f64), k)?;
             }
             let t_step = Instant::now();
+            self.relay_orders(k);
             self.publish_tick(Tick {
                 step: k,
                 command: Command::RUN,
@@ -933,6 +1064,8 @@ impl<'a> Swarm<'a> {
             });
             self.fire_go();
             self.collect(k + 1, self.opts.step_timeout, false)?;
+            // Every agent computed step k: each read the orders its tick counted.
+            self.relay.read_up_to(self.current.orders);
             if self.opts.keep_latencies {
                 stats.latencies_ns.push(t_step.elapsed().as_nanos() as u64);
             }
@@ -993,18 +1126,31 @@ impl<'a> Swarm<'a> {
             }
             *c = None;
         }
-        if self.opts.join {
-            // External agents exit on STOP; give their nodes the same grace period.
-            while Instant::now() < deadline && self.alive_agent_nodes() > 0 {
-                std::thread::sleep(Duration::from_millis(20));
-            }
+        // External agents exit on STOP, attached attackers when they see it:
+        // give their nodes the same grace period.
+        while Instant::now() < deadline && self.alive_nodes() != (0, 0) {
+            std::thread::sleep(Duration::from_millis(20));
         }
         if let Some(node) = &self.node {
             let _ = node.try_cleanup_dead_nodes();
         }
         self.services = None;
         self.node = None;
-        if self.alive_agent_nodes() == 0 {
+        let (agents, others) = self.alive_nodes();
+        if agents > 0 {
+            tracing::warn!(
+                agents,
+                "agents still attached after the grace period: the swarm's files stay \
+                 for them (the next run of this swarm removes them)"
+            );
+        } else {
+            if others > 0 {
+                // An attacker still attached holds its mappings; the files go.
+                tracing::warn!(
+                    processes = others,
+                    "processes other than agents were still attached (attackers?); removing the swarm anyway"
+                );
+            }
             let _ = std::fs::remove_dir_all(protocol::swarm_root(&self.plan.name));
             remove_prefixed_shm(&self.plan.name);
             // The shared parent goes too once no swarm uses it.
@@ -1012,20 +1158,24 @@ impl<'a> Swarm<'a> {
         }
     }
 
-    fn alive_agent_nodes(&self) -> usize {
-        let mut alive = 0;
+    /// Alive agent nodes, and the other processes attached besides the
+    /// coordinator (attackers, observers).
+    fn alive_nodes(&self) -> (usize, usize) {
+        let (mut agents, mut others) = (0, 0);
         let _ = Node::<Ipc>::list(&self.cfg, |state| {
             if let NodeState::Alive(view) = &state
-                && view
-                    .details()
-                    .as_ref()
-                    .is_some_and(|d| d.name().as_str() != protocol::COORDINATOR_NODE)
+                && let Some(d) = view.details().as_ref()
             {
-                alive += 1;
+                let name = d.name().as_str();
+                if protocol::agent_id_of_node(name).is_some() {
+                    agents += 1;
+                } else if name != protocol::COORDINATOR_NODE {
+                    others += 1;
+                }
             }
             CallbackProgression::Continue
         });
-        alive
+        (agents, others)
     }
 }
 

@@ -1,4 +1,4 @@
-//! The swarm's four boards, each one type that owns its layout — its keys, its
+//! The swarm's five boards, each one type that owns its layout — its keys, its
 //! reader and node counts, and the order of its writes — with a creating side
 //! (the coordinator's) and an opening side (agents', attackers'). Nothing else in
 //! the project names a key, sizes a service or opens a port.
@@ -8,12 +8,14 @@
 //! | `S/plan` | [`PlanBoard`] | [`PlanReader`] (agents, attackers) |
 //! | `S/agent/<i>/state` | [`StateBoard`] (reads every state) | [`StateWriter`] (agent i, or a bridge), [`StateReader`] (neighbours, the group's leader) |
 //! | `S/control` | [`ClockBoard`] (writes the tick) | [`ClockReader`] (agents, attackers) |
-//! | `S/attack` | [`AttackBoard`] (never read) | [`AttackInbox`] (agents), [`AttackSender`] (attackers) |
+//! | `S/attack` | [`AttackBoard`] (the relay reads it) | [`AttackSender`] (attackers) |
+//! | `S/orders` | [`OrderBoard`] (the relay writes it) | [`OrderInbox`] (agents), [`AttackSender`] (attackers' receipts) |
 
 use super::{
     ARMED_KEY, ATTACK_COUNT_KEY, ATTACK_EXTRA_READERS, ATTACK_SLOTS, AgentPlan, AttackOrder,
-    EXTRA_STATE_READERS, INFO_KEY, Ipc, IpcError, NO_STEP, ProtocolError, StateSample, SwarmInfo,
-    TICK_KEY, Tick, attack_service, control_service, ipc, plan_service, slot, state_service,
+    Delivered, EXTRA_STATE_READERS, INFO_KEY, Ipc, IpcError, NO_STEP, ProtocolError, StateSample,
+    SwarmInfo, TAKEN_KEY, TICK_KEY, Tick, attack_service, control_service, ipc, orders_service,
+    plan_service, slot, state_service,
 };
 use iceoryx2::port::reader::EntryHandle;
 use iceoryx2::port::writer::EntryHandleMut;
@@ -21,6 +23,7 @@ use iceoryx2::prelude::*;
 use iceoryx2::service::builder::blackboard::BlackboardOpenError;
 use iceoryx2::service::port_factory::blackboard::PortFactory;
 use std::time::{Duration, Instant};
+use thiserror::Error;
 
 /// Readers (and nodes) of the swarm-wide boards beyond the agents: the coordinator
 /// and a few observers (attackers).
@@ -356,13 +359,14 @@ impl ClockReader {
 }
 
 // ---------------------------------------------------------------------------
-// S/attack
+// S/attack, S/orders
 
-/// The fault-injection port's creating side. The coordinator creates it (sized
-/// for every agent and a few attackers) and never reads it: the defender is not
-/// told.
+/// The fault-injection port's creating side, which the coordinator's relay reads
+/// (the defender is not told). Sized for a few attackers.
 pub struct AttackBoard {
     _service: PortFactory<Ipc, u64>,
+    count: EntryHandle<Ipc, u64, u64>,
+    slots: Vec<EntryHandle<Ipc, u64, AttackOrder>>,
 }
 
 impl AttackBoard {
@@ -371,33 +375,17 @@ impl AttackBoard {
         let mut builder = node
             .service_builder(&attack_service(swarm)?)
             .blackboard_creator::<u64>()
-            .max_readers(n + ATTACK_EXTRA_READERS)
+            .max_readers(1 + ATTACK_EXTRA_READERS)
             .max_nodes(swarm_wide(n))
             .add::<u64>(ATTACK_COUNT_KEY, 0);
         for i in 0..ATTACK_SLOTS as u64 {
             builder = builder.add::<AttackOrder>(i, AttackOrder::NONE);
         }
         let service = builder.create().map_err(ipc("creating the attack port"))?;
-        Ok(AttackBoard { _service: service })
-    }
-}
-
-/// An agent's view of the attack ring: the orders appended since it last looked.
-pub struct AttackInbox {
-    count: EntryHandle<Ipc, u64, u64>,
-    slots: Vec<EntryHandle<Ipc, u64, AttackOrder>>,
-    seen: u64,
-}
-
-impl AttackInbox {
-    /// Opens `S/attack`. Orders already in the ring are new to this inbox: a
-    /// scenario's attacks are injected before step 0, possibly before a late
-    /// agent joins.
-    pub fn open(node: &Node<Ipc>, swarm: &str) -> Result<Self, IpcError> {
-        let reader = open_board(node, attack_service(swarm), "the attack port")?
+        let reader = service
             .reader_builder()
             .create()
-            .map_err(ipc("attack reader"))?;
+            .map_err(ipc("attack port reader"))?;
         let count = reader
             .entry::<u64>(&ATTACK_COUNT_KEY)
             .map_err(ipc("attack count"))?;
@@ -405,40 +393,159 @@ impl AttackInbox {
             .map(|i| reader.entry::<AttackOrder>(&i))
             .collect::<Result<Vec<_>, _>>()
             .map_err(ipc("attack slots"))?;
-        Ok(AttackInbox {
+        Ok(AttackBoard {
+            _service: service,
             count,
             slots,
-            seen: 0,
         })
     }
 
-    /// Hands every order appended since the last call to `take`, oldest first;
-    /// returns how many were overwritten before they could be read (the ring
-    /// holds [`ATTACK_SLOTS`]).
-    pub fn drain(&mut self, mut take: impl FnMut(AttackOrder)) -> u64 {
-        // The count is written after the slot: an order counted is an order there.
-        let count = *self.count.get();
-        let mut lost = 0;
-        if count.saturating_sub(self.seen) > ATTACK_SLOTS as u64 {
-            lost = count - self.seen - ATTACK_SLOTS as u64;
-            self.seen = count - ATTACK_SLOTS as u64;
+    /// Orders appended so far.
+    pub fn count(&self) -> u64 {
+        *self.count.get()
+    }
+
+    /// Order number `sequence`. Valid for a sequence below [`count`](Self::count)
+    /// and not yet taken: an attacker never overwrites an order the relay has not
+    /// taken (see [`AttackSender::send`]).
+    pub fn order(&self, sequence: u64) -> AttackOrder {
+        *self.slots[(sequence % ATTACK_SLOTS as u64) as usize].get()
+    }
+}
+
+/// The delivery ring's creating side: the coordinator's relay, its only writer.
+pub struct OrderBoard {
+    _service: PortFactory<Ipc, u64>,
+    taken: EntryHandleMut<Ipc, u64, u64>,
+    slots: Vec<EntryHandleMut<Ipc, u64, Delivered>>,
+}
+
+impl OrderBoard {
+    /// Creates `S/orders` for N agents, empty.
+    pub fn create(node: &Node<Ipc>, swarm: &str, n: usize) -> Result<Self, IpcError> {
+        let mut builder = node
+            .service_builder(&orders_service(swarm)?)
+            .blackboard_creator::<u64>()
+            .max_readers(n + ATTACK_EXTRA_READERS)
+            .max_nodes(swarm_wide(n))
+            .add::<u64>(TAKEN_KEY, 0);
+        for i in 0..ATTACK_SLOTS as u64 {
+            builder = builder.add::<Delivered>(i, Delivered::NONE);
         }
-        while self.seen < count {
-            take(*self.slots[(self.seen % ATTACK_SLOTS as u64) as usize].get());
+        let service = builder.create().map_err(ipc("creating the orders board"))?;
+        let writer = service
+            .writer_builder()
+            .create()
+            .map_err(ipc("orders writer"))?;
+        let taken = writer
+            .entry::<u64>(&TAKEN_KEY)
+            .map_err(ipc("orders taken"))?;
+        let slots = (0..ATTACK_SLOTS as u64)
+            .map(|i| writer.entry::<Delivered>(&i))
+            .collect::<Result<Vec<_>, _>>()
+            .map_err(ipc("orders slots"))?;
+        Ok(OrderBoard {
+            _service: service,
+            taken,
+            slots,
+        })
+    }
+
+    /// Delivers order `d.sequence` (the next one): its slot first, then the count
+    /// taken, so an attacker that sees the count finds its receipt written. The
+    /// agents take it once a tick counts it ([`super::Tick::orders`]).
+    pub fn deliver(&self, d: Delivered) {
+        self.slots[(d.sequence % ATTACK_SLOTS as u64) as usize].update_with_copy(d);
+        self.taken.update_with_copy(d.sequence + 1);
+    }
+}
+
+/// An agent's view of the delivery ring.
+pub struct OrderInbox {
+    slots: Vec<EntryHandle<Ipc, u64, Delivered>>,
+    seen: u64,
+}
+
+impl OrderInbox {
+    /// Opens `S/orders`. Orders already delivered are new to this inbox: a
+    /// scenario's attacks are delivered before step 0, possibly before a late
+    /// agent joins.
+    pub fn open(node: &Node<Ipc>, swarm: &str) -> Result<Self, IpcError> {
+        let reader = open_board(node, orders_service(swarm), "the orders board")?
+            .reader_builder()
+            .create()
+            .map_err(ipc("orders reader"))?;
+        let slots = (0..ATTACK_SLOTS as u64)
+            .map(|i| reader.entry::<Delivered>(&i))
+            .collect::<Result<Vec<_>, _>>()
+            .map_err(ipc("orders slots"))?;
+        Ok(OrderInbox { slots, seen: 0 })
+    }
+
+    /// Hands the orders numbered from the last call's end up to `upto` (a tick's
+    /// [`super::Tick::orders`]) to `take`, oldest first; returns how many slots held
+    /// another order than expected (none, while the relay keeps its bound).
+    pub fn drain(&mut self, upto: u64, take: &mut dyn FnMut(AttackOrder)) -> u64 {
+        let mut lost = 0;
+        while self.seen < upto {
+            let d = *self.slots[(self.seen % ATTACK_SLOTS as u64) as usize].get();
+            if d.sequence == self.seen {
+                take(d.order);
+            } else {
+                lost += 1;
+            }
             self.seen += 1;
         }
         lost
     }
 }
 
-/// An attacker's side of the attack ring: appends one order at a time.
+/// What became of an attacker's order.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Receipt {
+    /// Not taken by the relay yet.
+    Waiting,
+    /// Delivered: every target applies it at this step.
+    Applies(u64),
+    /// Refused by the relay (an unknown kind, a target beyond N).
+    Refused,
+    /// Taken, but its receipt was overwritten by later orders before it was read.
+    Unknown,
+}
+
+/// Why an attacker could not append an order.
+#[derive(Debug, Error)]
+#[non_exhaustive]
+pub enum SendError {
+    /// Occurs when [`ATTACK_SLOTS`] orders wait for the relay until the deadline:
+    /// the swarm does not take them (stalled, or ending).
+    #[error(
+        "the attack port is full: {waiting} orders wait for the coordinator to take them (it takes them at every step; is the swarm stalled?)"
+    )]
+    Full {
+        /// Orders appended and not taken.
+        waiting: u64,
+    },
+    /// Occurs when another, live attacker holds the port's one writer until the
+    /// deadline.
+    #[error("another attacker held the attack port until the deadline ({0})")]
+    Busy(IpcError),
+    /// Occurs when an IPC operation fails.
+    #[error(transparent)]
+    Ipc(#[from] IpcError),
+}
+
+/// An attacker's side of the ports: appends one order at a time to `S/attack`
+/// and reads its receipt on `S/orders`.
 pub struct AttackSender {
     service: PortFactory<Ipc, u64>,
     count: EntryHandle<Ipc, u64, u64>,
+    taken: EntryHandle<Ipc, u64, u64>,
+    receipts: Vec<EntryHandle<Ipc, u64, Delivered>>,
 }
 
 impl AttackSender {
-    /// Opens `S/attack`.
+    /// Opens `S/attack` and `S/orders`.
     pub fn open(node: &Node<Ipc>, swarm: &str) -> Result<Self, IpcError> {
         let service = open_board(node, attack_service(swarm), "the attack port")?;
         let count = service
@@ -447,31 +554,91 @@ impl AttackSender {
             .map_err(ipc("attack count reader"))?
             .entry::<u64>(&ATTACK_COUNT_KEY)
             .map_err(ipc("attack count"))?;
-        Ok(AttackSender { service, count })
+        let orders = open_board(node, orders_service(swarm), "the orders board")?
+            .reader_builder()
+            .create()
+            .map_err(ipc("orders reader"))?;
+        let taken = orders
+            .entry::<u64>(&TAKEN_KEY)
+            .map_err(ipc("orders taken"))?;
+        let receipts = (0..ATTACK_SLOTS as u64)
+            .map(|i| orders.entry::<Delivered>(&i))
+            .collect::<Result<Vec<_>, _>>()
+            .map_err(ipc("orders slots"))?;
+        Ok(AttackSender {
+            service,
+            count,
+            taken,
+            receipts,
+        })
     }
 
-    /// Appends `order`: takes the board's one writer (waiting for another
-    /// attacker to let go, until `deadline`), writes the next slot, then the
-    /// count, and lets go. Returns the order's sequence number.
-    pub fn send(&self, order: &AttackOrder, deadline: Instant) -> Result<u64, IpcError> {
+    /// Appends `order` and returns its sequence number. Takes the board's one
+    /// writer (waiting for another attacker to let go; a writer whose attacker
+    /// died is reclaimed through `node`), and appends only while fewer than
+    /// [`ATTACK_SLOTS`] orders wait for the relay, so that no order is ever
+    /// overwritten before it is taken; refuses at `deadline`.
+    pub fn send(
+        &self,
+        node: &Node<Ipc>,
+        order: &AttackOrder,
+        deadline: Instant,
+    ) -> Result<u64, SendError> {
         const POLL: Duration = Duration::from_millis(20);
-        let writer = loop {
-            match self.service.writer_builder().create() {
-                Ok(w) => break w,
-                Err(_) if Instant::now() < deadline => std::thread::sleep(POLL),
-                Err(e) => return Err(ipc("taking the attack port's writer")(e)),
+        // A writer held this long is presumed dead and its node's resources
+        // reclaimed (a no-op while its attacker lives).
+        const RECLAIM_AFTER: Duration = Duration::from_millis(200);
+        let start = Instant::now();
+        let mut reclaimed = false;
+        loop {
+            let writer = match self.service.writer_builder().create() {
+                Ok(w) => w,
+                Err(e) => {
+                    if Instant::now() >= deadline {
+                        return Err(SendError::Busy(ipc("taking its writer")(e)));
+                    }
+                    if !reclaimed && start.elapsed() >= RECLAIM_AFTER {
+                        reclaimed = true;
+                        let _ = node.try_cleanup_dead_nodes();
+                    }
+                    std::thread::sleep(POLL);
+                    continue;
+                }
+            };
+            // While holding the writer, nobody else appends: the count is ours.
+            let count = *self.count.get();
+            let waiting = count.saturating_sub(*self.taken.get());
+            if waiting >= ATTACK_SLOTS as u64 {
+                drop(writer);
+                if Instant::now() >= deadline {
+                    return Err(SendError::Full { waiting });
+                }
+                std::thread::sleep(POLL);
+                continue;
             }
-        };
-        let count = *self.count.get();
-        writer
-            .entry::<AttackOrder>(&(count % ATTACK_SLOTS as u64))
-            .map_err(ipc("attack slot"))?
-            .update_with_copy(*order);
-        // The count last: an agent that sees it finds the order already written.
-        writer
-            .entry::<u64>(&ATTACK_COUNT_KEY)
-            .map_err(ipc("attack count writer"))?
-            .update_with_copy(count + 1);
-        Ok(count)
+            writer
+                .entry::<AttackOrder>(&(count % ATTACK_SLOTS as u64))
+                .map_err(ipc("attack slot"))?
+                .update_with_copy(*order);
+            // The count last: the relay that sees it finds the order already written.
+            writer
+                .entry::<u64>(&ATTACK_COUNT_KEY)
+                .map_err(ipc("attack count writer"))?
+                .update_with_copy(count + 1);
+            return Ok(count);
+        }
+    }
+
+    /// What became of order `sequence`.
+    pub fn receipt(&self, sequence: u64) -> Receipt {
+        if *self.taken.get() <= sequence {
+            return Receipt::Waiting;
+        }
+        let d = *self.receipts[(sequence % ATTACK_SLOTS as u64) as usize].get();
+        match d.sequence == sequence {
+            false => Receipt::Unknown,
+            true if d.order.kind == 0 => Receipt::Refused,
+            true => Receipt::Applies(d.order.at),
+        }
     }
 }

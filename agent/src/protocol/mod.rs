@@ -9,7 +9,17 @@
 //! | `S/plan` | blackboard, keys 0..N and [`INFO_KEY`] | coordinator → agents | [`AgentPlan`] per id, [`SwarmInfo`] |
 //! | `S/agent/<i>/state` | blackboard, keys 0, 1 (step parity), [`ARMED_KEY`] | agent i (or a bridge) → neighbours, coordinator, its group's leader | [`StateSample`]; the step it blocks for |
 //! | `S/control` | blackboard, key 0 | coordinator → agents | [`Tick`] |
-//! | `S/attack` | blackboard, keys 0..[`ATTACK_SLOTS`] and [`ATTACK_COUNT_KEY`] | attackers (one at a time) → agents (never the coordinator) | [`AttackOrder`] ring, order count |
+//! | `S/attack` | blackboard, keys 0..[`ATTACK_SLOTS`] and [`ATTACK_COUNT_KEY`] | attackers (one at a time) → the coordinator's relay | [`AttackOrder`] ring, order count |
+//! | `S/orders` | blackboard, keys 0..[`ATTACK_SLOTS`] and [`TAKEN_KEY`] | the coordinator's relay → agents, attackers | [`Delivered`] ring (each order with the step it applies at), orders taken |
+//!
+//! Attack orders travel attacker → coordinator → agents: the coordinator's clock
+//! stamps each with the one step at which all its targets apply it (its own step,
+//! or the next step not yet issued if that has passed), delivers it before that
+//! step's tick (whose [`Tick::orders`] counts the orders delivered), and records
+//! it in the run directory. Only the clock and the recorder see orders; the
+//! defender is never told. An attacker appends only while the ring has room (the
+//! coordinator takes at most [`ATTACK_SLOTS`] ahead of what every agent has read),
+//! so no accepted order is overwritten.
 //!
 //! Besides the services, each agent waits for a new tick on its own wake socket,
 //! `<root>/wake/<i>` ([`wake_socket`], the mechanics in [`crate::wake`]). The
@@ -28,8 +38,9 @@
 mod boards;
 
 pub use boards::{
-    AttackBoard, AttackInbox, AttackSender, ClockBoard, ClockReader, PlanBoard, PlanReader,
-    StateBoard, StateOpenError, StateReader, StateWriter, is_missing,
+    AttackBoard, AttackSender, ClockBoard, ClockReader, OrderBoard, OrderInbox, PlanBoard,
+    PlanReader, Receipt, SendError, StateBoard, StateOpenError, StateReader, StateWriter,
+    is_missing,
 };
 
 use iceoryx2::config::Config;
@@ -108,6 +119,9 @@ pub struct Tick {
     /// Changes at least every [`HEARTBEAT_PERIOD_MS`] while the coordinator lives;
     /// agents exit when it stops changing for [`COORDINATOR_SILENCE_MS`].
     pub heartbeat: u64,
+    /// Attack orders delivered on `S/orders` so far: an agent takes those it has
+    /// not seen before it computes this step.
+    pub orders: u64,
     /// 0: the plan's K. Each countermeasure that redesigns K increments it; every
     /// agent switches to `gain` at the step of the first tick that carries it.
     pub gain_epoch: u64,
@@ -156,6 +170,7 @@ impl Tick {
         command: Command::WAIT,
         _pad: 0,
         heartbeat: 0,
+        orders: 0,
         gain_epoch: 0,
         gain: [0.0; MAX_DIM],
         grounded: [0; TARGET_WORDS],
@@ -464,22 +479,32 @@ pub fn wake_groups(n: usize) -> Vec<std::ops::Range<usize>> {
 }
 
 /// `S/attack`: the fault-injection port (a compromised node's channel). The
-/// coordinator creates it but never reads it: the defender is not told.
+/// coordinator creates it and its relay reads it; the defender is not told.
 ///
 /// A blackboard, not publish-subscribe: an attacker exits right after injecting,
-/// and a publisher's samples vanish with it before agents that were waiting could
-/// map its segment. Orders live in a ring of [`ATTACK_SLOTS`] entries owned by the
-/// service, with a count; a blackboard has one writer at a time, which serialises
-/// concurrent attackers (each takes the writer, appends, and lets go).
+/// and a publisher's samples vanish with it. Orders live in a ring of
+/// [`ATTACK_SLOTS`] entries owned by the service, with a count; a blackboard has
+/// one writer at a time, which serialises concurrent attackers (each takes the
+/// writer, appends, and lets go; a writer left by a killed attacker is reclaimed).
 pub fn attack_service(swarm: &str) -> Result<ServiceName, ProtocolError> {
     service(swarm, "attack")
 }
 
-/// Orders the attack ring holds; an agent must read them within this many orders.
+/// `S/orders`: the attack orders as the coordinator delivers them to the agents,
+/// each stamped with the step it applies at; attackers read their receipt here.
+pub fn orders_service(swarm: &str) -> Result<ServiceName, ProtocolError> {
+    service(swarm, "orders")
+}
+
+/// Orders either ring holds: at most this many orders are in flight (appended and
+/// not yet read by every agent), and at most this many take effect at one step.
 pub const ATTACK_SLOTS: usize = 64;
 /// Key of the order count (a `u64`) in the attack board.
 pub const ATTACK_COUNT_KEY: u64 = u64::MAX;
-/// Readers of the attack board beyond the agents: attackers reading the count.
+/// Key of the count of orders the relay has taken (a `u64`) in the orders board.
+pub const TAKEN_KEY: u64 = u64::MAX;
+/// Readers of the attack and orders boards beyond the agents and the
+/// coordinator: attackers.
 pub const ATTACK_EXTRA_READERS: usize = 8;
 /// Orders a scenario may list (they are injected before step 0).
 pub const ATTACK_BUFFER: usize = ATTACK_SLOTS / 2;
@@ -502,6 +527,10 @@ pub struct AttackOrder {
     pub kind: u32,
     /// Bit 0: `c` given; bit 1: `abar` given.
     pub flags: u32,
+    /// The sending process's id (as it says: what the run directory records).
+    pub source: u32,
+    /// Padding kept explicit for a stable layout.
+    pub _pad: u32,
     /// Freeze value.
     pub c: [f64; MAX_DIM],
     /// Ā, row-major MAX_DIM×MAX_DIM block.
@@ -533,6 +562,8 @@ impl AttackOrder {
         until: 0,
         kind: 0,
         flags: 0,
+        source: 0,
+        _pad: 0,
         c: [0.0; MAX_DIM],
         abar: [0.0; MAX_DIM * MAX_DIM],
         k1: [0.0; MAX_DIM],
@@ -540,12 +571,13 @@ impl AttackOrder {
         w: 0.0,
     };
 
-    /// Encodes an order for `targets`.
+    /// Encodes an order for `targets`, sent by this process.
     pub fn new(targets: &AgentSet, order: &Order) -> AttackOrder {
         use law::Grounding as G;
         let mut o = AttackOrder {
             at: order.at,
             targets: targets.words(),
+            source: std::process::id(),
             ..AttackOrder::NONE
         };
         match order.what {
@@ -608,12 +640,38 @@ impl AttackOrder {
     }
 }
 
+/// An attack order as the relay delivered it: `order.at` is the step at which
+/// every target applies it.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("grounding_swarm::Delivered")]
+pub struct Delivered {
+    /// The order's sequence number on `S/attack` ([`NO_STEP`]: an empty slot).
+    pub sequence: u64,
+    /// The order, `at` rewritten to the step it applies at; an order the relay
+    /// refused (an unknown kind, a target beyond N) has `kind` 0 and is ignored.
+    pub order: AttackOrder,
+}
+
+impl Delivered {
+    /// An empty slot.
+    pub const NONE: Delivered = Delivered {
+        sequence: NO_STEP,
+        order: AttackOrder::NONE,
+    };
+}
+
 /// Node name of the coordinator.
 pub const COORDINATOR_NODE: &str = "coordinator";
 
 /// Node name of agent `id`.
 pub fn agent_node_name(id: usize) -> String {
     format!("agent-{id}")
+}
+
+/// Node name of an attacker process.
+pub fn attacker_node_name(pid: u32) -> String {
+    format!("attacker-{pid}")
 }
 
 /// Parses an agent node name back into its id.

@@ -1,0 +1,200 @@
+//! The attack relay: how an order on the fault-injection port (`S/attack`)
+//! reaches the agents (`S/orders`). The coordinator's clock takes each order,
+//! checks it as the attacker did, stamps it with the one step at which every
+//! target applies it — its own step, or the first step not yet issued when it
+//! arrives after that — and delivers it before that step's tick; the recorder
+//! writes it to `attacks.jsonl`. The defender is never handed an order.
+//!
+//! No accepted order is lost: at most [`ATTACK_SLOTS`] orders are delivered
+//! beyond what every agent is known to have read (the orders counted by the last
+//! tick whose step all agents completed), and the rest wait on the attack port,
+//! whose attackers append only while it has room.
+
+use crate::plan::Plan;
+use agent::protocol::{ATTACK_SLOTS, AttackOrder, Delivered};
+use law::AgentSet;
+use rundir::summary::{AppliedAttack, OrderSource};
+use std::collections::HashMap;
+
+/// The relay's bookkeeping; the boards are the swarm's.
+#[derive(Debug, Default)]
+pub struct Relay {
+    /// Orders delivered (and taken) so far: the next sequence number.
+    delivered: u64,
+    /// Orders every agent is known to have read.
+    read_by_all: u64,
+    /// Attacker processes the coordinator started for the scenario's attacks.
+    scenario_pids: HashMap<u32, usize>,
+}
+
+impl Relay {
+    /// Orders delivered so far (what the next tick counts).
+    pub fn delivered(&self) -> u64 {
+        self.delivered
+    }
+
+    /// How many more orders may be delivered now.
+    pub fn room(&self) -> u64 {
+        (self.read_by_all + ATTACK_SLOTS as u64).saturating_sub(self.delivered)
+    }
+
+    /// Every agent completed a step whose tick counted `orders`: they have read them.
+    pub fn read_up_to(&mut self, orders: u64) {
+        self.read_by_all = self.read_by_all.max(orders);
+    }
+
+    /// The attacker process `pid` carries the scenario's attack `index`.
+    pub fn scenario_attacker(&mut self, pid: u32, index: usize) {
+        self.scenario_pids.insert(pid, index);
+    }
+
+    /// Admits order `wire` (the next one, number [`delivered`](Self::delivered))
+    /// when the first step not yet issued is `next`: what to deliver and what to
+    /// record. An order that does not decode or does not fit the plan (a
+    /// process other than the attacker may write the port) is delivered empty,
+    /// which every agent ignores, and recorded as refused.
+    pub fn admit(
+        &mut self,
+        wire: &AttackOrder,
+        next: u64,
+        plan: &Plan,
+    ) -> (Delivered, AppliedAttack) {
+        let sequence = self.delivered;
+        self.delivered += 1;
+        let source = match self.scenario_pids.get(&wire.source) {
+            Some(&index) => OrderSource::Scenario { index },
+            None => OrderSource::Attacker,
+        };
+        let targets = AgentSet::from_words(wire.targets)
+            .iter()
+            .collect::<Vec<_>>();
+        let mut record = AppliedAttack {
+            sequence,
+            source,
+            pid: Some(wire.source),
+            attack: law::Attack {
+                nodes: targets.clone(),
+                at: wire.at,
+                mode: law::AttackMode::Release {},
+            },
+            applied: None,
+            refused: None,
+        };
+        let refuse = |mut record: AppliedAttack, why: String| {
+            record.refused = Some(why);
+            (
+                Delivered {
+                    sequence,
+                    order: AttackOrder::NONE,
+                },
+                record,
+            )
+        };
+        let Some(order) = wire.order() else {
+            return refuse(record, format!("unknown order kind {}", wire.kind));
+        };
+        record.attack = order.written(targets.clone(), plan.dim());
+        if let Err(e) = record
+            .attack
+            .resolve(plan.n(), plan.graph.max_degree(), &plan.law)
+        {
+            return refuse(record, e.to_string());
+        }
+        let applied = order.at.max(next);
+        record.applied = Some(applied);
+        let delivered = Delivered {
+            sequence,
+            order: AttackOrder {
+                at: applied,
+                ..*wire
+            },
+        };
+        (delivered, record)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use law::{Grounding, Order};
+    use rundir::scenario::{NETWORK_SCENARIO, parse};
+    use std::path::Path;
+
+    fn plan() -> Plan {
+        Plan::build(&parse(Path::new("t.toml"), NETWORK_SCENARIO.to_string()).unwrap()).unwrap()
+    }
+
+    fn freeze(nodes: &[usize], at: u64) -> AttackOrder {
+        AttackOrder::new(
+            &AgentSet::from_ids(nodes).unwrap(),
+            &Order {
+                at,
+                what: Grounding::Freeze { c: None },
+            },
+        )
+    }
+
+    #[test]
+    fn an_order_applies_at_its_step_or_at_the_first_step_not_yet_issued() {
+        let plan = plan();
+        let mut r = Relay::default();
+        let (d, rec) = r.admit(&freeze(&[1, 2], 50), 10, &plan);
+        assert_eq!((d.sequence, d.order.at), (0, 50));
+        assert_eq!(rec.applied, Some(50));
+        assert_eq!(rec.attack.at, 50);
+        // Late: every target applies it at the same, next step; the record keeps
+        // the step asked for.
+        let (d, rec) = r.admit(&freeze(&[1, 2], 50), 61, &plan);
+        assert_eq!((d.sequence, d.order.at), (1, 61));
+        assert_eq!((rec.attack.at, rec.applied), (50, Some(61)));
+        assert_eq!(rec.attack.nodes, vec![1, 2]);
+        assert_eq!(rec.source, OrderSource::Attacker);
+        assert_eq!(rec.pid, Some(std::process::id()));
+        assert_eq!(d.order.targets, freeze(&[1, 2], 0).targets);
+    }
+
+    #[test]
+    fn orders_that_do_not_fit_the_plan_are_refused_not_delivered() {
+        let plan = plan();
+        let mut r = Relay::default();
+        r.scenario_attacker(std::process::id(), 3);
+        let mut unknown = freeze(&[1], 5);
+        unknown.kind = 99;
+        let mut huge = freeze(&[1], 5);
+        huge.c[0] = 1e300;
+        huge.flags |= 1;
+        for (i, (wire, why)) in [
+            (unknown, "unknown order kind 99"),
+            (freeze(&[plan.n()], 5), "does not exist"),
+            (huge, "too large"),
+        ]
+        .into_iter()
+        .enumerate()
+        {
+            let (d, rec) = r.admit(&wire, 0, &plan);
+            assert_eq!(d.sequence, i as u64);
+            assert_eq!(d.order, AttackOrder::NONE, "{why}");
+            assert!(
+                rec.refused.as_deref().is_some_and(|w| w.contains(why)),
+                "{rec:?}"
+            );
+            assert_eq!(rec.applied, None);
+            assert_eq!(rec.source, OrderSource::Scenario { index: 3 });
+        }
+    }
+
+    #[test]
+    fn at_most_a_ring_of_orders_is_in_flight_beyond_what_all_agents_read() {
+        let plan = plan();
+        let mut r = Relay::default();
+        assert_eq!(r.room(), ATTACK_SLOTS as u64);
+        for _ in 0..ATTACK_SLOTS {
+            r.admit(&freeze(&[1], 5), 0, &plan);
+        }
+        assert_eq!(r.room(), 0);
+        r.read_up_to(10);
+        assert_eq!(r.room(), 10);
+        r.read_up_to(3);
+        assert_eq!(r.room(), 10, "what all have read never goes back");
+    }
+}
