@@ -37,8 +37,9 @@ grep -q '"added": \[\]' "$out/analysis.json" &&
 
 echo
 echo "== swarm: attack, detection, identification, countermeasure (the embedded default scenario, scenarios/section-6-3.toml)"
-"$bin/coordinator" run --out "$out/swarm"
-"$bin/coordinator" simulate --out "$out/reference" >/dev/null
+# The script owns its output folder: last time's run there is replaced.
+"$bin/coordinator" run --out "$out/swarm" --force
+"$bin/coordinator" simulate --out "$out/reference" --force >/dev/null
 if cmp -s "$out/swarm/trajectories.csv" "$out/reference/trajectories.csv"; then
   echo "multi-process trajectories equal the in-process reference bit for bit"
 else

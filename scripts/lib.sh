@@ -40,8 +40,9 @@ parse_out() {
 # DIR.reference, checks they are bit-equal, and draws the run's figures.
 swarm() {
   local scenario="$1" dir="$2"
-  "$bin/coordinator" run "$scenario" --out "$dir" | sed 's/^/  /'
-  "$bin/coordinator" simulate "$scenario" --out "$dir.reference" >/dev/null
+  # The script owns its output folder: a run there from last time is replaced.
+  "$bin/coordinator" run "$scenario" --out "$dir" --force | sed 's/^/  /'
+  "$bin/coordinator" simulate "$scenario" --out "$dir.reference" --force >/dev/null
   if cmp -s "$dir/trajectories.csv" "$dir.reference/trajectories.csv"; then
     echo "  multi-process trajectories equal the in-process reference bit for bit"
   else

@@ -91,9 +91,14 @@ struct CheckArgs {
 struct Common {
     /// Scenario file (TOML); the embedded default scenario when absent.
     scenario: Option<PathBuf>,
-    /// Run directory (default: runs/<name>).
+    /// Run directory [default: runs/swarm/<name> for `run`, runs/reference/<name>
+    /// for `simulate`]. A directory that holds another run is refused unless --force.
     #[arg(long)]
     out: Option<PathBuf>,
+    /// Replace the run the directory holds: its run files, figures and report are
+    /// removed first (nothing else in it is touched).
+    #[arg(long)]
+    force: bool,
     /// Print the summary as JSON.
     #[arg(long)]
     json: bool,
@@ -274,10 +279,31 @@ fn prepare(common: &Common, swarm: bool) -> Result<(LoadedScenario, Plan, PathBu
             return Err(ExitCode::from(2));
         }
     }
-    let dir = common
-        .out
-        .clone()
-        .unwrap_or_else(|| PathBuf::from("runs").join(&plan.name));
+    let dir = common.out.clone().unwrap_or_else(|| {
+        PathBuf::from("runs")
+            .join(if swarm { "swarm" } else { "reference" })
+            .join(&plan.name)
+    });
+    // Another run's files must not end up beside this one's (its figures and
+    // report would describe the wrong run): refused, or cleared with --force.
+    let held = rundir::files::run_files_in(&dir);
+    if !held.is_empty() {
+        if !common.force {
+            eprintln!(
+                "coordinator: error: run directory {} holds another run ({}); pass --force to replace it, or choose another --out",
+                dir.display(),
+                held.join(", ")
+            );
+            return Err(ExitCode::from(2));
+        }
+        if let Err(e) = rundir::files::clear_run(&dir) {
+            eprintln!(
+                "coordinator: error: run directory {}: clearing the old run: {e}",
+                dir.display()
+            );
+            return Err(ExitCode::from(1));
+        }
+    }
     if let Err(e) = std::fs::create_dir_all(&dir) {
         eprintln!("coordinator: error: run directory {}: {e}", dir.display());
         return Err(ExitCode::from(2));

@@ -191,3 +191,50 @@ fn durations_and_rates_out_of_bounds_are_exit_2_and_create_nothing() {
         assert!(nothing_created(&name), "{flag} {bad}: shared memory left");
     }
 }
+
+#[test]
+fn a_directory_holding_another_run_is_refused_unless_forced_and_only_run_files_go() {
+    let dir = Scratch::new("force");
+    let out = dir.0.join("run");
+    let out_s = out.to_str().expect("utf-8");
+    let sc = dir.file("s.toml", &GOOD.replace("steps = 300", "steps = 20"));
+    let sc = sc.to_str().expect("utf-8");
+    let (code, _, err) = coordinator(&["simulate", sc, "--out", out_s]);
+    assert_eq!(code, Some(0), "{err}");
+    // A figure of that run, and a file of the user's own, beside it.
+    std::fs::write(out.join("states.png"), b"old figure").expect("write");
+    std::fs::write(out.join("notes.txt"), b"mine").expect("write");
+    let before = std::fs::read(out.join("trajectories.csv")).expect("read");
+    let log = std::fs::read(out.join("run.log")).expect("read");
+    for cmd in ["simulate", "run"] {
+        let (code, _, err) = coordinator(&[cmd, sc, "--out", out_s]);
+        assert_eq!(code, Some(2), "{cmd}: {err}");
+        assert!(
+            err.contains("holds another run") && err.contains("--force"),
+            "{cmd}: {err}"
+        );
+        // Untouched: not a byte of the old run changed, not even its log.
+        assert_eq!(
+            std::fs::read(out.join("trajectories.csv")).expect("read"),
+            before
+        );
+        assert_eq!(std::fs::read(out.join("run.log")).expect("read"), log);
+    }
+    let steps40 = GOOD.replace("steps = 300", "steps = 40");
+    let sc40 = dir.file("s40.toml", &steps40);
+    let (code, _, err) = coordinator(&[
+        "simulate",
+        sc40.to_str().expect("utf-8"),
+        "--out",
+        out_s,
+        "--force",
+    ]);
+    assert_eq!(code, Some(0), "{err}");
+    let traj = std::fs::read_to_string(out.join("trajectories.csv")).expect("read");
+    assert_eq!(traj.lines().count(), 1 + 41 * 20, "the new run's");
+    assert!(
+        !out.join("states.png").exists(),
+        "the old run's figure stayed"
+    );
+    assert_eq!(std::fs::read(out.join("notes.txt")).expect("read"), b"mine");
+}

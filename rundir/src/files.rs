@@ -12,6 +12,10 @@
 //! | `attacks.jsonl` | [`AppliedAttack`]s: every attack order the agents received, its source and the step applied |
 //! | `summary.json` | [`Summary`]: N, steps, final disagreement, wall time, the defender's conclusions, how it ended |
 //! | `run.log` | the coordinator's log |
+//! | `report.md`, `analysis.json`, `states`/`disagreement`/`network` `.png` and `.svg` | the viewer's (`coordinator plot`) |
+//!
+//! A directory holding any of the runtime's files holds a run: the coordinator
+//! refuses to write another into it unless told to replace it ([`clear_run`]).
 
 use crate::summary::{AppliedAttack, Event, FORMAT_VERSION, PlanFacts, Summary};
 use law::{MAX_DIM, State};
@@ -43,6 +47,59 @@ pub const ATTACKS: &str = "attacks.jsonl";
 pub const SUMMARY: &str = "summary.json";
 /// `run.log`.
 pub const RUN_LOG: &str = "run.log";
+/// `report.md` (the viewer's, from `coordinator plot`).
+pub const REPORT: &str = "report.md";
+/// `analysis.json` (the viewer's: the topology analysis beside the report).
+pub const ANALYSIS: &str = "analysis.json";
+/// The viewer's figures of one run, each as `<stem>.png` and `<stem>.svg`.
+pub const FIGURES: [&str; 3] = ["states", "disagreement", "network"];
+
+/// The files the runtime writes into a run directory: one of them there means
+/// the directory holds a run.
+pub const RUN_FILES: [&str; 9] = [
+    SCENARIO,
+    PLAN,
+    GRAPH,
+    TRAJECTORIES,
+    DISAGREEMENT,
+    EVENTS,
+    ATTACKS,
+    SUMMARY,
+    RUN_LOG,
+];
+
+/// The run files `dir` holds (none: it holds no run, or does not exist).
+pub fn run_files_in(dir: &Path) -> Vec<&'static str> {
+    RUN_FILES
+        .into_iter()
+        .filter(|f| dir.join(f).exists())
+        .collect()
+}
+
+/// Removes the run `dir` holds: every file this project writes into a run
+/// directory (the runtime's, and the viewer's figures, report and analysis),
+/// and nothing else, so that `--out` pointed at the wrong directory cannot
+/// delete a user's own files. Returns how many files went.
+pub fn clear_run(dir: &Path) -> std::io::Result<usize> {
+    let viewer = FIGURES
+        .iter()
+        .flat_map(|s| [format!("{s}.png"), format!("{s}.svg")])
+        .chain([REPORT.to_string(), ANALYSIS.to_string()]);
+    let mut removed = 0;
+    let names = RUN_FILES
+        .iter()
+        .map(|f| f.to_string())
+        .chain(viewer)
+        .chain([format!(".{SUMMARY}.tmp")]);
+    for name in names {
+        match std::fs::remove_file(dir.join(&name)) {
+            Ok(()) => removed += 1,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+            Err(e) => return Err(e),
+        }
+    }
+    Ok(removed)
+}
 
 /// A run-directory file that cannot be read or written: which, and why.
 #[derive(Debug, Error)]

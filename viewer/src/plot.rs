@@ -9,6 +9,7 @@ use crate::rundata::{Marker, MarkerKind, RunData};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
+use rundir::files;
 use rundir::rates::settled_value;
 use std::path::{Path, PathBuf};
 use thiserror::Error;
@@ -728,14 +729,14 @@ pub fn plot_run(run: &RunData) -> Result<Vec<PathBuf>, PlotError> {
                 run.name, run.n
             ),
         },
-        &dir.join("states"),
+        &dir.join(files::FIGURES[0]),
     )?);
     out.extend(save(
         &Disagreement {
             runs: vec![(run, format!("{} (N = {})", run.name, run.n))],
             title: format!("{}: disagreement", run.name),
         },
-        &dir.join("disagreement"),
+        &dir.join(files::FIGURES[1]),
     )?);
     out.extend(save(
         &Network {
@@ -747,7 +748,7 @@ pub fn plot_run(run: &RunData) -> Result<Vec<PathBuf>, PlotError> {
                 run.graph.edges().len()
             ),
         },
-        &dir.join("network"),
+        &dir.join(files::FIGURES[2]),
     )?);
     Ok(out)
 }

@@ -248,11 +248,11 @@ pub fn slowest_mode_settling(summary: &Summary) -> Option<u64> {
 /// report's path.
 pub fn write(run: &RunData) -> Result<PathBuf, PlotError> {
     let a = analyse(run)?;
-    let apath = run.dir.join("analysis.json");
+    let apath = run.dir.join(rundir::files::ANALYSIS);
     let json =
         serde_json::to_string_pretty(&a).map_err(|e| PlotError::input(&apath, e.to_string()))?;
     std::fs::write(&apath, json + "\n").map_err(|e| PlotError::input(&apath, e.to_string()))?;
-    let path = run.dir.join("report.md");
+    let path = run.dir.join(rundir::files::REPORT);
     std::fs::write(&path, render(run, &a)).map_err(|e| PlotError::input(&path, e.to_string()))?;
     Ok(path)
 }
@@ -526,11 +526,12 @@ pub fn render(run: &RunData, a: &Analysis) -> String {
         );
     }
     let _ = writeln!(t, "\n## Figures\n");
+    let [states, disagreement, network] = rundir::files::FIGURES;
     for (f, what) in [
-        ("states", "states (deviation from the agents' mean)"),
-        ("disagreement", "disagreement D(k), events marked"),
+        (states, "states (deviation from the agents' mean)"),
+        (disagreement, "disagreement D(k), events marked"),
         (
-            "network",
+            network,
             "the network, attacked and defensively grounded nodes coloured",
         ),
     ] {
