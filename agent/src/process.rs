@@ -150,15 +150,20 @@ fn join_wait_over(
     Ok(())
 }
 
-fn wait_for_swarm(opts: &AgentOptions, stop: &AtomicBool) -> Result<(), AgentError> {
+/// Waits for the swarm's root and run id, and returns its configuration.
+fn wait_for_swarm(
+    opts: &AgentOptions,
+    stop: &AtomicBool,
+) -> Result<iceoryx2::config::Config, AgentError> {
     let start = Instant::now();
-    let root = protocol::swarm_root(&opts.swarm);
     loop {
         // Look before creating a node, so a missing swarm leaves no files behind.
-        // (Only the directory: iceoryx2's `does_exist` lists every node, which made
-        // the bring-up of N agents O(N²).)
-        if std::path::Path::new(&root).is_dir() {
-            return Ok(());
+        // (Only the root and its run id: iceoryx2's `does_exist` lists every node,
+        // which made the bring-up of N agents O(N²).)
+        match protocol::swarm_config(&opts.swarm) {
+            Ok(cfg) => return Ok(cfg),
+            Err(protocol::ProtocolError::NotSetUp(_)) => {}
+            Err(e) => return Err(e.into()),
         }
         join_wait_over(opts, stop, start)?;
         std::thread::sleep(JOIN_POLL);
@@ -238,8 +243,8 @@ pub fn stepper_of(plan: &AgentPlan) -> Result<AgentStepper, AgentError> {
 /// binary's signal handler.
 pub fn run(opts: &AgentOptions, stop: &AtomicBool) -> Result<Outcome, AgentError> {
     let start = Instant::now();
-    let cfg = protocol::swarm_config(&opts.swarm)?;
-    wait_for_swarm(opts, stop)?;
+    protocol::check_swarm_name(&opts.swarm)?;
+    let cfg = wait_for_swarm(opts, stop)?;
     let node = protocol::swarm_node(&cfg, &protocol::agent_node_name(opts.id))?;
     let (mut transport, plan) = join(&node, opts, stop, start)?;
     tracing::debug!(id = opts.id, degree = plan.degree, "joined");

@@ -94,7 +94,7 @@ const POLL: Duration = Duration::from_millis(5);
 /// Joins swarm `swarm`, checks the attack against its plan, appends it to the
 /// attack port, and waits for the coordinator's receipt: the step it applies at.
 pub fn inject(swarm: &str, raw: &Attack, wait: Patience) -> Result<Injection, AttackError> {
-    let cfg = protocol::swarm_config(swarm)?;
+    protocol::check_swarm_name(swarm)?;
     let start = Instant::now();
     let no_swarm = |why: String| AttackError::NoSwarm {
         swarm: swarm.to_string(),
@@ -121,6 +121,16 @@ pub fn inject(swarm: &str, raw: &Attack, wait: Patience) -> Result<Injection, At
             "it was not ready within {:.1} s",
             joined.elapsed().as_secs_f64()
         ))
+    };
+    let cfg = loop {
+        match protocol::swarm_config(swarm) {
+            Ok(cfg) => break cfg,
+            Err(protocol::ProtocolError::NotSetUp(_)) if joined.elapsed() < wait.join => {
+                std::thread::sleep(POLL)
+            }
+            Err(protocol::ProtocolError::NotSetUp(_)) => return Err(not_ready(joined)),
+            Err(e) => return Err(e.into()),
+        }
     };
     let node = protocol::swarm_node(&cfg, &protocol::attacker_node_name(std::process::id()))?;
     let plans = loop {

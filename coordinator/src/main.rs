@@ -317,7 +317,8 @@ fn fail(e: &CommandError) -> ExitCode {
     ExitCode::from(match e {
         CommandError::Scenario(_)
         | CommandError::Usage(_)
-        | CommandError::Run(RunError::AlreadyRunning { .. }) => 2,
+        | CommandError::Run(RunError::AlreadyRunning { .. })
+        | CommandError::Run(RunError::Protocol(_)) => 2,
         CommandError::Run(RunError::Interrupted { signal, .. }) => (128 + signal) as u8,
         _ => 1,
     })

@@ -164,6 +164,10 @@ pub enum RunError {
     /// Occurs when an IPC operation fails.
     #[error(transparent)]
     Ipc(#[from] IpcError),
+    /// Occurs when the swarm's name is invalid or its root cannot be used
+    /// (another user's, open to others).
+    #[error(transparent)]
+    Protocol(#[from] protocol::ProtocolError),
     /// Occurs when the swarm's name or root cannot be used.
     #[error("{what}: {detail}")]
     Setup {
@@ -369,7 +373,14 @@ fn create_services(
     let clock = ClockBoard::create(node, swarm, n)?;
     // The agents bind their wake sockets in here when they join.
     let wake_dir = protocol::wake_dir(swarm);
-    std::fs::create_dir_all(&wake_dir).map_err(protocol::ipc(format!("creating {wake_dir}")))?;
+    {
+        use std::os::unix::fs::DirBuilderExt;
+        // Its sockets are reachable by this user alone.
+        std::fs::DirBuilder::new()
+            .mode(0o700)
+            .create(&wake_dir)
+            .map_err(protocol::ipc(format!("creating {wake_dir}")))?;
+    }
     let leaders = protocol::group_leaders(n);
     let go = WakeNotifier::new(leaders.iter().map(|&i| protocol::wake_socket(swarm, i)));
     let attack = AttackBoard::create(node, swarm, n)?;
@@ -389,10 +400,9 @@ fn create_services(
 /// a run checks before it creates a single file, so that a second coordinator
 /// of a running swarm cannot harm the live run's directory.
 pub fn ensure_not_running(swarm: &str) -> Result<(), RunError> {
-    let cfg = protocol::swarm_config(swarm).map_err(IpcError::from)?;
-    if !std::path::Path::new(&protocol::swarm_root(swarm)).exists() {
+    let Some(cfg) = existing_config(swarm)? else {
         return Ok(());
-    }
+    };
     let mut coordinator = None;
     let _ = Node::<Ipc>::list(&cfg, |state| {
         if let NodeState::Alive(view) = &state
@@ -420,16 +430,28 @@ pub fn ensure_not_running(swarm: &str) -> Result<(), RunError> {
     }
 }
 
+/// The configuration of the swarm's existing root, if there is one with a run
+/// id (None: nothing of the swarm exists, or only a root half made); an error
+/// when the user's root is not theirs alone.
+fn existing_config(swarm: &str) -> Result<Option<iceoryx2::config::Config>, RunError> {
+    match protocol::swarm_config(swarm) {
+        Ok(cfg) => Ok(Some(cfg)),
+        Err(protocol::ProtocolError::NotSetUp(_)) => Ok(None),
+        Err(e) => Err(e.into()),
+    }
+}
+
 /// Removes what a dead run of this swarm left behind. Refuses when a coordinator of
 /// the swarm is alive; waits briefly for orphaned agents (they exit by themselves
 /// once the heartbeat stops).
 pub fn clean_stale(swarm: &str) -> Result<(), RunError> {
-    let cfg = protocol::swarm_config(swarm).map_err(IpcError::from)?;
     let root = protocol::swarm_root(swarm);
-    if !std::path::Path::new(&root).exists() {
+    let Some(cfg) = existing_config(swarm)? else {
+        // Nothing a live process could use: a root half made, or none.
+        let _ = std::fs::remove_dir_all(&root);
         remove_prefixed_shm(swarm);
         return Ok(());
-    }
+    };
     let deadline = Instant::now() + Duration::from_millis(protocol::COORDINATOR_SILENCE_MS + 1_500);
     loop {
         let mut alive_agents = 0usize;
@@ -482,12 +504,14 @@ pub fn clean_stale(swarm: &str) -> Result<(), RunError> {
     Ok(())
 }
 
-/// Removes the swarm's files directly in the shm base (its prefix is unique to it).
-/// Removes the swarm's prefixed files from the shm base and from `/dev/shm`
-/// itself: iceoryx2 puts some (its `…global_mgmt`) there whatever the root, so
-/// with `GROUNDING_SWARM_SHM` set both hold files of the swarm.
+/// Removes this user's files of every run of the swarm from the shm base and
+/// from `/dev/shm` itself (iceoryx2 puts its shared memory there whatever the
+/// root, so with `GROUNDING_SWARM_SHM` set both hold files of the swarm): those
+/// whose names start with the swarm's prefix, and only if this user owns them.
 fn remove_prefixed_shm(swarm: &str) {
+    use std::os::unix::fs::MetadataExt;
     let prefix = protocol::swarm_prefix(swarm);
+    let me = protocol::current_uid();
     let mut dirs = vec![protocol::shm_base()];
     if dirs[0] != protocol::SHM_BASE {
         dirs.push(protocol::SHM_BASE.to_string());
@@ -495,7 +519,9 @@ fn remove_prefixed_shm(swarm: &str) {
     for dir in dirs {
         if let Ok(entries) = std::fs::read_dir(&dir) {
             for e in entries.flatten() {
-                if e.file_name().to_string_lossy().starts_with(&prefix) {
+                if e.file_name().to_string_lossy().starts_with(&prefix)
+                    && e.metadata().is_ok_and(|m| m.uid() == me)
+                {
                     let _ = std::fs::remove_file(e.path());
                 }
             }
@@ -517,7 +543,7 @@ impl<'a> Swarm<'a> {
         opts: RunOptions,
         signal: &'a AtomicUsize,
     ) -> Result<Swarm<'a>, RunError> {
-        let cfg = protocol::swarm_config(&plan.name).map_err(IpcError::from)?;
+        protocol::check_swarm_name(&plan.name)?;
         // Before anything exists: the longest wake-socket path must fit a Unix
         // socket address, or every agent would fail to join.
         let longest = protocol::wake_socket(&plan.name, plan.n().saturating_sub(1));
@@ -526,6 +552,7 @@ impl<'a> Swarm<'a> {
             detail: format!("{e}; set {} to a shorter directory", protocol::SHM_BASE_ENV),
         })?;
         clean_stale(&plan.name)?;
+        let cfg = protocol::create_swarm_config(&plan.name)?;
         let node = protocol::swarm_node(&cfg, protocol::COORDINATOR_NODE)?;
         let mut swarm = Swarm {
             plan,
@@ -1153,8 +1180,8 @@ impl<'a> Swarm<'a> {
             }
             let _ = std::fs::remove_dir_all(protocol::swarm_root(&self.plan.name));
             remove_prefixed_shm(&self.plan.name);
-            // The shared parent goes too once no swarm uses it.
-            let _ = std::fs::remove_dir(format!("{}/{}", protocol::shm_base(), protocol::ROOT_DIR));
+            // The user's root goes too once none of their swarms uses it.
+            let _ = std::fs::remove_dir(protocol::user_root());
         }
     }
 

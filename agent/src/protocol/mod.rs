@@ -75,8 +75,13 @@ pub const EXTRA_STATE_READERS: usize = 3;
 pub const ARMED_KEY: u64 = 2;
 /// Where swarm roots live: tmpfs, so that node files cost no disk syncs.
 pub const SHM_BASE: &str = "/dev/shm";
-/// Directory under [`SHM_BASE`] that holds one root per swarm.
+/// Directory under [`SHM_BASE`] that holds a user's swarm roots: one per user,
+/// `grounding-swarm-<uid>`, mode 0700 ([`user_root`]).
 pub const ROOT_DIR: &str = "grounding-swarm";
+/// File in a swarm root naming the run: the random part of its shared-memory
+/// prefix ([`swarm_config`]), so that no other user can predict (and
+/// pre-create) the names of its files in `/dev/shm`.
+pub const RUN_ID_FILE: &str = "run-id";
 /// Environment variable that overrides [`SHM_BASE`] (tests, unusual hosts).
 pub const SHM_BASE_ENV: &str = "GROUNDING_SWARM_SHM";
 /// Longest swarm name.
@@ -351,6 +356,26 @@ pub enum ProtocolError {
     /// Occurs when iceoryx2 rejects a derived name (should not happen for valid swarm names).
     #[error("iceoryx2 rejected the name {0:?}")]
     InvalidIceoryxName(String),
+    /// Occurs when nothing of the swarm exists, or its root is still being made.
+    #[error("swarm {0:?} is not set up (no {RUN_ID_FILE} in its root)")]
+    NotSetUp(String),
+    /// Occurs when a directory that would hold swarms is not safe to use: owned
+    /// by another user, or open to others.
+    #[error("refusing {path}: {why}")]
+    UnsafeRoot {
+        /// The directory.
+        path: String,
+        /// What is wrong with it.
+        why: String,
+    },
+    /// Occurs when a swarm root or its run id cannot be made or read.
+    #[error("{what}: {detail}")]
+    Io {
+        /// What was attempted.
+        what: String,
+        /// The OS error.
+        detail: String,
+    },
 }
 
 /// Checks a swarm name.
@@ -372,24 +397,87 @@ pub fn shm_base() -> String {
     std::env::var(SHM_BASE_ENV).unwrap_or_else(|_| SHM_BASE.to_string())
 }
 
+/// The user this process runs as (the owner of `/proc/self`: its effective uid).
+pub fn current_uid() -> u32 {
+    use std::os::unix::fs::MetadataExt;
+    std::fs::metadata("/proc/self")
+        .map(|m| m.uid())
+        .unwrap_or(u32::MAX)
+}
+
+/// This user's directory of swarm roots: `<base>/grounding-swarm-<uid>`. Each
+/// user has their own, so no user can create, rename or block another's swarms.
+pub fn user_root() -> String {
+    format!("{}/{ROOT_DIR}-{}", shm_base(), current_uid())
+}
+
 /// The swarm's private iceoryx2 root directory.
 pub fn swarm_root(swarm: &str) -> String {
-    format!("{}/{ROOT_DIR}/{swarm}", shm_base())
+    format!("{}/{swarm}", user_root())
 }
 
-/// The prefix of the swarm's shared-memory files (they live directly in /dev/shm).
+/// The prefix shared by the shared-memory files of every run of the swarm by
+/// this user (they live directly in /dev/shm); a run's own adds its run id.
 pub fn swarm_prefix(swarm: &str) -> String {
     // `.` cannot occur in a swarm name, so no prefix is a prefix of another swarm's.
-    format!("gs.{swarm}.")
+    format!("gs.{}.{swarm}.", current_uid())
 }
 
-/// The iceoryx2 configuration of a swarm: its own root and prefix, and the per-open
-/// dead-node scans switched off (they made bring-up O(N²); the coordinator cleans
-/// dead nodes explicitly at start and after a crash).
-pub fn swarm_config(swarm: &str) -> Result<Config, ProtocolError> {
-    check_swarm_name(swarm)?;
+/// Checks that `path`, a directory that holds swarms, is this user's alone, as
+/// ssh checks a key file: a directory (not a link), owned by the user, with no
+/// access for group or others.
+fn check_private(path: &str) -> Result<(), ProtocolError> {
+    use std::os::unix::fs::MetadataExt;
+    let unsafe_root = |why: String| ProtocolError::UnsafeRoot {
+        path: path.to_string(),
+        why,
+    };
+    let m = std::fs::symlink_metadata(path).map_err(|e| ProtocolError::Io {
+        what: format!("reading {path}"),
+        detail: e.to_string(),
+    })?;
+    if !m.file_type().is_dir() {
+        return Err(unsafe_root("it is not a directory".into()));
+    }
+    let me = current_uid();
+    if m.uid() != me {
+        return Err(unsafe_root(format!(
+            "it is owned by uid {}, not by this user (uid {me}); remove it",
+            m.uid()
+        )));
+    }
+    if m.mode() & 0o077 != 0 {
+        return Err(unsafe_root(format!(
+            "its mode is {:04o}: group and others may use it; it must be 0700",
+            m.mode() & 0o7777
+        )));
+    }
+    Ok(())
+}
+
+/// Checks the base: a directory others may write to must be sticky (as
+/// /dev/shm is), or they could rename the users' directories in it.
+fn check_base(base: &str) -> Result<(), ProtocolError> {
+    use std::os::unix::fs::MetadataExt;
+    let m = std::fs::metadata(base).map_err(|e| ProtocolError::Io {
+        what: format!("reading the shm base {base}"),
+        detail: e.to_string(),
+    })?;
+    if m.mode() & 0o022 != 0 && m.mode() & 0o1000 == 0 {
+        return Err(ProtocolError::UnsafeRoot {
+            path: base.to_string(),
+            why: format!(
+                "its mode is {:04o}: others may write to it and it is not sticky, so they could rename the swarms in it (set {SHM_BASE_ENV} to another directory)",
+                m.mode() & 0o7777
+            ),
+        });
+    }
+    Ok(())
+}
+
+fn config_with_prefix(swarm: &str, run_id: &str) -> Result<Config, ProtocolError> {
     let mut cfg = Config::default();
-    let prefix = swarm_prefix(swarm);
+    let prefix = format!("{}{run_id}.", swarm_prefix(swarm));
     cfg.global.prefix = FileName::new(prefix.as_bytes())
         .map_err(|_| ProtocolError::InvalidIceoryxName(prefix.clone()))?;
     let root = format!("{}/", swarm_root(swarm));
@@ -400,6 +488,81 @@ pub fn swarm_config(swarm: &str) -> Result<Config, ProtocolError> {
     cfg.global.node.cleanup_dead_nodes_on_destruction = false;
     cfg.global.service.cleanup_dead_nodes_on_open = false;
     Ok(cfg)
+}
+
+/// The iceoryx2 configuration of a running swarm: its own root and prefix (with
+/// the run id its coordinator wrote), and the per-open dead-node scans switched
+/// off (they made bring-up O(N²); the coordinator cleans dead nodes explicitly
+/// at start and after a crash). [`ProtocolError::NotSetUp`] while nothing of
+/// the swarm exists; refused when the user's root is not theirs alone.
+pub fn swarm_config(swarm: &str) -> Result<Config, ProtocolError> {
+    check_swarm_name(swarm)?;
+    let user = user_root();
+    if !std::path::Path::new(&user).exists() {
+        return Err(ProtocolError::NotSetUp(swarm.to_string()));
+    }
+    check_private(&user)?;
+    let id_path = format!("{}/{RUN_ID_FILE}", swarm_root(swarm));
+    let run_id = match std::fs::read_to_string(&id_path) {
+        Ok(s) => s.trim().to_string(),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+            return Err(ProtocolError::NotSetUp(swarm.to_string()));
+        }
+        Err(e) => {
+            return Err(ProtocolError::Io {
+                what: format!("reading {id_path}"),
+                detail: e.to_string(),
+            });
+        }
+    };
+    if run_id.is_empty() || !run_id.bytes().all(|c| c.is_ascii_hexdigit()) {
+        return Err(ProtocolError::NotSetUp(swarm.to_string()));
+    }
+    config_with_prefix(swarm, &run_id)
+}
+
+/// Makes a new swarm's root — the user's root (0700, checked) and the swarm's
+/// (0700), with a fresh random run id in it (0600) — and returns its
+/// configuration. The coordinator's, after it removed any stale root of the
+/// same swarm.
+pub fn create_swarm_config(swarm: &str) -> Result<Config, ProtocolError> {
+    use std::io::{Read, Write};
+    use std::os::unix::fs::{DirBuilderExt, OpenOptionsExt};
+    check_swarm_name(swarm)?;
+    let io = |what: String| {
+        move |e: std::io::Error| ProtocolError::Io {
+            what,
+            detail: e.to_string(),
+        }
+    };
+    let base = shm_base();
+    check_base(&base)?;
+    let user = user_root();
+    match std::fs::DirBuilder::new().mode(0o700).create(&user) {
+        Ok(()) => {}
+        Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {}
+        Err(e) => return Err(io(format!("creating {user}"))(e)),
+    }
+    check_private(&user)?;
+    let root = swarm_root(swarm);
+    std::fs::DirBuilder::new()
+        .mode(0o700)
+        .create(&root)
+        .map_err(io(format!("creating {root}")))?;
+    let mut bytes = [0u8; 8];
+    std::fs::File::open("/dev/urandom")
+        .and_then(|mut f| f.read_exact(&mut bytes))
+        .map_err(io("reading /dev/urandom".into()))?;
+    let run_id: String = bytes.iter().map(|b| format!("{b:02x}")).collect();
+    let id_path = format!("{root}/{RUN_ID_FILE}");
+    std::fs::OpenOptions::new()
+        .write(true)
+        .create_new(true)
+        .mode(0o600)
+        .open(&id_path)
+        .and_then(|mut f| f.write_all(run_id.as_bytes()))
+        .map_err(io(format!("writing {id_path}")))?;
+    config_with_prefix(swarm, &run_id)
 }
 
 fn service(swarm: &str, rest: &str) -> Result<ServiceName, ProtocolError> {
@@ -730,10 +893,40 @@ mod tests {
     }
 
     #[test]
-    fn config_is_private_to_the_swarm() {
-        let c = swarm_config("t1").unwrap();
-        assert_eq!(c.global.prefix.as_bytes(), b"gs.t1.");
-        assert!(swarm_root("t1").ends_with("/grounding-swarm/t1"));
+    fn config_is_private_to_the_swarm_and_the_user() {
+        let uid = current_uid();
+        let c = config_with_prefix("t1", "0123abcd").unwrap();
+        assert_eq!(
+            c.global.prefix.as_bytes(),
+            format!("gs.{uid}.t1.0123abcd.").as_bytes()
+        );
+        assert!(swarm_root("t1").ends_with(&format!("/grounding-swarm-{uid}/t1")));
         assert!(!c.global.service.cleanup_dead_nodes_on_open);
+    }
+
+    #[test]
+    fn a_root_open_to_others_or_not_a_directory_is_refused() {
+        use std::os::unix::fs::PermissionsExt;
+        let dir = std::env::temp_dir().join(format!("gs-private-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let d = dir.to_str().unwrap().to_string();
+        std::fs::set_permissions(&dir, std::fs::Permissions::from_mode(0o700)).unwrap();
+        assert_eq!(check_private(&d), Ok(()));
+        std::fs::set_permissions(&dir, std::fs::Permissions::from_mode(0o750)).unwrap();
+        let e = check_private(&d).unwrap_err().to_string();
+        assert!(e.contains("mode is 0750") && e.contains("0700"), "{e}");
+        let file = dir.join("f");
+        std::fs::write(&file, "").unwrap();
+        let e = check_private(file.to_str().unwrap())
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("not a directory"), "{e}");
+        // A world-writable base must be sticky.
+        std::fs::set_permissions(&dir, std::fs::Permissions::from_mode(0o777)).unwrap();
+        let e = check_base(&d).unwrap_err().to_string();
+        assert!(e.contains("not sticky"), "{e}");
+        std::fs::set_permissions(&dir, std::fs::Permissions::from_mode(0o1777)).unwrap();
+        assert_eq!(check_base(&d), Ok(()));
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }
