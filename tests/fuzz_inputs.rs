@@ -160,13 +160,34 @@ fn mutated_scenarios_are_planned_or_refused_by_field() {
 
 #[test]
 fn mutated_graph_files_are_read_or_refused() {
-    let graph = topology::generate::random_regular(20, 6, 1051, Default::default())
-        .expect("graph")
-        .to_json();
+    let g = topology::generate::random_regular(20, 6, 1051, Default::default()).expect("graph");
+    // The three formats `Graph::parse` reads: the project's, networkx's
+    // node-link JSON, an edge list.
+    let node_link = format!(
+        "{{\"directed\": false, \"multigraph\": false, \"graph\": {{}}, \"nodes\": [{}], \"edges\": [{}]}}",
+        (0..g.n())
+            .map(|i| format!("{{\"id\": {i}}}"))
+            .collect::<Vec<_>>()
+            .join(", "),
+        g.edges()
+            .iter()
+            .map(|(i, j)| format!("{{\"source\": {i}, \"target\": {j}}}"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
+    let edge_list: String = g
+        .edges()
+        .iter()
+        .map(|(i, j)| format!("{i} {j} {{}}\n"))
+        .collect();
+    let formats = [g.to_json(), node_link, edge_list];
+    for f in &formats {
+        assert_eq!(topology::Graph::parse(f).expect("unmutated"), g);
+    }
     let mut rng = Rng::new(7);
     let (mut read, mut refused) = (0, 0);
-    for round in 0..1000 {
-        let mut case = graph.clone();
+    for round in 0..1200 {
+        let mut case = formats[round % formats.len()].clone();
         for _ in 0..1 + rng.index(3) {
             let at = rng.index(case.len());
             let at = (0..=at)
@@ -192,7 +213,7 @@ fn mutated_graph_files_are_read_or_refused() {
                 _ => case.truncate(at),
             }
         }
-        let outcome = catch_unwind(|| topology::Graph::from_json(&case));
+        let outcome = catch_unwind(|| topology::Graph::parse(&case));
         match outcome {
             Err(_) => panic!("round {round} panicked on:\n{case}"),
             Ok(Ok(_)) => read += 1,
@@ -202,5 +223,5 @@ fn mutated_graph_files_are_read_or_refused() {
             }
         }
     }
-    assert!(refused > 500, "{read} read, {refused} refused");
+    assert!(refused > 500 && read > 50, "{read} read, {refused} refused");
 }

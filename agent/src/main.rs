@@ -9,7 +9,8 @@ use std::sync::atomic::AtomicBool;
 #[command(
     name = "agent",
     version,
-    about = "One agent of a grounding-swarm consensus network"
+    about = "One agent of a grounding-swarm consensus network",
+    after_help = "Example:\n  agent --swarm demo --id 3"
 )]
 struct Cli {
     /// Swarm to join.

@@ -10,7 +10,8 @@ use law::{Attack, AttackMode};
 #[command(
     name = "attacker",
     version,
-    about = "Inject grounding attacks into a running swarm"
+    about = "Inject grounding attacks into a running swarm",
+    after_help = "Example:\n  attacker --swarm demo --node 6 --at 50 freeze"
 )]
 pub struct Cli {
     /// The swarm to attack.
@@ -39,18 +40,27 @@ pub struct Cli {
 #[derive(Subcommand, Debug)]
 pub enum ModeArgs {
     /// Mode 1: x_i(k) = c from step `at` on (c: the state at `at` by default).
+    #[command(
+        after_help = "Example:\n  attacker --swarm demo --node 6 --at 50 freeze --value \"1,0\""
+    )]
     Freeze {
         /// c, e.g. "1.5,0".
         #[arg(long, allow_hyphen_values = true)]
         value: Option<String>,
     },
     /// Mode 2: u_i = 0, x_i(k+1) = Ā x_i(k) (Ā = A by default).
+    #[command(
+        after_help = "Example:\n  attacker --swarm demo --node 3 --at 60 cut-input --abar \"1,1;0,1\""
+    )]
     CutInput {
         /// Ā, rows separated by ';'.
         #[arg(long, allow_hyphen_values = true)]
         abar: Option<String>,
     },
     /// Mode 3: u_i = −K1 x_i + c1.
+    #[command(
+        after_help = "Example:\n  attacker --swarm demo --node 3 --at 60 hijack --k1 \"0.0157,0.1826\" --c1 1"
+    )]
     Hijack {
         /// K1, e.g. "0.0157,0.1826".
         #[arg(long, allow_hyphen_values = true)]
@@ -60,6 +70,9 @@ pub enum ModeArgs {
         c1: f64,
     },
     /// Not a grounding: an additive input w on steps [at, until].
+    #[command(
+        after_help = "Example:\n  attacker --swarm demo --node 3 --at 10 disturb --input 0.5 --until 20"
+    )]
     Disturb {
         /// w.
         #[arg(long, allow_hyphen_values = true)]
@@ -69,6 +82,7 @@ pub enum ModeArgs {
         until: u64,
     },
     /// End an attack: the agent returns to the consensus law.
+    #[command(after_help = "Example:\n  attacker --swarm demo --node 3 --at 90 release")]
     Release,
 }
 

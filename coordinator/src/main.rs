@@ -21,7 +21,8 @@ use viewer::report::summary_text;
 #[command(
     name = "coordinator",
     version,
-    about = "Drive a grounding-swarm consensus network"
+    about = "Drive a grounding-swarm consensus network",
+    after_help = "Example:\n  coordinator run scenarios/network.toml --out runs/net"
 )]
 struct Cli {
     #[command(subcommand)]
@@ -31,18 +32,26 @@ struct Cli {
 #[derive(Subcommand)]
 enum Cmd {
     /// Run a scenario as real processes (one per agent) over iceoryx2.
+    #[command(after_help = "Example:\n  coordinator run scenarios/network.toml --out runs/net")]
     Run(RunArgs),
     /// Run a scenario in one process (the reference simulator).
+    #[command(
+        after_help = "Example:\n  coordinator simulate scenarios/network.toml --out runs/net-ref"
+    )]
     Simulate(SimArgs),
     /// Measure the runtime: steps/s, latency, CPU per agent-step, join time.
+    #[command(after_help = "Example:\n  coordinator bench --n 20,100 --steps 500")]
     Bench(BenchArgs),
     /// Validate a scenario and print "NAME N" (or JSON): nothing is created.
+    #[command(after_help = "Example:\n  coordinator check scenarios/network.toml")]
     Check(CheckArgs),
     /// Figures (PNG and SVG) and report.md of run directories; with --out, one
     /// figure comparing them (or, with --sweep, figure 5 from `topology sweep -o`).
+    #[command(after_help = "Example:\n  coordinator plot runs/net-ref")]
     Plot(PlotArgs),
     /// A run directory's figures as `key value` lines (or JSON): the network's
     /// numbers, events, rates, settling times — what the scripts check.
+    #[command(after_help = "Example:\n  coordinator metrics runs/net-ref --json")]
     Metrics(MetricsArgs),
 }
 

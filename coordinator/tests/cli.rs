@@ -238,3 +238,54 @@ fn a_directory_holding_another_run_is_refused_unless_forced_and_only_run_files_g
     );
     assert_eq!(std::fs::read(out.join("notes.txt")).expect("read"), b"mine");
 }
+
+#[test]
+fn a_scenario_takes_its_graph_in_networkx_formats_too() {
+    let dir = Scratch::new("nxgraph");
+    // A 10-cycle, as networkx writes it both ways.
+    let edges: Vec<(usize, usize)> = (0..10).map(|i| (i, (i + 1) % 10)).collect();
+    let edge_list: String = edges
+        .iter()
+        .map(|(i, j)| format!("{i} {j} {{}}\n"))
+        .collect();
+    let node_link = format!(
+        "{{\"directed\": false, \"multigraph\": false, \"graph\": {{}}, \"nodes\": [{}], \"edges\": [{}]}}",
+        (0..10)
+            .map(|i| format!("{{\"id\": {i}}}"))
+            .collect::<Vec<_>>()
+            .join(", "),
+        edges
+            .iter()
+            .map(|(i, j)| format!("{{\"source\": {i}, \"target\": {j}}}"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
+    for (file, text) in [("ring.txt", edge_list), ("ring.json", node_link)] {
+        dir.file(file, &text);
+        let sc = dir.file(
+            "s.toml",
+            &format!(
+                "name = \"nxring\"\nsteps = 5\n[graph]\nfile = \"{file}\"\n[dynamics]\n\
+                 a = [[1.0, 1.0], [0.0, 1.0]]\nb = [0.0, 1.0]\nk = [0.0476, 0.2036]\n\
+                 [initial]\nseed = 7\nscale = 5.0\n"
+            ),
+        );
+        let (code, stdout, err) = coordinator(&["check", sc.to_str().expect("utf-8"), "--json"]);
+        assert_eq!(code, Some(0), "{file}: {err}");
+        let facts: serde_json::Value = serde_json::from_str(&stdout).expect("json");
+        assert_eq!(facts["n_agents"], 10, "{file}: {facts}");
+    }
+    // A bad one is named by the scenario's field.
+    dir.file("bad.txt", "0 1\n1 two\n");
+    let sc = dir.file(
+        "s.toml",
+        "name = \"nxring\"\nsteps = 5\n[graph]\nfile = \"bad.txt\"\n[dynamics]\n\
+         a = [[1.0, 1.0], [0.0, 1.0]]\nb = [0.0, 1.0]\n[initial]\nseed = 7\nscale = 5.0\n",
+    );
+    let (code, _, err) = coordinator(&["check", sc.to_str().expect("utf-8")]);
+    assert_eq!(code, Some(2), "{err}");
+    assert!(
+        err.contains("graph.file") && err.contains("line 2"),
+        "{err}"
+    );
+}

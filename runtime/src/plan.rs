@@ -93,7 +93,7 @@ fn build_graph(ls: &LoadedScenario) -> Result<Graph, ScenarioError> {
             let path = ls.resolve(file);
             let text = rundir::files::read_bounded(&path, rundir::files::MAX_INPUT_FILE)
                 .map_err(|e| ls.error("graph.file", format!("{}: {e}", path.display())))?;
-            Graph::from_json(&text).map_err(|e| ls.error("graph.file", e.to_string()))?
+            Graph::parse(&text).map_err(|e| ls.error("graph.file", e.to_string()))?
         }
         (None, Some(n), Some(d)) => {
             // The runtime's limits before any work: a huge n is refused at once.

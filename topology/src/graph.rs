@@ -1,7 +1,11 @@
-//! Undirected simple graphs with 0-based node ids, their JSON file format, and the
+//! Undirected simple graphs with 0-based node ids, their file formats, and the
 //! checks every other module relies on (simple, in range, connected).
 //!
-//! File format, everywhere in the project: `{"n": N, "edges": [[i, j], ...]}`.
+//! The project's file format, everywhere it writes one: `{"n": N, "edges":
+//! [[i, j], ...]}`. [`Graph::parse`] also reads the formats of the tools people
+//! already use: networkx's node-link JSON (`networkx.node_link_data`, with
+//! `edges` or the older `links`) and plain edge lists (`networkx.write_edgelist`:
+//! one `i j` per line).
 
 use crate::error::{Error, Result};
 use serde::{Deserialize, Serialize};
@@ -22,6 +26,36 @@ pub struct Graph {
 struct GraphFile {
     n: usize,
     edges: Vec<[usize; 2]>,
+}
+
+/// networkx's node-link JSON, as much of it as a graph here needs.
+#[derive(Debug, Deserialize)]
+struct NodeLink {
+    #[serde(default)]
+    directed: bool,
+    #[serde(default)]
+    multigraph: bool,
+    nodes: Vec<NodeLinkNode>,
+    /// `edges` since networkx 3.6, `links` before.
+    #[serde(alias = "links")]
+    edges: Vec<NodeLinkEdge>,
+}
+
+#[derive(Debug, Deserialize)]
+struct NodeLinkNode {
+    id: serde_json::Value,
+}
+
+#[derive(Debug, Deserialize)]
+struct NodeLinkEdge {
+    source: serde_json::Value,
+    target: serde_json::Value,
+}
+
+/// Whether a JSON object's text has the key `key` (a cheap look, before a
+/// full parse decides).
+fn has_key(text: &str, key: &str) -> bool {
+    text.contains(&format!("\"{key}\""))
 }
 
 /// The largest graph any function here builds: a hundred times the largest the
@@ -88,7 +122,127 @@ impl Graph {
         })
     }
 
-    /// Parses the JSON file format.
+    /// Parses a graph in any format this project reads, told apart by its
+    /// content: the project's JSON (`{"n", "edges"}`), networkx's node-link
+    /// JSON (an object with `nodes`), or an edge list (anything else).
+    pub fn parse(text: &str) -> Result<Self> {
+        let t = text.trim_start();
+        if !t.starts_with('{') {
+            return Self::from_edge_list(text);
+        }
+        match Self::from_json(text) {
+            Err(Error::GraphFormat(_)) if has_key(t, "nodes") => Self::from_node_link(text),
+            other => other,
+        }
+    }
+
+    /// Parses networkx's node-link JSON (`networkx.node_link_data(G)`): an
+    /// undirected, simple graph. Node ids 0..n−1 (in any order) are kept; any
+    /// other ids (strings, or numbers that are not 0..n−1) are numbered in the
+    /// order of `nodes`. Node and edge attributes are ignored.
+    pub fn from_node_link(text: &str) -> Result<Self> {
+        let f: NodeLink = serde_json::from_str(text)
+            .map_err(|e| Error::GraphFormat(format!("node-link JSON: {e}")))?;
+        if f.directed {
+            return Err(Error::GraphFormat(
+                "node-link JSON: \"directed\": true; the consensus law runs on undirected graphs"
+                    .into(),
+            ));
+        }
+        if f.multigraph {
+            return Err(Error::GraphFormat(
+                "node-link JSON: \"multigraph\": true; a graph here has at most one edge per pair"
+                    .into(),
+            ));
+        }
+        let n = f.nodes.len();
+        check_sizes(n, Some(f.edges.len()))?;
+        let ints: Option<Vec<usize>> = f
+            .nodes
+            .iter()
+            .map(|v| v.id.as_u64().and_then(|i| usize::try_from(i).ok()))
+            .collect();
+        let identity = ints.as_ref().is_some_and(|ids| {
+            let mut seen = vec![false; n];
+            ids.iter()
+                .all(|&i| i < n && !std::mem::replace(&mut seen[i], true))
+        });
+        let mut index = std::collections::HashMap::with_capacity(n);
+        for (k, v) in f.nodes.iter().enumerate() {
+            let key = v.id.to_string();
+            let id = match (&ints, identity) {
+                (Some(ids), true) => ids[k],
+                _ => k,
+            };
+            if index.insert(key.clone(), id).is_some() {
+                return Err(Error::GraphFormat(format!(
+                    "node-link JSON: node {key} is listed twice"
+                )));
+            }
+        }
+        let id_of = |v: &serde_json::Value| {
+            index.get(&v.to_string()).copied().ok_or_else(|| {
+                Error::GraphFormat(format!(
+                    "node-link JSON: an edge names node {v}, which is not in \"nodes\""
+                ))
+            })
+        };
+        let edges = f
+            .edges
+            .iter()
+            .map(|e| Ok((id_of(&e.source)?, id_of(&e.target)?)))
+            .collect::<Result<Vec<_>>>()?;
+        Graph::from_edges(n, &edges)
+    }
+
+    /// Parses an edge list: one edge `i j` per line (spaces, tabs or a comma
+    /// between), `#` starting a comment, blank lines ignored, and networkx's
+    /// empty attribute dict `{}` after an edge allowed (anything else after it —
+    /// a weight — is refused: edges here carry none). N is the largest id + 1.
+    pub fn from_edge_list(text: &str) -> Result<Self> {
+        let mut edges = Vec::new();
+        let mut n = 0usize;
+        for (k, raw) in text.lines().enumerate() {
+            let line = raw.split('#').next().unwrap_or("").trim();
+            if line.is_empty() {
+                continue;
+            }
+            let bad = |why: &str| {
+                Error::GraphFormat(format!("edge list, line {}: {why}: {raw:?}", k + 1))
+            };
+            let mut fields = line
+                .split(|c: char| c.is_whitespace() || c == ',')
+                .filter(|f| !f.is_empty());
+            let mut id = || -> Result<usize> {
+                fields
+                    .next()
+                    .ok_or_else(|| bad("an edge needs two node ids"))?
+                    .parse::<usize>()
+                    .map_err(|_| bad("a node id is a non-negative integer"))
+            };
+            let (i, j) = (id()?, id()?);
+            let rest: String = fields.collect::<Vec<_>>().join("");
+            if !(rest.is_empty() || rest == "{}") {
+                return Err(bad(
+                    "only 'i j' per line (edges here have no weight or attributes)",
+                ));
+            }
+            if i.max(j) >= MAX_NODES {
+                return Err(Error::TooManyNodes {
+                    n: i.max(j) + 1,
+                    max: MAX_NODES,
+                });
+            }
+            n = n.max(i.max(j) + 1);
+            edges.push((i, j));
+        }
+        if edges.is_empty() {
+            return Err(Error::GraphFormat("edge list: no edge in it".into()));
+        }
+        Graph::from_edges(n, &edges)
+    }
+
+    /// Parses the project's JSON file format.
     pub fn from_json(text: &str) -> Result<Self> {
         let f: GraphFile =
             serde_json::from_str(text).map_err(|e| Error::GraphFormat(e.to_string()))?;
@@ -290,6 +444,86 @@ mod tests {
     }
 
     use super::*;
+
+    /// The 4-cycle 0-1-2-3-0, as networkx writes it.
+    const NX_36: &str = r#"{"directed": false, "multigraph": false, "graph": {}, "nodes": [{"id": 0}, {"id": 1}, {"id": 2}, {"id": 3}], "edges": [{"source": 0, "target": 1}, {"source": 1, "target": 2}, {"source": 2, "target": 3}, {"source": 3, "target": 0}]}"#;
+
+    #[test]
+    fn reads_networkx_node_link_json_and_edge_lists() {
+        let c4 = Graph::from_edges(4, &[(0, 1), (1, 2), (2, 3), (0, 3)]).unwrap();
+        assert_eq!(Graph::parse(NX_36).unwrap(), c4);
+        // networkx before 3.6 wrote `links`; node attributes are ignored.
+        let old = NX_36
+            .replace("\"edges\"", "\"links\"")
+            .replace("{\"id\": 2}", "{\"id\": 2, \"color\": \"red\"}");
+        assert_eq!(Graph::parse(&old).unwrap(), c4);
+        // Ids 0..n−1 in any order keep their numbers; others take their place in `nodes`.
+        let shuffled = NX_36.replace(
+            "[{\"id\": 0}, {\"id\": 1}, {\"id\": 2}, {\"id\": 3}]",
+            "[{\"id\": 3}, {\"id\": 1}, {\"id\": 0}, {\"id\": 2}]",
+        );
+        assert_eq!(Graph::parse(&shuffled).unwrap(), c4);
+        let named = r#"{"nodes": [{"id": "a"}, {"id": "b"}, {"id": "c"}], "links": [{"source": "a", "target": "b"}, {"source": "c", "target": "b"}]}"#;
+        assert_eq!(
+            Graph::parse(named).unwrap(),
+            Graph::from_edges(3, &[(0, 1), (1, 2)]).unwrap()
+        );
+        // networkx.write_edgelist, with and without its attribute dicts; comments.
+        for text in [
+            "0 1 {}\n1 2 {}\n2 3 {}\n3 0 {}\n",
+            "# a 4-cycle\n0 1\n1,2\n\n2\t3  # the third\n3 0\n",
+        ] {
+            assert_eq!(Graph::parse(text).unwrap(), c4, "{text:?}");
+        }
+        // The project's own format is unchanged.
+        assert_eq!(Graph::parse(&c4.to_json()).unwrap(), c4);
+    }
+
+    #[test]
+    fn bad_node_link_and_edge_list_input_is_named() {
+        let cases = [
+            (
+                NX_36.replace("\"directed\": false", "\"directed\": true"),
+                "directed",
+            ),
+            (
+                NX_36.replace("\"multigraph\": false", "\"multigraph\": true"),
+                "multigraph",
+            ),
+            (
+                NX_36.replace(
+                    "{\"source\": 3, \"target\": 0}",
+                    "{\"source\": 3, \"target\": 9}",
+                ),
+                "names node 9, which is not in \"nodes\"",
+            ),
+            (
+                NX_36.replace("{\"id\": 3}", "{\"id\": 2}"),
+                "node 2 is listed twice",
+            ),
+            (
+                NX_36.replace("\"target\": 1}", "\"target\": 0}"),
+                "self-loop",
+            ),
+            (
+                "0 1\n1 x\n".to_string(),
+                "line 2: a node id is a non-negative integer",
+            ),
+            ("0 1 2.5\n".to_string(), "line 1: only 'i j' per line"),
+            ("0\n".to_string(), "line 1: an edge needs two node ids"),
+            ("# nothing\n".to_string(), "no edge in it"),
+            ("0 1\n1 0\n".to_string(), "edge [0, 1] is listed twice"),
+        ];
+        for (text, want) in cases {
+            let e = Graph::parse(&text).unwrap_err().to_string();
+            assert!(
+                e.to_lowercase().contains(&want.to_lowercase()),
+                "{text:?}: {e}"
+            );
+        }
+        let e = Graph::parse("0 99999999999\n").unwrap_err();
+        assert!(matches!(e, Error::TooManyNodes { .. }), "{e}");
+    }
 
     #[test]
     fn rejects_bad_edges_naming_them() {

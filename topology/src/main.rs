@@ -14,7 +14,8 @@ use topology::{Dynamics, Error, Graph, GroundSet, Method, cheeger, countermeasur
 #[command(
     name = "topology",
     version,
-    about = "Grounding analysis of consensus networks"
+    about = "Grounding analysis of consensus networks",
+    after_help = "Example:\n  topology analyze --graph g.json --ground 0 --a \"1.07,1;0,1\" --b \"0;1\""
 )]
 struct Cli {
     #[command(subcommand)]
@@ -24,16 +25,30 @@ struct Cli {
 #[derive(Subcommand)]
 enum Cmd {
     /// Generate a graph and write it in the JSON file format.
+    #[command(after_help = "Example:\n  topology generate --n 20 --d 6 --seed 1051 -o g.json")]
     Generate(GenerateArgs),
     /// Spectra, eigenratios, consensusability, gain radii and the countermeasure.
+    #[command(
+        after_help = "Example:\n  topology analyze --graph g.json --ground 0 --a \"1.07,1;0,1\" --b \"0;1\""
+    )]
     Analyze(AnalyzeArgs),
     /// Design a gain K (leaderless, grounded or robust).
+    #[command(
+        after_help = "Example:\n  topology design --graph g.json --a \"1.07,1;0,1\" --b \"0;1\""
+    )]
     Design(DesignArgs),
     /// Choose extra nodes to ground until the network is consensusable again.
+    #[command(
+        after_help = "Example:\n  topology countermeasure --graph g.json --ground 0 --a \"1.07,1;0,1\" --b \"0;1\""
+    )]
     Countermeasure(CountermeasureArgs),
     /// The exact Cheeger constant (n ≤ 24) and the paper's bounds.
+    #[command(after_help = "Example:\n  topology cheeger --graph g.json")]
     Cheeger(CheegerArgs),
     /// Figure 5: eigenratio against N, nongrounded vs grounded, medians over seeds.
+    #[command(
+        after_help = "Example:\n  topology sweep --d 4 --n 10,20,50 --seeds 5 --nodes 8 -o sweep.json"
+    )]
     Sweep(SweepArgs),
 }
 
@@ -314,7 +329,7 @@ fn read_graph(path: &str) -> Result<Graph> {
     if text.len() as u64 > MAX_GRAPH_FILE {
         anyhow::bail!("{what} is larger than {MAX_GRAPH_FILE} bytes");
     }
-    Graph::from_json(&text).with_context(|| format!("in {path}"))
+    Graph::parse(&text).with_context(|| format!("in {path}"))
 }
 
 fn dynamics(d: &DynArgs) -> Result<Option<Dynamics>> {
