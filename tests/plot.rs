@@ -134,9 +134,9 @@ fn a_run_directory_gets_valid_png_and_svg_figures_and_a_report() {
     let dir = reference_run(&s, "ref");
     let listed = ok("coordinator", &["plot", dir.to_str().expect("utf-8")]);
     for (stem, w, h, says) in [
-        ("states", 1200, 820, "step k"),
-        ("disagreement", 1200, 560, "freeze [0] (k = 50)"),
-        ("network", 900, 960, "attacked [0]"),
+        ("states", 1200, 900, "freeze [0] (k = 50)"),
+        ("disagreement", 1200, 600, "freeze [0] (k = 50)"),
+        ("network", 900, 960, "attacked: 0"),
     ] {
         let png = dir.join(format!("{stem}.png"));
         let svg = dir.join(format!("{stem}.svg"));
@@ -157,6 +157,14 @@ fn a_run_directory_gets_valid_png_and_svg_figures_and_a_report() {
         "| 51 | identified | node 0",
         "grounded [7] more",
         "![network](network.png)",
+        // Enough to make the run again from the report alone.
+        "## Reproducing this run",
+        "| A | [[1.07, 1], [0, 1]] |",
+        "(designed by topology: leaderless",
+        "random 6-regular, N = 20, seed 1051",
+        "seed 7 |",
+        "| attack order #0 | freeze on nodes [0], from the scenario's attack 0, applied from step 50 |",
+        "name = \"",
     ] {
         assert!(report.contains(must), "report.md lacks {must:?}:\n{report}");
     }
@@ -193,11 +201,11 @@ fn runs_side_by_side_and_the_eigenratio_sweep() {
     );
     // Two panels side by side.
     let png = PathBuf::from(format!("{stem_s}.png"));
-    let px = png_pixels(&png, 1400, 480);
+    let px = png_pixels(&png, 1400, 530);
     assert_drawn(&png, &px, RED, "the attacked node");
-    assert_svg(&PathBuf::from(format!("{stem_s}.svg")), 1400, 480, "second");
+    assert_svg(&PathBuf::from(format!("{stem_s}.svg")), 1400, 530, "second");
     let dis = PathBuf::from(format!("{stem_s}-disagreement.png"));
-    png_pixels(&dis, 1200, 560);
+    png_pixels(&dis, 1200, 600);
 
     let sweep = s.0.join("sweep.json");
     ok(

@@ -46,6 +46,19 @@ pub struct Scenario {
     /// The paper's numbers for this scenario, set beside the run's in `report.md`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub paper: Option<PaperSpec>,
+    /// What the state components and a step are, for the figures' axes.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub plot: Option<PlotSpec>,
+}
+
+/// `[plot]`: what the numbers mean, for the figures' axes.
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq, Default)]
+#[serde(deny_unknown_fields)]
+pub struct PlotSpec {
+    /// A name for each state component, with its unit ("velocity (m/s)").
+    pub states: Option<Vec<String>>,
+    /// What one step is ("0.1 s"), shown on the time axes.
+    pub step: Option<String>,
 }
 
 /// `[paper]`: what the paper reports for the experiment a scenario reproduces. Its

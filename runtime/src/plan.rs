@@ -286,6 +286,14 @@ impl Plan {
             Some(f) => rows(ls, "formation.offsets", &f.offsets, n_agents, dim)?,
             None => vec![[0.0; MAX_DIM]; n_agents],
         };
+        if let Some(names) = s.plot.as_ref().and_then(|p| p.states.as_ref())
+            && names.len() != dim
+        {
+            return Err(ls.error(
+                "plot.states",
+                format!("{} names for a state of dimension {dim}", names.len()),
+            ));
+        }
 
         let mut a = [0.0; MAX_DIM * MAX_DIM];
         for r in 0..dim {

@@ -88,7 +88,7 @@ pub fn plot(
                 })
                 .collect();
             let title = title.map_or_else(
-                || format!("state x{component}, deviation from the agents' mean"),
+                || format!("state x{component}, each panel's deviation as its axis says"),
                 str::to_string,
             );
             files.extend(crate::plot::plot_compare(

@@ -139,6 +139,34 @@ const RUNS: [RGBColor; 4] = [
     RGBColor(23, 170, 190),
 ];
 
+/// Shades for several nodes of one role, so that each has its own colour: reds
+/// for attacked nodes, greens for defensively grounded ones, purples for
+/// disturbed ones; the first of each is the role's colour.
+const REDS: [RGBColor; 4] = [
+    ATTACKED,
+    RGBColor(150, 20, 80),
+    RGBColor(235, 105, 50),
+    RGBColor(110, 10, 10),
+];
+const GREENS: [RGBColor; 4] = [
+    DEFENDED,
+    RGBColor(120, 185, 30),
+    RGBColor(0, 120, 120),
+    RGBColor(60, 90, 20),
+];
+const PURPLES: [RGBColor; 3] = [DISTURBED, RGBColor(190, 90, 200), RGBColor(70, 30, 120)];
+
+/// `c` at opacity `a` over white, as an opaque colour.
+fn lighter(c: RGBColor, a: f64) -> RGBColor {
+    let m = |v: u8| (a * v as f64 + (1.0 - a) * 255.0).round() as u8;
+    RGBColor(m(c.0), m(c.1), m(c.2))
+}
+
+/// The colour of the `k`-th node of a role.
+fn shade(shades: &[RGBColor], k: usize) -> RGBColor {
+    shades[k % shades.len()]
+}
+
 fn marker_color(k: MarkerKind) -> RGBColor {
     match k {
         MarkerKind::Attack => ATTACKED,
@@ -200,9 +228,8 @@ fn draw_states_panel<DB: DrawingBackend>(
     run: &RunData,
     c: usize,
     caption: &str,
-    legend: bool,
 ) -> Result<(), String> {
-    let dev = run.deviation(c);
+    let (dev, y_desc) = run.deviation_for_plot(c);
     let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
     for v in dev.iter().flatten() {
         if v.is_finite() {
@@ -212,60 +239,99 @@ fn draw_states_panel<DB: DrawingBackend>(
     }
     let (lo, hi) = padded(lo, hi, false);
     let steps = run.steps().max(1) as f64;
-    let mut chart = ChartBuilder::on(area)
-        .caption(caption, font(20))
-        .margin(12)
-        .x_label_area_size(40)
-        .y_label_area_size(70)
+    let n = run.n;
+    // Each node of a role its own shade, so that two of them can be told apart.
+    let special: Vec<(usize, RGBColor, &str)> = [
+        (&run.disturbed, &PURPLES[..], "disturbed"),
+        (&run.defended, &GREENS[..], "grounded by the defender"),
+        (&run.attacked, &REDS[..], "attacked"),
+    ]
+    .into_iter()
+    .flat_map(|(set, shades, what)| {
+        set.iter()
+            .filter(|&&i| i < n)
+            .enumerate()
+            .map(move |(k, &i)| (i, shade(shades, k), what))
+    })
+    .collect();
+    let mut keys = vec![Key::new("honest agents", HONEST, 2)];
+    keys.extend(
+        special
+            .iter()
+            .map(|&(i, color, what)| Key::new(format!("node {i} ({what})"), color, 3)),
+    );
+    const Y_AREA: i32 = 70;
+    let frame = Frame::new(area.dim_in_pixel().0, Y_AREA, steps, &run.markers, keys);
+    let body = Frame::captioned(area, caption, 20)?;
+    let mut chart = frame
+        .builder(&body, Y_AREA)
         .build_cartesian_2d(0f64..steps, lo..hi)
         .map_err(de)?;
-    draw_mesh(&mut chart, "step k", &format!("x{} − mean", c + 1), false)?;
-    let n = run.n;
-    let mut honest_labelled = false;
+    draw_mesh(&mut chart, &run.step_label(), &y_desc, (false, false))?;
     // Honest agents first, so the attacked and defended ones are drawn on top.
-    for i in (0..n).filter(|i| {
-        !run.attacked.contains(i) && !run.defended.contains(i) && !run.disturbed.contains(i)
-    }) {
-        let series = chart
+    for i in (0..n).filter(|i| special.iter().all(|s| s.0 != *i)) {
+        chart
             .draw_series(LineSeries::new(
                 dev.iter().enumerate().map(|(k, row)| (k as f64, row[i])),
                 HONEST.mix(0.55).stroke_width(1),
             ))
             .map_err(de)?;
-        if !honest_labelled {
-            honest_labelled = true;
-            series.label("honest agents").legend(|(x, y)| {
-                PathElement::new(vec![(x, y), (x + 20, y)], HONEST.stroke_width(2))
-            });
-        }
     }
-    for (set, color, what) in [
-        (&run.disturbed, DISTURBED, "disturbed"),
-        (&run.defended, DEFENDED, "grounded by the defender"),
-        (&run.attacked, ATTACKED, "attacked"),
-    ] {
-        for &i in set.iter() {
-            if i >= n {
-                continue;
-            }
-            chart
-                .draw_series(LineSeries::new(
-                    dev.iter().enumerate().map(|(k, row)| (k as f64, row[i])),
-                    color.stroke_width(2),
-                ))
-                .map_err(de)?
-                .label(format!("node {i} ({what})"))
-                .legend(move |(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(3))
-                });
-        }
+    for &(i, color, _) in &special {
+        chart
+            .draw_series(LineSeries::new(
+                dev.iter().enumerate().map(|(k, row)| (k as f64, row[i])),
+                color.stroke_width(2),
+            ))
+            .map_err(de)?;
     }
-    draw_markers(&mut chart, &run.markers, lo, hi, false)?;
-    if legend {
-        // Upper right: the markers' labels sit at the top left, near the events.
-        draw_legend(&mut chart, SeriesLabelPosition::UpperRight)?;
+    frame.draw(&body, &mut chart, lo, hi)
+}
+
+/// A linear axis's number, with as many decimals as the axis's span needs and
+/// none trailing ("1200", "0.25", "−50").
+fn linear_label(v: f64, span: f64) -> String {
+    let decimals = if span > 0.0 && span.is_finite() {
+        (1.0 - (span / 10.0).log10().floor()).clamp(0.0, 12.0) as usize
+    } else {
+        0
+    };
+    let mut t = format!("{v:.decimals$}");
+    if t.contains('.') {
+        t = t.trim_end_matches('0').trim_end_matches('.').to_string();
     }
-    Ok(())
+    if t == "-0" {
+        t = "0".into();
+    }
+    t.replace('-', "−")
+}
+
+/// A log axis's number as a power of ten: "10⁻³", or "2×10⁻³" between powers.
+fn log_label(v: f64) -> String {
+    if !(v > 0.0 && v.is_finite()) {
+        return String::new();
+    }
+    let mut e = v.log10().floor() as i32;
+    let mut m = (v / 10f64.powi(e)).round();
+    if m >= 10.0 {
+        m = 1.0;
+        e += 1;
+    }
+    const SUP: [char; 10] = ['⁰', '¹', '²', '³', '⁴', '⁵', '⁶', '⁷', '⁸', '⁹'];
+    let mut exp: String = e
+        .unsigned_abs()
+        .to_string()
+        .chars()
+        .map(|c| SUP[c.to_digit(10).unwrap_or(0) as usize])
+        .collect();
+    if e < 0 {
+        exp.insert(0, '⁻');
+    }
+    if m == 1.0 {
+        format!("10{exp}")
+    } else {
+        format!("{m:.0}×10{exp}")
+    }
 }
 
 /// The width in pixels of `text` at `size` points in DejaVu Sans, near enough for
@@ -275,27 +341,37 @@ fn label_width(text: &str, size: u32) -> i32 {
 }
 
 /// Axes, grid and their labels, alike in every figure: numbers of the x axis as
-/// integers, of a log y axis in powers of ten.
+/// integers, of a linear y axis with the decimals its span needs, of a log y
+/// axis in powers of ten.
 fn draw_mesh<DB, X, Y>(
     chart: &mut ChartContext<'_, DB, Cartesian2d<X, Y>>,
     x_desc: &str,
     y_desc: &str,
-    y_log: bool,
+    (x_log, y_log): (bool, bool),
 ) -> Result<(), String>
 where
     DB: DrawingBackend,
     X: Ranged<ValueType = f64> + plotters::coord::ranged1d::ValueFormatter<f64>,
     Y: Ranged<ValueType = f64> + plotters::coord::ranged1d::ValueFormatter<f64>,
 {
+    let y = chart.y_range();
+    let span = (y.end - y.start).abs();
+    let linear = move |v: &f64| linear_label(*v, span);
     let mut mesh = chart.configure_mesh();
     mesh.x_desc(x_desc)
         .y_desc(y_desc)
-        .x_label_formatter(&|v| format!("{v:.0}"))
         .label_style(font(14))
         .axis_desc_style(font(16))
         .light_line_style(RGBColor(235, 235, 235));
+    if x_log {
+        mesh.x_label_formatter(&|v| format!("{v:.0}"));
+    } else {
+        mesh.x_label_formatter(&|v| linear_label(*v, 100.0));
+    }
     if y_log {
-        mesh.y_label_formatter(&|v| format!("{v:.0e}"));
+        mesh.y_label_formatter(&|v| log_label(*v));
+    } else {
+        mesh.y_label_formatter(&linear);
     }
     mesh.draw().map_err(de)
 }
@@ -315,67 +391,215 @@ fn draw_legend<'a, DB: DrawingBackend + 'a, CT: plotters::coord::CoordTranslate>
         .map_err(de)
 }
 
-/// Vertical lines at the markers' steps, labelled at the top.
-fn draw_markers<DB: DrawingBackend, Y>(
-    chart: &mut ChartContext<'_, DB, Cartesian2d<plotters::coord::types::RangedCoordf64, Y>>,
-    markers: &[Marker],
-    lo: f64,
-    hi: f64,
-    log: bool,
-) -> Result<(), String>
-where
-    Y: Ranged<ValueType = f64>,
-{
-    let mut last_label_at: Option<f64> = None;
-    let mut row = 0;
-    for m in markers {
-        let x = m.step as f64;
-        let color = marker_color(m.kind);
-        chart
-            .draw_series(std::iter::once(PathElement::new(
-                vec![(x, lo), (x, hi)],
-                color.stroke_width(2),
-            )))
-            .map_err(de)?;
-        // Labels of nearby markers are stacked so they do not overprint.
-        let span = chart.x_range().end - chart.x_range().start;
-        row = match last_label_at {
-            Some(p) if (x - p).abs() < 0.12 * span => row + 1,
-            _ => 0,
-        };
-        last_label_at = Some(x);
-        let frac = 0.97 - 0.07 * row as f64;
-        let y = if log {
-            (lo.ln() + frac * (hi.ln() - lo.ln())).exp()
-        } else {
-            lo + frac * (hi - lo)
-        };
-        // Offset in pixels, so the label clears its line at any zoom; on a
-        // light box, so curves behind it do not strike it through.
-        let text = format!("{} (k = {})", m.label, m.step);
-        chart
-            .draw_series(std::iter::once(
-                EmptyElement::at((x, y))
-                    + Rectangle::new(
-                        [(3, -1), (9 + label_width(&text, 14), 16)],
-                        WHITE.mix(0.8).filled(),
-                    )
-                    + Text::new(text, (6, 0), font(14).color(&color)),
+/// One entry of a legend drawn below a plot, outside the data.
+struct Key {
+    label: String,
+    color: RGBColor,
+    width: u32,
+    dashed: bool,
+}
+
+impl Key {
+    fn new(label: impl Into<String>, color: RGBColor, width: u32) -> Key {
+        Key {
+            label: label.into(),
+            color,
+            width,
+            dashed: false,
+        }
+    }
+    fn pixels(&self) -> i32 {
+        28 + label_width(&self.label, 14)
+    }
+}
+
+/// A row of 14-point text.
+const ROW: i32 = 18;
+/// Space around a chart.
+const MARGIN: i32 = 12;
+
+/// Places labels of widths `widths`, each starting at `starts[i]` (kept within
+/// `left..right`), in the first row where it clears the labels before it by
+/// `gap`: each label's row and x. Labels of events close in time go in rows
+/// above one another instead of over one another.
+fn place(starts: &[i32], widths: &[i32], left: i32, right: i32, gap: i32) -> Vec<(usize, i32)> {
+    let mut free: Vec<i32> = Vec::new();
+    starts
+        .iter()
+        .zip(widths)
+        .map(|(&x0, &w)| {
+            let x = x0.min(right - w).max(left);
+            let row = free.iter().position(|&f| f <= x).unwrap_or_else(|| {
+                free.push(i32::MIN);
+                free.len() - 1
+            });
+            free[row] = x + w + gap;
+            (row, x)
+        })
+        .collect()
+}
+
+/// Lays items of widths `widths` out left to right from `left`, wrapping at
+/// `right`: each item's row and x.
+fn flow(widths: &[i32], left: i32, right: i32, gap: i32) -> Vec<(usize, i32)> {
+    let (mut row, mut x) = (0, left);
+    widths
+        .iter()
+        .map(|&w| {
+            if x > left && x + w > right {
+                row += 1;
+                x = left;
+            }
+            let at = (row, x);
+            x += w + gap;
+            at
+        })
+        .collect()
+}
+
+fn rows(placed: &[(usize, i32)]) -> i32 {
+    placed.iter().map(|p| p.0 as i32 + 1).max().unwrap_or(0)
+}
+
+/// Where a time-axis chart's events and legend go: the events' labels in a band
+/// between the caption and the plot, the legend in rows below the x axis — never
+/// over the data.
+struct Frame {
+    markers: Vec<(Marker, String)>,
+    labels: Vec<(usize, i32)>,
+    keys: Vec<Key>,
+    key_at: Vec<(usize, i32)>,
+    band: i32,
+    legend: i32,
+}
+
+impl Frame {
+    /// The frame of a chart `width` pixels wide whose y labels take `y_area`,
+    /// over `steps` steps.
+    fn new(width: u32, y_area: i32, steps: f64, markers: &[Marker], keys: Vec<Key>) -> Frame {
+        let (left, right) = (MARGIN + y_area, width as i32 - MARGIN);
+        let mut markers: Vec<Marker> = markers.to_vec();
+        markers.sort_by_key(|m| m.step);
+        markers.dedup();
+        let markers: Vec<(Marker, String)> = markers
+            .into_iter()
+            .map(|m| {
+                let text = format!("{} (k = {})", m.label, m.step);
+                (m, text)
+            })
+            .collect();
+        let px = |k: u64| left + ((k as f64 / steps.max(1.0)) * (right - left) as f64) as i32;
+        let starts: Vec<i32> = markers.iter().map(|(m, _)| px(m.step) + 3).collect();
+        let widths: Vec<i32> = markers.iter().map(|(_, t)| label_width(t, 14)).collect();
+        let labels = place(&starts, &widths, left, right, 10);
+        let key_widths: Vec<i32> = keys.iter().map(Key::pixels).collect();
+        let key_at = flow(&key_widths, left, right, 18);
+        let band = rows(&labels) * ROW + if labels.is_empty() { 0 } else { 4 };
+        let legend = rows(&key_at) * ROW + if keys.is_empty() { 0 } else { 6 };
+        Frame {
+            markers,
+            labels,
+            keys,
+            key_at,
+            band,
+            legend,
+        }
+    }
+
+    /// Draws `caption` at the top of `area` and returns the area below it, for
+    /// [`Frame::builder`]: the band of event labels goes between the two.
+    fn captioned<DB: DrawingBackend>(
+        area: &DrawingArea<DB, Shift>,
+        caption: &str,
+        size: u32,
+    ) -> Result<DrawingArea<DB, Shift>, String> {
+        area.titled(caption, font(size)).map_err(de)
+    }
+
+    /// A chart builder on `body` (below the caption) that leaves the frame's room.
+    fn builder<'a, 'b, DB: DrawingBackend>(
+        &self,
+        body: &'a DrawingArea<DB, Shift>,
+        y_area: i32,
+    ) -> ChartBuilder<'a, 'b, DB> {
+        let mut b = ChartBuilder::on(body);
+        b.margin(MARGIN)
+            .margin_top(4 + self.band)
+            .margin_bottom(MARGIN + self.legend)
+            .x_label_area_size(40)
+            .y_label_area_size(y_area);
+        b
+    }
+
+    /// Draws the markers' lines in the plot, their labels in the band above it,
+    /// and the legend below the x axis.
+    fn draw<DB: DrawingBackend, Y>(
+        &self,
+        area: &DrawingArea<DB, Shift>,
+        chart: &mut ChartContext<'_, DB, Cartesian2d<plotters::coord::types::RangedCoordf64, Y>>,
+        lo: f64,
+        hi: f64,
+    ) -> Result<(), String>
+    where
+        Y: Ranged<ValueType = f64>,
+    {
+        for (m, _) in &self.markers {
+            let x = m.step as f64;
+            chart
+                .draw_series(std::iter::once(PathElement::new(
+                    vec![(x, lo), (x, hi)],
+                    marker_color(m.kind).stroke_width(2),
+                )))
+                .map_err(de)?;
+        }
+        let origin = area.get_base_pixel();
+        let plot = chart.plotting_area();
+        let top = plot.get_base_pixel().1 - origin.1;
+        let (_, height) = plot.dim_in_pixel();
+        let rows_above = rows(&self.labels);
+        for ((m, text), &(row, x)) in self.markers.iter().zip(&self.labels) {
+            // The x the layout chose (near the line, kept inside the figure).
+            let y = top - 2 - (rows_above - row as i32) * ROW;
+            area.draw(&Text::new(
+                text.clone(),
+                (x, y),
+                font(14).color(&marker_color(m.kind)),
             ))
             .map_err(de)?;
+        }
+        let below = top + height as i32 + 40;
+        for (k, &(row, x)) in self.keys.iter().zip(&self.key_at) {
+            let y = below + row as i32 * ROW + ROW / 2;
+            let style = k.color.stroke_width(k.width);
+            if k.dashed {
+                for s in [0, 9, 18] {
+                    area.draw(&PathElement::new(vec![(x + s, y), (x + s + 5, y)], style))
+                        .map_err(de)?;
+                }
+            } else {
+                area.draw(&PathElement::new(vec![(x, y), (x + 22, y)], style))
+                    .map_err(de)?;
+            }
+            area.draw(&Text::new(
+                k.label.clone(),
+                (x + 28, y),
+                font(14).pos(Pos::new(HPos::Left, VPos::Center)),
+            ))
+            .map_err(de)?;
+        }
+        Ok(())
     }
-    Ok(())
 }
 
 impl Figure for States<'_> {
     fn size(&self) -> (u32, u32) {
-        (1200, 60 + 380 * self.components.len() as u32)
+        (1200, 60 + 420 * self.components.len() as u32)
     }
     fn draw<DB: DrawingBackend>(&self, area: &DrawingArea<DB, Shift>) -> Result<(), String> {
         let area = area.titled(&self.title, font(24)).map_err(de)?;
         let panels = area.split_evenly((self.components.len(), 1));
         for (p, &c) in panels.iter().zip(&self.components) {
-            draw_states_panel(p, self.run, c, &format!("state x{}", c + 1), true)?;
+            draw_states_panel(p, self.run, c, &format!("state {}", self.run.state_name(c)))?;
         }
         Ok(())
     }
@@ -389,7 +613,7 @@ struct Disagreement<'a> {
 
 impl Figure for Disagreement<'_> {
     fn size(&self) -> (u32, u32) {
-        (1200, 560)
+        (1200, 600)
     }
     fn draw<DB: DrawingBackend>(&self, area: &DrawingArea<DB, Shift>) -> Result<(), String> {
         let (mut lo, mut hi) = (f64::INFINITY, 0f64);
@@ -407,20 +631,59 @@ impl Figure for Disagreement<'_> {
             (lo, hi) = (1e-3, 1.0);
         }
         let (lo, hi) = padded(lo, hi, true);
-        let mut chart = ChartBuilder::on(area)
-            .caption(&self.title, font(22))
-            .margin(12)
-            .x_label_area_size(40)
-            .y_label_area_size(80)
-            .build_cartesian_2d(0f64..steps, (lo..hi).log_scale())
-            .map_err(de)?;
-        draw_mesh(&mut chart, "step k", "disagreement D(k) = ‖e − 1⊗ē‖", true)?;
-        for (i, (r, label)) in self.runs.iter().enumerate() {
-            let color = if self.runs.len() == 1 {
+        let color_of = |i: usize| {
+            if self.runs.len() == 1 {
                 RGBColor(20, 20, 20)
             } else {
                 RUNS[i % RUNS.len()]
-            };
+            }
+        };
+        // A run that settled on a non-zero D (followers held by a frozen
+        // leader) converges in |D − D_end|: drawn dashed, as the rates are fitted.
+        let settled: Vec<Option<f64>> = self
+            .runs
+            .iter()
+            .map(|(r, _)| settled_value(&r.disagreement))
+            .collect();
+        let mut keys = Vec::new();
+        for (i, (_, label)) in self.runs.iter().enumerate() {
+            keys.push(Key::new(label.clone(), color_of(i), 3));
+            if settled[i].is_some() {
+                keys.push(Key {
+                    dashed: true,
+                    ..Key::new(
+                        format!("|D(k) − D(end)|, {label}"),
+                        lighter(color_of(i), 0.7),
+                        1,
+                    )
+                });
+            }
+        }
+        // Markers of every run, once per (kind, step).
+        let markers: Vec<Marker> = self
+            .runs
+            .iter()
+            .flat_map(|(r, _)| r.markers.iter().cloned())
+            .collect();
+        const Y_AREA: i32 = 80;
+        let frame = Frame::new(area.dim_in_pixel().0, Y_AREA, steps, &markers, keys);
+        let body = Frame::captioned(area, &self.title, 22)?;
+        let mut chart = frame
+            .builder(&body, Y_AREA)
+            .build_cartesian_2d(0f64..steps, (lo..hi).log_scale())
+            .map_err(de)?;
+        let step_label = self
+            .runs
+            .first()
+            .map_or_else(|| "step k".to_string(), |(r, _)| r.step_label());
+        draw_mesh(
+            &mut chart,
+            &step_label,
+            "disagreement D(k) = ‖e − 1⊗ē‖",
+            (false, true),
+        )?;
+        for (i, (r, _)) in self.runs.iter().enumerate() {
+            let color = color_of(i);
             chart
                 .draw_series(LineSeries::new(
                     r.disagreement
@@ -430,14 +693,8 @@ impl Figure for Disagreement<'_> {
                         .map(|(k, &d)| (k as f64, d)),
                     color.stroke_width(2),
                 ))
-                .map_err(de)?
-                .label(label.clone())
-                .legend(move |(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(3))
-                });
-            // A run that settled on a non-zero D (followers held by a frozen
-            // leader) converges in |D − D_end|: drawn dashed, as the rates are fitted.
-            if let Some(end) = settled_value(&r.disagreement) {
+                .map_err(de)?;
+            if let Some(end) = settled[i] {
                 // From the last event on: before it the dynamics were others.
                 let from = r.markers.iter().map(|m| m.step as usize).max().unwrap_or(0);
                 let pts: Vec<(f64, f64)> = r
@@ -455,24 +712,10 @@ impl Figure for Disagreement<'_> {
                         4,
                         color.mix(0.7).stroke_width(1),
                     ))
-                    .map_err(de)?
-                    .label(format!("|D(k) − D(end)|, {label}"))
-                    .legend(move |(x, y)| {
-                        PathElement::new(vec![(x, y), (x + 20, y)], color.mix(0.7).stroke_width(1))
-                    });
+                    .map_err(de)?;
             }
         }
-        // Markers of every run, once per (kind, step).
-        let mut markers: Vec<Marker> = self
-            .runs
-            .iter()
-            .flat_map(|(r, _)| r.markers.iter().cloned())
-            .collect();
-        markers.sort_by_key(|m| m.step);
-        markers.dedup_by(|a, b| a.step == b.step && a.kind == b.kind && a.label == b.label);
-        draw_markers(&mut chart, &markers, lo, hi, true)?;
-        draw_legend(&mut chart, SeriesLabelPosition::LowerRight)?;
-        Ok(())
+        frame.draw(&body, &mut chart, lo, hi)
     }
 }
 
@@ -516,14 +759,18 @@ impl Figure for Network<'_> {
             ))
             .map_err(de)?;
         }
-        for i in 0..n {
-            let color = if self.run.attacked.contains(&i) {
-                ATTACKED
-            } else if self.run.defended.contains(&i) {
-                DEFENDED
+        // Each attacked or defended node in its own shade, as in the states figure.
+        let role = |i: usize| {
+            if let Some(k) = self.run.attacked.iter().position(|&v| v == i) {
+                shade(&REDS, k)
+            } else if let Some(k) = self.run.defended.iter().position(|&v| v == i) {
+                shade(&GREENS, k)
             } else {
                 HONEST
-            };
+            }
+        };
+        for i in 0..n {
+            let color = role(i);
             let special = color != HONEST;
             let r = if special { node_r.max(9) } else { node_r };
             area.draw(&Circle::new(pos(i), r, color.filled()))
@@ -544,17 +791,26 @@ impl Figure for Network<'_> {
                     .map_err(de)?;
             }
         }
-        // Legend along the bottom.
+        // Legend along the bottom: one entry per coloured node (a role's shade
+        // when it has more than four).
         let y = h as i32 - 40;
         let mut x = 30;
-        for (color, text) in [
-            (HONEST, "honest agent".to_string()),
-            (ATTACKED, format!("attacked {:?}", self.run.attacked)),
-            (
-                DEFENDED,
-                format!("grounded by the defender {:?}", self.run.defended),
-            ),
+        let mut entries = vec![(HONEST, "honest agent".to_string())];
+        for (set, shades, what) in [
+            (&self.run.attacked, &REDS[..], "attacked"),
+            (&self.run.defended, &GREENS[..], "grounded by the defender"),
         ] {
+            if set.len() > 4 {
+                entries.push((shades[0], format!("{what} {set:?}")));
+            } else {
+                entries.extend(
+                    set.iter()
+                        .enumerate()
+                        .map(|(k, i)| (shade(shades, k), format!("{what}: {i}"))),
+                );
+            }
+        }
+        for (color, text) in entries {
             area.draw(&Circle::new((x, y), 8, color.filled()))
                 .map_err(de)?;
             area.draw(&Text::new(
@@ -649,7 +905,7 @@ impl Figure for EigenratioFigure<'_> {
                 .y_label_area_size(80)
                 .build_cartesian_2d((nlo..nhi).log_scale(), (ylo..yhi).log_scale())
                 .map_err(de)?;
-            draw_mesh(&mut chart, "N (nodes)", ydesc, true)?;
+            draw_mesh(&mut chart, "N (nodes)", ydesc, (true, true))?;
             for (i, (label, color, f)) in curves.iter().enumerate() {
                 let color = *color;
                 let bound = i == curves.len() - 1;
@@ -701,7 +957,7 @@ impl Figure for Panels<'_> {
     fn size(&self) -> (u32, u32) {
         let cols = self.runs.len().min(2) as u32;
         let rows = self.runs.len().div_ceil(2) as u32;
-        (700 * cols.max(1), 60 + 420 * rows.max(1))
+        (700 * cols.max(1), 60 + 470 * rows.max(1))
     }
     fn draw<DB: DrawingBackend>(&self, area: &DrawingArea<DB, Shift>) -> Result<(), String> {
         let area = area.titled(&self.title, font(24)).map_err(de)?;
@@ -709,7 +965,7 @@ impl Figure for Panels<'_> {
         let rows = self.runs.len().div_ceil(2);
         let panels = area.split_evenly((rows.max(1), cols.max(1)));
         for (p, (run, label)) in panels.iter().zip(&self.runs) {
-            draw_states_panel(p, run, self.component, label, true)?;
+            draw_states_panel(p, run, self.component, label)?;
         }
         Ok(())
     }
@@ -724,10 +980,16 @@ pub fn plot_run(run: &RunData) -> Result<Vec<PathBuf>, PlotError> {
         &States {
             run,
             components: (0..run.dim).collect(),
-            title: format!(
-                "{}: N = {}, deviation from the agents' mean",
-                run.name, run.n
-            ),
+            title: match run.leader() {
+                Some(l) => format!(
+                    "{}: N = {}, deviation from node {l}, the leader its attack made",
+                    run.name, run.n
+                ),
+                None => format!(
+                    "{}: N = {}, deviation from the agents' mean",
+                    run.name, run.n
+                ),
+            },
         },
         &dir.join(files::FIGURES[0]),
     )?);
@@ -807,7 +1069,44 @@ pub fn plot_eigenratio(sweep_json: &Path, stem: &Path) -> Result<Vec<PathBuf>, P
 
 #[cfg(test)]
 mod tests {
-    use super::padded;
+    use super::{flow, linear_label, log_label, padded, place};
+
+    #[test]
+    fn tick_labels_read_as_numbers_not_as_formats() {
+        assert_eq!(linear_label(1200.0, 2000.0), "1200");
+        assert_eq!(linear_label(-50.0, 300.0), "−50");
+        assert_eq!(linear_label(0.25, 0.5), "0.25");
+        assert_eq!(linear_label(0.30000000000000004, 1.0), "0.3");
+        assert_eq!(linear_label(-0.0, 1.0), "0");
+        assert_eq!(log_label(1e-3), "10⁻³");
+        assert_eq!(log_label(100.0), "10²");
+        assert_eq!(log_label(1.0), "10⁰");
+        assert_eq!(log_label(2e-3), "2×10⁻³");
+        assert_eq!(log_label(9.99e4), "10⁵");
+    }
+
+    #[test]
+    fn labels_of_close_events_go_in_rows_and_never_overlap() {
+        // Three events within a few pixels, one far off.
+        let starts = [100, 104, 104, 700];
+        let widths = [120, 90, 160, 100];
+        let placed = place(&starts, &widths, 80, 1180, 10);
+        assert_eq!(
+            placed.iter().map(|p| p.0).collect::<Vec<_>>(),
+            vec![0, 1, 2, 0]
+        );
+        for (a, pa) in placed.iter().enumerate() {
+            for (b, pb) in placed.iter().enumerate().skip(a + 1) {
+                let apart = pa.1 + widths[a] <= pb.1 || pb.1 + widths[b] <= pa.1;
+                assert!(pa.0 != pb.0 || apart, "{a} and {b} overlap: {placed:?}");
+            }
+        }
+        // A label near the right edge is moved left to fit.
+        assert_eq!(place(&[1150], &[100], 80, 1180, 10), vec![(0, 1080)]);
+        // A legend wraps.
+        let f = flow(&[400, 400, 400], 80, 1000, 18);
+        assert_eq!(f, vec![(0, 80), (0, 498), (1, 80)]);
+    }
 
     #[test]
     fn axes_stay_finite_and_ordered_whatever_the_data() {

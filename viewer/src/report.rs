@@ -257,6 +257,120 @@ pub fn write(run: &RunData) -> Result<PathBuf, PlotError> {
     Ok(path)
 }
 
+/// A list of numbers as written in a scenario.
+fn list(v: &[f64]) -> String {
+    format!(
+        "[{}]",
+        v.iter()
+            .map(|x| format!("{x}"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    )
+}
+
+/// The report's "Reproducing this run" section: A, B, K and where K came from,
+/// the graph and initial states with their seeds, the orders the agents
+/// received, the commands, and the scenario as run — enough for the report
+/// alone to make the run again.
+fn reproduce(t: &mut String, run: &RunData) {
+    use std::fmt::Write as _;
+    let sc = &run.scenario;
+    let _ = writeln!(t, "\n## Reproducing this run\n");
+    let _ = writeln!(t, "| input | value |\n|---|---|");
+    let a: Vec<String> = sc.dynamics.a.iter().map(|r| list(r)).collect();
+    let _ = writeln!(t, "| A | [{}] |", a.join(", "));
+    let _ = writeln!(t, "| B | {} |", list(&sc.dynamics.b));
+    let robust = sc
+        .defence
+        .as_ref()
+        .is_some_and(|d| d.policy == rundir::scenario::Policy::Robust);
+    let zeta = sc
+        .dynamics
+        .zeta
+        .map_or_else(String::new, |z| format!(", ζ = {z}"));
+    let source = match (&sc.dynamics.k, robust) {
+        (Some(_), _) => "given in the scenario".to_string(),
+        (None, true) => format!(
+            "designed by topology: robust to any single grounding ([min_v λ̄1({{v}}), λN]{zeta})"
+        ),
+        (None, false) => format!("designed by topology: leaderless ([λ2, λN], eqs. 5, 6{zeta})"),
+    };
+    let _ = writeln!(t, "| K | {} ({source}) |", list(&run.summary.k));
+    let graph = match (&sc.graph.file, sc.graph.n, sc.graph.d) {
+        (Some(f), _, _) => format!("from the file {f} (copied here as graph.json)"),
+        (None, Some(n), Some(d)) => format!(
+            "random {d}-regular, N = {n}, seed {} (topology generate --n {n} --d {d} --seed {})",
+            sc.graph.seed.unwrap_or(1),
+            sc.graph.seed.unwrap_or(1)
+        ),
+        _ => "see graph.json".to_string(),
+    };
+    let _ = writeln!(t, "| graph | {graph} |");
+    let init = &sc.initial;
+    let initial = match (&init.states, init.scale) {
+        (Some(_), _) => "given in the scenario, one row per agent".to_string(),
+        (None, Some(scale)) => format!(
+            "uniform in centre ± {scale} per component, centre {}, seed {}",
+            init.centre.as_deref().map_or_else(|| "0".to_string(), list),
+            init.seed.unwrap_or(1)
+        ),
+        (None, None) => "see scenario.toml".to_string(),
+    };
+    let _ = writeln!(t, "| x(0) | {initial} |");
+    let _ = writeln!(
+        t,
+        "| defence | {} |",
+        sc.defence
+            .as_ref()
+            .map_or("none".to_string(), |d| d.policy.name().to_string())
+    );
+    let orders = &run.summary.applied_attacks;
+    if orders.is_empty() {
+        let _ = writeln!(t, "| attack orders received | none |");
+    }
+    for o in orders {
+        let from = match o.source {
+            rundir::summary::OrderSource::Scenario { index } => {
+                format!("the scenario's attack {index}")
+            }
+            rundir::summary::OrderSource::Attacker => format!(
+                "an attacker process{}",
+                o.pid.map_or_else(String::new, |p| format!(" (pid {p})"))
+            ),
+        };
+        let when = match (o.applied, &o.refused) {
+            (Some(k), _) if k == o.attack.at => format!("applied from step {k}"),
+            (Some(k), _) => format!("asked for step {}, applied from step {k}", o.attack.at),
+            (None, Some(why)) => format!("refused: {why}"),
+            (None, None) => "not applied".to_string(),
+        };
+        let _ = writeln!(
+            t,
+            "| attack order #{} | {} on nodes {:?}, from {from}, {when} |",
+            o.sequence,
+            o.attack.mode.name(),
+            o.attack.nodes
+        );
+    }
+    let extra = if orders
+        .iter()
+        .any(|o| o.source == rundir::summary::OrderSource::Attacker)
+    {
+        " Orders from other attacker processes are not in the scenario: add each as an \
+         `[[attack]]` with `at` = the step it was applied from to make them part of the run."
+    } else {
+        ""
+    };
+    let _ = writeln!(
+        t,
+        "\nThe same run: `coordinator run scenario.toml` (real processes) or \
+         `coordinator simulate scenario.toml` (the in-process reference, equal to it bit for bit), \
+         with the scenario as run, beside this report and below.{extra}\n"
+    );
+    let text = std::fs::read_to_string(run.dir.join(rundir::files::SCENARIO)).unwrap_or_default();
+    let _ = writeln!(t, "```toml\n{}\n```", text.trim_end());
+}
+
 /// The report's text.
 pub fn render(run: &RunData, a: &Analysis) -> String {
     let s = &run.summary;
@@ -525,10 +639,14 @@ pub fn render(run: &RunData, a: &Analysis) -> String {
             SETTLING_BAND
         );
     }
+    reproduce(&mut t, run);
     let _ = writeln!(t, "\n## Figures\n");
     let [states, disagreement, network] = rundir::files::FIGURES;
     for (f, what) in [
-        (states, "states (deviation from the agents' mean)"),
+        (
+            states,
+            "states (deviation from the leader an attack made, or else from the agents' mean)",
+        ),
         (disagreement, "disagreement D(k), events marked"),
         (
             network,

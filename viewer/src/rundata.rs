@@ -89,14 +89,17 @@ impl RunData {
         let n = graph.n();
         let dim = summary.dim;
         // Node ids index the states: one the graph lacks is a malformed summary.
-        let named = summary.attacks.iter().flat_map(|a| a.nodes.iter()).chain(
-            summary.countermeasures.iter().flat_map(|e| match e {
+        let named = summary
+            .attacks
+            .iter()
+            .chain(summary.applied_attacks.iter().map(|a| &a.attack))
+            .flat_map(|a| a.nodes.iter())
+            .chain(summary.countermeasures.iter().flat_map(|e| match e {
                 Event::Countermeasure { nodes, added, .. } => {
                     nodes.iter().chain(added.iter()).collect::<Vec<_>>()
                 }
                 _ => Vec::new(),
-            }),
-        );
+            }));
         if let Some(bad) = named.into_iter().find(|&&v| v >= n) {
             return Err(PlotError::input(
                 &dir.join(files::SUMMARY),
@@ -115,7 +118,18 @@ impl RunData {
         let disagreement = files::read_disagreement(dir)?;
         let mut markers = Vec::new();
         let (mut attacked, mut disturbed) = (Vec::new(), Vec::new());
-        for a in &summary.attacks {
+        // What the agents received, at the steps they applied it (a run written
+        // before `attacks.jsonl` existed: the scenario's attacks, at their steps).
+        let applied: Vec<(&law::Attack, u64)> = if summary.format >= 2 {
+            summary
+                .applied_attacks
+                .iter()
+                .filter_map(|a| Some((&a.attack, a.applied?)))
+                .collect()
+        } else {
+            summary.attacks.iter().map(|a| (a, a.at)).collect()
+        };
+        for &(a, step) in &applied {
             let kind = match a.mode.effect() {
                 Effect::Disturbs => {
                     disturbed.extend(&a.nodes);
@@ -128,9 +142,13 @@ impl RunData {
                 }
             };
             markers.push(Marker {
-                step: a.at,
+                step,
                 kind,
-                label: format!("{} {:?}", a.mode.name(), a.nodes),
+                label: if step == a.at {
+                    format!("{} {:?}", a.mode.name(), a.nodes)
+                } else {
+                    format!("{} {:?}, asked for k = {}", a.mode.name(), a.nodes, a.at)
+                },
             });
         }
         if let Some(k) = summary.detection_step {
@@ -194,6 +212,45 @@ impl RunData {
     /// Steps recorded after step 0.
     pub fn steps(&self) -> usize {
         self.states.len().saturating_sub(1)
+    }
+
+    /// The agent the others follow, if an attack grounded one: the first
+    /// attacked node (a leader holds the followers at its state, not at their
+    /// mean, so that is what their deviation is best measured from).
+    pub fn leader(&self) -> Option<usize> {
+        self.attacked.first().copied()
+    }
+
+    /// What a states figure draws for component `c`, `[k][i]`, and its axis
+    /// label: each agent's e_i,c minus the leader's when there is one
+    /// ([`RunData::leader`]), else minus the agents' mean.
+    pub fn deviation_for_plot(&self, c: usize) -> (Vec<Vec<f64>>, String) {
+        let name = self.state_name(c);
+        match self.leader() {
+            Some(l) => (
+                self.relative(c, Some(l)),
+                format!("{name} − node {l}'s (leader)"),
+            ),
+            None => (self.deviation(c), format!("{name} − mean")),
+        }
+    }
+
+    /// State component `c`'s name: the scenario's `[plot] states`, or x1, x2, …
+    pub fn state_name(&self, c: usize) -> String {
+        self.scenario
+            .plot
+            .as_ref()
+            .and_then(|p| p.states.as_ref())
+            .and_then(|names| names.get(c).cloned())
+            .unwrap_or_else(|| format!("x{}", c + 1))
+    }
+
+    /// The time axis's label, with what a step is when the scenario says.
+    pub fn step_label(&self) -> String {
+        match self.scenario.plot.as_ref().and_then(|p| p.step.as_ref()) {
+            Some(step) => format!("step k (one step = {step})"),
+            None => "step k".to_string(),
+        }
     }
 
     /// e_i,c(k) − mean_j e_j,c(k) with e = x − h: `[k][i]`.
