@@ -220,6 +220,13 @@ fn another_user_can_neither_reach_nor_block_roots_swarm_nor_be_blocked() {
         })
         .collect();
     assert!(!data.is_empty(), "root's swarm has no shared memory?");
+    // None of it is open to others — iceoryx2's management segment included,
+    // which it creates writable by all.
+    for f in &data {
+        use std::os::unix::fs::MetadataExt;
+        let mode = std::fs::metadata(f).map(|m| m.mode() & 0o777).unwrap_or(0);
+        assert_eq!(mode, 0o600, "{} has mode {mode:o}", f.display());
+    }
     let o = output(w.as_user("cat").arg(&data[0]));
     assert!(!o.status.success(), "the user read {}", data[0].display());
 

@@ -529,6 +529,29 @@ fn remove_prefixed_shm(swarm: &str) {
     }
 }
 
+/// Makes every file of this run in the shm base and in /dev/shm that this user
+/// owns readable and writable by this user alone (0600).
+fn restrict_shm(cfg: &iceoryx2::config::Config) {
+    use std::os::unix::fs::{MetadataExt, PermissionsExt};
+    let prefix = String::from_utf8_lossy(cfg.global.prefix.as_bytes()).into_owned();
+    let me = protocol::current_uid();
+    let mut dirs = vec![protocol::shm_base()];
+    if dirs[0] != protocol::SHM_BASE {
+        dirs.push(protocol::SHM_BASE.to_string());
+    }
+    for dir in dirs {
+        for e in std::fs::read_dir(&dir).into_iter().flatten().flatten() {
+            if e.file_name().to_string_lossy().starts_with(&prefix)
+                && let Ok(m) = e.metadata()
+                && m.uid() == me
+                && m.mode() & 0o077 != 0
+            {
+                let _ = std::fs::set_permissions(e.path(), std::fs::Permissions::from_mode(0o600));
+            }
+        }
+    }
+}
+
 fn cpu_seconds(pid: u32) -> Option<f64> {
     let text = std::fs::read_to_string(format!("/proc/{pid}/schedstat")).ok()?;
     let ns: f64 = text.split_whitespace().next()?.parse().ok()?;
@@ -554,6 +577,9 @@ impl<'a> Swarm<'a> {
         clean_stale(&plan.name)?;
         let cfg = protocol::create_swarm_config(&plan.name)?;
         let node = protocol::swarm_node(&cfg, protocol::COORDINATOR_NODE)?;
+        // iceoryx2 makes its global management segment (in /dev/shm itself)
+        // writable by everyone; the swarm's processes are all this user's.
+        restrict_shm(&cfg);
         let mut swarm = Swarm {
             plan,
             opts,
