@@ -866,11 +866,13 @@ fn two_attackers_at_once_both_take_effect() {
 
 #[test]
 fn redesign_recovers_a_grounded_double_integrator_at_the_predicted_rate() {
+    // The grounded loop converges under the leaderless K too (slowly), so no
+    // consensus is lost and no alarm goes up: the redesign is scripted (at = 60).
     let ts = TestSwarm::new("redesign");
     let text = format!(
         "name = \"{}\"\nsteps = 400\n[graph]\nn = 20\nd = 6\nseed = 1\n[dynamics]\n\
          a = [[1.0, 1.0], [0.0, 1.0]]\nb = [0.0, 1.0]\nk = [0.0157, 0.1826]\n[initial]\nseed = 1\nscale = 5.0\n\
-         [defence]\npolicy = \"redesign\"\n[[attack]]\nnode = 6\nmode = \"hijack\"\nat = 40\nk1 = [0.0157, 0.1826]\nc1 = 1.0\n",
+         [defence]\npolicy = \"redesign\"\nat = 60\n[[attack]]\nnode = 6\nmode = \"hijack\"\nat = 40\nk1 = [0.0157, 0.1826]\nc1 = 1.0\n",
         ts.name
     );
     let sc = ts.dir.join("redesign.toml");

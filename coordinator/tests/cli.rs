@@ -87,6 +87,19 @@ fn bad_scenarios_name_the_field_and_create_nothing() {
             good.replace("steps = 300", "steps = \"many\""),
             "steps (line",
         ),
+        // Offsets consensus on x − h cannot hold: (A − I)(h_i − h_0) ≠ 0.
+        (
+            good.clone()
+                + "[formation]\noffsets = [[0.0, 0.0], [1.0, 0.0], [2.0, 0.0], [3.0, 0.0], [4.0, 0.0], [5.0, 0.0], [6.0, 0.0], [7.0, 0.0], [8.0, 0.0], [9.0, 0.0], [10.0, 0.0], [11.0, 0.0], [12.0, 0.0], [13.0, 0.0], [14.0, 0.0], [15.0, 0.0], [16.0, 0.0], [17.0, 0.0], [18.0, 0.0], [19.0, 0.0]]\n",
+            "formation.offsets: row 1: (A − I)(h_1 − h_0)",
+        ),
+        (
+            good.replace(
+                "a = [[1.07, 1.0], [0.0, 1.0]]",
+                "a = [[1.0, 1.0], [0.0, 1.0]]",
+            ) + "[formation]\noffsets = [[0.0, 0.0], [0.0, 1.0], [0.0, 2.0], [0.0, 3.0], [0.0, 4.0], [0.0, 5.0], [0.0, 6.0], [0.0, 7.0], [0.0, 8.0], [0.0, 9.0], [0.0, 10.0], [0.0, 11.0], [0.0, 12.0], [0.0, 13.0], [0.0, 14.0], [0.0, 15.0], [0.0, 16.0], [0.0, 17.0], [0.0, 18.0], [0.0, 19.0]]\n",
+            "formation.offsets: row 1",
+        ),
     ];
     for (i, (text, want)) in cases.iter().enumerate() {
         let path = dir.file(&format!("s{i}.toml"), text);

@@ -274,11 +274,22 @@ pub enum Event {
         /// The step.
         step: u64,
         /// D(step).
+        #[serde(deserialize_with = "num::f64")]
         disagreement: f64,
-        /// D(step)/D(step − W).
+        /// D(step)/D(step − W), as observed (null at step 0).
+        #[serde(deserialize_with = "num::f64")]
         ratio: f64,
         /// W.
         window: usize,
+        /// The predicted disagreement radius of the regime that began at this
+        /// step (≥ 1: consensus lost); none in run directories from before the
+        /// alarm was model-based.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        radius: Option<f64>,
+        /// The regime's leaders: agents out of the law, and those the defender
+        /// grounded.
+        #[serde(default, skip_serializing_if = "Vec::is_empty")]
+        nodes: Vec<usize>,
     },
 }
 

@@ -286,6 +286,33 @@ impl Plan {
             Some(f) => rows(ls, "formation.offsets", &f.offsets, n_agents, dim)?,
             None => vec![[0.0; MAX_DIM]; n_agents],
         };
+        // Consensus on x − h needs every difference of offsets to be an
+        // equilibrium of A: (A − I)(h_i − h_j) = 0 (else x_i − h_i cannot stay
+        // equal to x_j − h_j once reached).
+        if s.formation.is_some() {
+            let scale = a_rows.iter().flatten().fold(1.0f64, |m, v| m.max(v.abs()));
+            for (i, h) in offsets.iter().enumerate().skip(1) {
+                let diff: Vec<f64> = (0..dim).map(|c| h[c] - offsets[0][c]).collect();
+                let size = diff.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+                let image: Vec<f64> = (0..dim)
+                    .map(|r| {
+                        (0..dim)
+                            .map(|c| (a_rows[r][c] - if r == c { 1.0 } else { 0.0 }) * diff[c])
+                            .sum()
+                    })
+                    .collect();
+                let off = image.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+                if off > 1e-12 * scale * size.max(1.0) {
+                    return Err(ls.error(
+                        "formation.offsets",
+                        format!(
+                            "row {i}: (A − I)(h_{i} − h_0) = {image:?} ≠ 0, so consensus on x − h is impossible: \
+                             every offset difference must be an equilibrium of A (e.g. a position offset for a double integrator)"
+                        ),
+                    ));
+                }
+            }
+        }
         if let Some(names) = s.plot.as_ref().and_then(|p| p.states.as_ref())
             && names.len() != dim
         {

@@ -1,87 +1,85 @@
-//! The consensus-loss alarm: D(k) = ‖e(k) − 1⊗ē(k)‖ every step (absolute, so it
-//! works with leaders and unstable A); the alarm goes up when D(k) ≥ g·D(k − W)
-//! with both above a round-off floor of [`FLOOR_REL`]·‖x(k)‖, for
-//! [`DEFAULT_PERSIST`] steps in a row. A normalised measure would miss the
-//! cut-input mode (its disagreement grows slower than the common trajectory); no
-//! floor would alarm on round-off, which grows with A^k. W ≤ 3 false-alarms on the
-//! transients of these non-normal blocks; W = 5 does not.
+//! The consensus-loss alarm, decided by the model rather than by the shape of
+//! D(k). The defender knows the law, the gain in force and the graph, and it
+//! knows exactly — from each agent's first deviating state — which agents left
+//! the law; with the agents it grounded itself, they are the leaders of the
+//! current *regime*. `topology` gives the regime's disagreement radius ρ: ρ̄ of
+//! the grounded loop on L̄(S) for leaders S, or ρ on λ2..λN without leaders
+//! (the consensus mode λ1 = 0 is not disagreement). The alarm goes up at the
+//! step a regime begins whose ρ ≥ 1 — at step 0 when the nominal gain does not
+//! achieve consensus, at the identifying step when an attack makes the network
+//! unconsensusable — and a regime with ρ < 1 never raises it, however D moves
+//! meanwhile.
+//!
+//! Why not a growth test on D: the closed loops of non-normal A (a Jordan block,
+//! an unstable 3×3 A) grow D for several steps on the way to consensus, and a
+//! test that waits for growth to persist either mistakes those transients for
+//! losses or arrives late on real ones. No growth test is kept beside the model
+//! for "growth without an identified cause": identification recomputes every
+//! agent's step to the bit, so without an identified agent the states *are*
+//! the nominal response, whose fate the nominal regime's ρ decides at step 0.
 
 use rundir::summary::Event;
 
-/// Round-off floor of the alarm, relative to ‖x(k)‖.
-pub const FLOOR_REL: f64 = 1e-12;
-/// Default window W of the alarm.
-pub const DEFAULT_WINDOW: usize = 5;
-/// Default growth factor g of the alarm.
-pub const DEFAULT_GAIN: f64 = 1.02;
-/// Consecutive steps the growth must persist: the section 6.1 platoon's start-up
-/// transient (random velocities spread the positions before the law catches them)
-/// grows D by up to 5 % over a window for a step or two; a loss of consensus keeps
-/// growing.
-pub const DEFAULT_PERSIST: usize = 3;
+/// A radius this close below 1 counts as ≥ 1: the margin of round-off in ρ
+/// itself, so a loop at the edge of stability (which does not converge) is not
+/// called consensus.
+pub const RADIUS_TOLERANCE: f64 = 1e-9;
 
-/// The alarm's state over a run: D(k) and its floor at every step, the current
-/// streak of growing windows, and the step it went up (once).
-#[derive(Debug, Clone)]
+/// The alarm's state over a run: D(k) of every step, the radius of the regime
+/// in force, and the step the alarm first went up.
+#[derive(Debug, Clone, Default)]
 pub struct Alarm {
-    window: usize,
-    gain: f64,
-    persist: usize,
-    streak: usize,
-    history: Vec<(f64, f64)>,
+    history: Vec<f64>,
+    /// ρ of the regime in force (None before the first regime is known).
+    radius: Option<f64>,
     raised: Option<u64>,
 }
 
 impl Alarm {
-    /// An alarm with window `window` and growth factor `gain`.
-    pub fn new(window: usize, gain: f64) -> Alarm {
-        Alarm {
-            window: window.max(1),
-            gain,
-            persist: DEFAULT_PERSIST,
-            streak: 0,
-            history: Vec::new(),
-            raised: None,
-        }
+    /// Takes D(k) (steps in order from 0).
+    pub fn push(&mut self, d: f64) {
+        self.history.push(d);
     }
 
-    /// Takes D(k) and ‖x(k)‖; returns the alarm's event the first time it goes up.
-    pub fn push(&mut self, k: u64, d: f64, norm: f64) -> Option<Event> {
-        self.history.push((d, FLOOR_REL * norm));
-        let n = self.history.len();
-        if self.raised.is_some() || n <= self.window {
+    /// A regime begins at step `k` with leaders `nodes` and disagreement radius
+    /// `radius`: returns the alarm's event when consensus is lost in it and was
+    /// not in the regime before (so each loss is raised once, when it begins).
+    pub fn regime(&mut self, k: u64, radius: f64, nodes: &[usize]) -> Option<Event> {
+        let lost = |r: f64| r >= 1.0 - RADIUS_TOLERANCE;
+        let was_lost = self.radius.is_some_and(lost);
+        self.radius = Some(radius);
+        if !lost(radius) || was_lost {
             return None;
         }
-        let (d_now, floor_now) = self.history[n - 1];
-        let (d_then, floor_then) = self.history[n - 1 - self.window];
-        let growing = d_now > floor_now && d_then > floor_then && d_now >= self.gain * d_then;
-        self.streak = if growing { self.streak + 1 } else { 0 };
-        if self.streak < self.persist {
-            return None;
-        }
-        self.raised = Some(k);
+        self.raised.get_or_insert(k);
+        let d_now = self.history.get(k as usize).copied().unwrap_or(f64::NAN);
+        let d_before = k
+            .checked_sub(1)
+            .and_then(|j| self.history.get(j as usize).copied())
+            .unwrap_or(f64::NAN);
         Some(Event::ConsensusLoss {
             step: k,
             disagreement: d_now,
-            ratio: d_now / d_then,
-            window: self.window,
+            ratio: d_now / d_before,
+            window: 1,
+            radius: Some(radius),
+            nodes: nodes.to_vec(),
         })
     }
 
-    /// The step the alarm went up, if it did.
+    /// The step the alarm first went up, if it did.
     pub fn raised(&self) -> Option<u64> {
         self.raised
     }
 
-    /// D(k) of every step pushed.
-    pub fn disagreement(&self) -> Vec<f64> {
-        self.history.iter().map(|h| h.0).collect()
+    /// ρ of the regime in force, once known.
+    pub fn radius(&self) -> Option<f64> {
+        self.radius
     }
-}
 
-impl Default for Alarm {
-    fn default() -> Self {
-        Alarm::new(DEFAULT_WINDOW, DEFAULT_GAIN)
+    /// D(k) of every step pushed.
+    pub fn disagreement(&self) -> &[f64] {
+        &self.history
     }
 }
 
@@ -90,33 +88,50 @@ mod tests {
     use super::*;
 
     #[test]
-    fn growth_must_persist_above_the_floor() {
-        let mut a = Alarm::new(2, 1.5);
-        // D doubles every step from k = 0, but the floor hides the first two.
-        let ds = [1e-20, 2e-20, 1.0, 2.0, 4.0, 8.0, 16.0, 32.0];
-        let raised: Vec<Option<Event>> = ds
-            .iter()
-            .enumerate()
-            .map(|(k, &d)| a.push(k as u64, d, 1.0))
-            .collect();
-        // Windows ending at 4, 5, 6 are the first three whose both ends clear the floor.
-        assert!(raised[..6].iter().all(Option::is_none), "{raised:?}");
-        assert!(matches!(
-            raised[6],
-            Some(Event::ConsensusLoss {
-                step: 6,
-                window: 2,
-                ..
-            })
-        ));
-        assert!(raised[7].is_none(), "raised once");
-        assert_eq!(a.raised(), Some(6));
-        assert_eq!(a.disagreement().len(), ds.len());
+    fn it_goes_up_when_a_regime_loses_consensus_and_once_per_loss() {
+        let mut a = Alarm::default();
+        for d in [4.0, 3.0, 2.0, 1.0, 1.5, 2.0] {
+            a.push(d);
+        }
+        assert_eq!(a.regime(0, 0.97, &[]), None, "a consensus regime");
+        let e = a.regime(3, 1.0117, &[0]).expect("the loss");
+        assert_eq!(
+            e,
+            Event::ConsensusLoss {
+                step: 3,
+                disagreement: 1.0,
+                ratio: 0.5,
+                window: 1,
+                radius: Some(1.0117),
+                nodes: vec![0],
+            }
+        );
+        assert_eq!(
+            a.regime(4, 1.02, &[0, 5]),
+            None,
+            "still lost: not raised again"
+        );
+        assert_eq!(a.regime(5, 0.98, &[0, 7]), None, "recovered");
+        assert!(
+            a.regime(5, 1.0, &[0]).is_some(),
+            "lost again: ρ = 1 does not converge"
+        );
+        assert_eq!(a.raised(), Some(3));
+        assert_eq!(a.radius(), Some(1.0));
     }
 
     #[test]
-    fn a_shrinking_disagreement_never_raises_it() {
+    fn a_regime_below_one_never_raises_it_whatever_d_does() {
         let mut a = Alarm::default();
-        assert!((0..500).all(|k| a.push(k, 0.99f64.powi(k as i32), 1.0).is_none()));
+        // A transient that grows D tenfold on its way to consensus.
+        for k in 0..200 {
+            a.push(if k < 20 {
+                1.5f64.powi(k)
+            } else {
+                0.9f64.powi(k)
+            });
+        }
+        assert_eq!(a.regime(0, 0.9, &[]), None);
+        assert_eq!(a.raised(), None);
     }
 }

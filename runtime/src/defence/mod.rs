@@ -2,7 +2,7 @@
 //! never told of attacks — it is handed a [`Network`], which has none), and what
 //! it does about it. One job per module:
 //!
-//! * [`alarm`] — the consensus-loss alarm on D(k);
+//! * [`alarm`] — the consensus-loss alarm: the predicted radius of each regime;
 //! * [`identify`] — exact identification by recomputing every agent's step;
 //! * [`policy`] — the countermeasures and the loop radii `topology` predicts;
 //! * [`rates`] — the measured rates, after the run.
@@ -30,12 +30,14 @@ use rundir::summary::{Event, Rate, RateAfter};
 /// next step, in the order asked.
 #[derive(Debug, Clone)]
 enum Pending {
-    /// Predict D's rate after identified agents left or rejoined the law.
-    Rate {
-        after: RateAfter,
+    /// A regime began: predict its disagreement radius (the alarm's verdict)
+    /// and, after agents left or rejoined the law, the rate D follows.
+    Regime {
+        after: Option<RateAfter>,
         step: u64,
         k: Vec<f64>,
-        deviant: Vec<usize>,
+        /// Its leaders: the agents out of the law and those the defender grounded.
+        leaders: Vec<usize>,
     },
     /// Decide the countermeasure (the law boxed: it is the large one).
     Decide {
@@ -69,12 +71,12 @@ pub struct Defender {
 }
 
 impl Defender {
-    /// A defender with alarm window `window` and growth factor `gain`.
-    pub fn new(window: usize, gain: f64) -> Defender {
+    /// A defender that observes and reports (policy none).
+    pub fn new() -> Defender {
         Defender {
             policy: Policy::None,
             trigger: Trigger::default(),
-            alarm: Alarm::new(window, gain),
+            alarm: Alarm::default(),
             ident: Identifier::default(),
             control: Control::INITIAL,
             relay: [0.0; MAX_DIM],
@@ -151,17 +153,19 @@ impl Defender {
         for &node in &found.back {
             events.push(Event::Rejoined { step: k, node });
         }
-        if found.changed() {
+        if k == 0 || found.changed() {
+            // A regime begins: the nominal one at step 0, another whenever agents
+            // leave or rejoin the law.
             let deviant = self.ident.deviant().to_vec();
-            self.pending.push(Pending::Rate {
-                after: if deviant.is_empty() {
+            self.pending.push(Pending::Regime {
+                after: (k > 0).then_some(if deviant.is_empty() {
                     RateAfter::Rejoined
                 } else {
                     RateAfter::Grounded
-                },
+                }),
                 step: k,
                 k: law.k[..net.dim()].to_vec(),
-                deviant,
+                leaders: self.leaders(&deviant),
             });
         }
         if !found.nodes.is_empty() {
@@ -172,13 +176,7 @@ impl Defender {
             });
         }
         let (d, _) = disagreement(xs, &net.offsets, net.dim());
-        let norm = xs
-            .iter()
-            .flat_map(|x| x[..net.dim()].iter())
-            .map(|v| v * v)
-            .sum::<f64>()
-            .sqrt();
-        events.extend(self.alarm.push(k, d, norm));
+        self.alarm.push(d);
         // Track the first identified agent: the leader a defensive grounding
         // follows; the control carries it once there is a grounding to follow it.
         if let Some(relay) = self.ident.predict_leader(&law, xs) {
@@ -187,13 +185,13 @@ impl Defender {
                 self.control.relay = relay;
             }
         }
-        // Act once, for the agents identified by then: on the first alarm, or at
-        // the trigger's step.
-        let due = match self.trigger.at {
-            Some(at) => k >= at,
-            None => self.alarm.raised().is_some(),
-        };
-        if due && !self.acted && !self.ident.deviant().is_empty() {
+        // At the trigger's step, act for the agents identified by then (on the
+        // alarm instead, the analysis that raises it decides at once).
+        if let Some(at) = self.trigger.at
+            && k >= at
+            && !self.acted
+            && !self.ident.deviant().is_empty()
+        {
             self.acted = true;
             self.pending.push(Pending::Decide {
                 step: k,
@@ -202,6 +200,19 @@ impl Defender {
             });
         }
         events
+    }
+
+    /// The leaders of a regime with agents `deviant` out of the law: they and
+    /// the agents the defender grounded, ascending.
+    fn leaders(&self, deviant: &[usize]) -> Vec<usize> {
+        let mut all: Vec<usize> = deviant
+            .iter()
+            .copied()
+            .chain(self.control.grounded.iter())
+            .collect();
+        all.sort_unstable();
+        all.dedup();
+        all
     }
 
     /// Whether the last observation left analysis to do before the next step.
@@ -214,20 +225,39 @@ impl Defender {
     /// decision to the control. Returns the decision's event, if any.
     pub fn analyse(&mut self, net: &Network) -> Vec<Event> {
         let mut events = Vec::new();
-        for p in std::mem::take(&mut self.pending) {
+        let mut queue: std::collections::VecDeque<Pending> =
+            std::mem::take(&mut self.pending).into();
+        while let Some(p) = queue.pop_front() {
             match p {
-                Pending::Rate {
+                Pending::Regime {
                     after,
                     step,
                     k,
-                    deviant,
+                    leaders,
                 } => {
-                    if let Some(predicted) = policy::loop_radius(net, &k, &deviant) {
+                    let Some(radius) = policy::loop_radius(net, &k, &leaders) else {
+                        continue;
+                    };
+                    if let Some(after) = after {
                         self.rates.push(Rate {
                             after,
                             step,
-                            predicted,
+                            predicted: radius,
                             measured: None,
+                        });
+                    }
+                    let Some(alarm) = self.alarm.regime(step, radius, &leaders) else {
+                        continue;
+                    };
+                    events.push(alarm);
+                    // Acting on the alarm: decide now, for the step it went up.
+                    let deviant = self.ident.deviant().to_vec();
+                    if self.trigger.at.is_none() && !self.acted && !deviant.is_empty() {
+                        self.acted = true;
+                        queue.push_front(Pending::Decide {
+                            step,
+                            law: Box::new(self.law_in_force(net)),
+                            deviant,
                         });
                     }
                 }
@@ -247,6 +277,7 @@ impl Defender {
                         self.control.grounded = set;
                         self.control.relay = self.relay;
                     }
+                    let mut after = None;
                     if let Some(predicted) = d.predicted {
                         self.countermeasure_steps.push(step);
                         self.rates.push(Rate {
@@ -255,9 +286,13 @@ impl Defender {
                             predicted,
                             measured: None,
                         });
+                        // The countered regime: a loss if the defence leaves ρ ≥ 1.
+                        let leaders = self.leaders(&deviant);
+                        after = self.alarm.regime(step, predicted, &leaders);
                     }
                     self.decisions.push(d.event.clone());
                     events.push(d.event);
+                    events.extend(after);
                 }
             }
         }
@@ -277,13 +312,13 @@ impl Defender {
     /// Fits the measured rate of every predicted one from the observed D(k)
     /// ([`rates::measure`]).
     pub fn measure_rates(&mut self) {
-        rates::measure(&mut self.rates, &self.alarm.disagreement());
+        rates::measure(&mut self.rates, self.alarm.disagreement());
     }
 }
 
 impl Default for Defender {
     fn default() -> Self {
-        Defender::new(alarm::DEFAULT_WINDOW, alarm::DEFAULT_GAIN)
+        Defender::new()
     }
 }
 
@@ -338,7 +373,14 @@ mod tests {
         let text = platoon(20, 1).replace("steps = 1500", "steps = 700")
             + "\n[[attack]]\nnode = 6\nat = 40\nmode = \"hijack\"\nk1 = [0.0157, 0.1826]\nc1 = 1.0\n";
         let plan = Plan::build(&parse(Path::new("t.toml"), text).unwrap()).unwrap();
-        let mut def = Defender::default().with_policy(Policy::Redesign);
+        // The grounded loop still converges under the leaderless K (slowly): no
+        // loss, so no alarm; the redesign is scripted at step 60.
+        let mut def = Defender::default()
+            .with_policy(Policy::Redesign)
+            .with_trigger(Trigger {
+                at: Some(60),
+                add: None,
+            });
         let mut events = Vec::new();
         let mut steppers = plan.steppers();
         run_steps(&plan, &mut steppers, |k, xs| {

@@ -1,0 +1,274 @@
+//! The consensus-loss alarm across the classes of dynamics where a growth test
+//! on D raised false alarms: stable, marginal, unstable and non-normal (Jordan
+//! block) A, 2×2 and 3×3, and formations — on seeded random networks generated
+//! here. Nominal runs must never raise it; attacked runs must raise it exactly
+//! when the grounded loop's predicted radius is ≥ 1, at the step the attacked
+//! agent is identified (its first deviating state), and D must then grow.
+
+use law::Control;
+use rundir::scenario::parse;
+use rundir::summary::Event;
+use runtime::defence::Defender;
+use runtime::defence::policy::loop_radius;
+use runtime::plan::Plan;
+use runtime::record::disagreement;
+use runtime::reference::run_steps;
+use std::path::Path;
+
+/// A small deterministic generator (splitmix64): the cases are the same on every
+/// machine.
+struct Rng(u64);
+impl Rng {
+    fn next(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+    fn unit(&mut self) -> f64 {
+        (self.next() >> 11) as f64 / (1u64 << 53) as f64
+    }
+    fn range(&mut self, lo: f64, hi: f64) -> f64 {
+        lo + (hi - lo) * self.unit()
+    }
+    fn pick(&mut self, n: usize) -> usize {
+        (self.next() % n as u64) as usize
+    }
+}
+
+/// The classes, each as (name, A rows, B) drawn from `rng`.
+fn dynamics(class: usize, rng: &mut Rng) -> (&'static str, Vec<Vec<f64>>, Vec<f64>) {
+    match class {
+        0 => {
+            // Stable: a damped rotation.
+            let (r, t) = (rng.range(0.5, 0.98), rng.range(0.1, 1.2));
+            (
+                "stable",
+                vec![
+                    vec![r * t.cos(), -r * t.sin()],
+                    vec![r * t.sin(), r * t.cos()],
+                ],
+                vec![0.0, 1.0],
+            )
+        }
+        1 => (
+            "double integrator",
+            vec![vec![1.0, 1.0], vec![0.0, 1.0]],
+            vec![0.0, 1.0],
+        ),
+        2 => {
+            // Marginal: a rotation.
+            let t = rng.range(0.05, 0.6);
+            (
+                "rotation",
+                vec![vec![t.cos(), -t.sin()], vec![t.sin(), t.cos()]],
+                vec![0.0, 1.0],
+            )
+        }
+        3 => {
+            let e = rng.range(0.005, 0.06);
+            (
+                "unstable 2×2",
+                vec![vec![1.0 + e, 1.0], vec![0.0, 1.0]],
+                vec![0.0, 1.0],
+            )
+        }
+        4 => {
+            let (r, t) = (rng.range(1.001, 1.03), rng.range(0.05, 0.4));
+            (
+                "unstable rotation",
+                vec![
+                    vec![r * t.cos(), -r * t.sin()],
+                    vec![r * t.sin(), r * t.cos()],
+                ],
+                vec![0.0, 1.0],
+            )
+        }
+        5 => (
+            "triple integrator",
+            vec![
+                vec![1.0, 1.0, 0.0],
+                vec![0.0, 1.0, 1.0],
+                vec![0.0, 0.0, 1.0],
+            ],
+            vec![0.0, 0.0, 1.0],
+        ),
+        _ => {
+            let e = rng.range(0.002, 0.02);
+            (
+                "unstable 3×3",
+                vec![
+                    vec![1.0 + e, 1.0, 0.0],
+                    vec![0.0, 1.0, 1.0],
+                    vec![0.0, 0.0, 1.0],
+                ],
+                vec![0.0, 0.0, 1.0],
+            )
+        }
+    }
+}
+
+const CLASSES: usize = 7;
+
+fn rows(m: &[Vec<f64>]) -> String {
+    let r: Vec<String> = m.iter().map(|r| format!("{r:?}")).collect();
+    format!("[{}]", r.join(", "))
+}
+
+/// A random scenario of class `class`; `formation`: with position offsets
+/// (double integrator only: h_i = [5i, 0], an equilibrium of A).
+fn scenario(rng: &mut Rng, class: usize, formation: bool, steps: u64) -> (String, String) {
+    let (name, a, b) = dynamics(class, rng);
+    let d = [3, 4, 6][rng.pick(3)];
+    let mut n = 8 + rng.pick(53);
+    if n * d % 2 == 1 {
+        n += 1;
+    }
+    let seed = rng.next() % 100_000;
+    let mut text = format!(
+        "name = \"cls\"\nsteps = {steps}\n[graph]\nn = {n}\nd = {d}\nseed = {seed}\n\
+         [dynamics]\na = {}\nb = {b:?}\n[initial]\nseed = {}\nscale = 5.0\n",
+        rows(&a),
+        seed + 1
+    );
+    if formation {
+        let offsets: Vec<Vec<f64>> = (0..n).map(|i| vec![5.0 * i as f64, 0.0]).collect();
+        text += &format!("[formation]\noffsets = {}\n", rows(&offsets));
+    }
+    (format!("{name}, N = {n}, d = {d}, seed {seed}"), text)
+}
+
+/// Runs a plan in-process with the defender answering every step, as the swarm
+/// does; returns the events and D(k).
+fn watch(plan: &Plan) -> (Vec<Event>, Vec<f64>) {
+    let mut def = Defender::for_plan(plan);
+    let mut events = Vec::new();
+    let mut d = Vec::new();
+    let mut steppers = plan.steppers();
+    run_steps(plan, &mut steppers, |k, xs| {
+        d.push(disagreement(xs, &plan.offsets, plan.dim()).0);
+        events.extend(def.observe_and_analyse(plan, k, xs));
+        Ok::<Control, std::io::Error>(def.control())
+    })
+    .expect("run");
+    (events, d)
+}
+
+fn build(text: &str) -> Option<Plan> {
+    // A K that topology cannot design for this class and graph is refused:
+    // that case is not a run.
+    Plan::build(&parse(Path::new("t.toml"), text.to_string()).ok()?).ok()
+}
+
+#[test]
+fn nominal_runs_never_raise_the_alarm_in_any_class() {
+    let mut rng = Rng(20261217);
+    let (mut runs, mut per_class) = (0, [0usize; CLASSES + 1]);
+    let (mut attempts, mut transients) = (0, 0);
+    while runs < 240 {
+        attempts += 1;
+        assert!(
+            attempts < 2000,
+            "too few buildable scenarios: {per_class:?}"
+        );
+        let class = attempts % (CLASSES + 1);
+        let formation = class == CLASSES;
+        let (what, text) = scenario(&mut rng, if formation { 1 } else { class }, formation, 200);
+        let Some(plan) = build(&text) else { continue };
+        let (events, d) = watch(&plan);
+        assert!(
+            events.is_empty(),
+            "{what}{}: {events:?}",
+            if formation { ", formation" } else { "" }
+        );
+        // Nominal indeed: the designed gain achieves consensus (its transient may
+        // well outlast these steps: the unstable 3×3 class's often does).
+        let nominal = loop_radius(&plan, &plan.law.k[..plan.dim()], &[]).expect("ρ");
+        assert!(nominal < 1.0, "{what}: ρ = {nominal}");
+        assert!(d.iter().all(|v| v.is_finite()), "{what}");
+        // Would the growth test this alarm replaced (D(k) ≥ 1.02·D(k − 5) for 3
+        // steps in a row, above round-off) have taken this transient for a loss?
+        let grows = |k: usize| d[k] >= 1.02 * d[k - 5] && d[k - 5] > 1e-9;
+        transients += usize::from((7..d.len()).any(|k| grows(k) && grows(k - 1) && grows(k - 2)));
+        runs += 1;
+        per_class[class] += 1;
+    }
+    // Every class is in it, formations included, and so are the transients that
+    // fooled a growth test.
+    assert!(per_class.iter().all(|&c| c >= 10), "{per_class:?}");
+    assert!(
+        transients >= 20,
+        "{transients} of {runs} runs with a growing transient"
+    );
+    eprintln!(
+        "{runs} nominal runs ({per_class:?} per class), {transients} with a transient a growth test alarms on"
+    );
+}
+
+#[test]
+fn attacked_runs_raise_it_exactly_when_consensus_is_lost_and_at_once() {
+    let mut rng = Rng(7_031_337);
+    let (mut runs, mut lost, mut kept) = (0, 0, 0);
+    let mut attempts = 0;
+    while runs < 60 {
+        attempts += 1;
+        assert!(attempts < 1000, "too few buildable scenarios");
+        // Classes where one grounding may or may not cost consensusability.
+        let class = [1, 3, 4, 5, 6][attempts % 5];
+        let (what, text) = scenario(&mut rng, class, false, 400);
+        let Some(base) = build(&text) else { continue };
+        let node = rng.pick(base.n());
+        let mode = ["mode = \"freeze\"", "mode = \"cut-input\""][rng.pick(2)];
+        let attacked = format!("{text}[[attack]]\nnode = {node}\nat = 30\n{mode}\n");
+        let Some(plan) = build(&attacked) else {
+            continue;
+        };
+        let predicted = loop_radius(&plan, &plan.law.k[..plan.dim()], &[node]).expect("ρ̄");
+        let (events, d) = watch(&plan);
+        let identified = events.iter().find_map(|e| match e {
+            Event::Identified { step, nodes, .. } if nodes.contains(&node) => Some(*step),
+            _ => None,
+        });
+        // The attack shapes x(31): its first deviating state.
+        assert_eq!(identified, Some(31), "{what}, {mode} on {node}: {events:?}");
+        let alarms: Vec<(u64, Option<f64>)> = events
+            .iter()
+            .filter_map(|e| match e {
+                Event::ConsensusLoss { step, radius, .. } => Some((*step, *radius)),
+                _ => None,
+            })
+            .collect();
+        if predicted >= 1.0 {
+            assert_eq!(
+                alarms,
+                vec![(31, Some(predicted))],
+                "{what}, {mode} on {node}"
+            );
+            if predicted > 1.01 {
+                // The unstable mode dominates by the end: D's envelope grows
+                // (the mode may oscillate, so maxima over windows are compared).
+                let peak =
+                    |w: std::ops::RangeInclusive<usize>| d[w].iter().fold(0.0f64, |m, v| m.max(*v));
+                let (early, late) = (peak(100..=200), peak(300..=400));
+                assert!(
+                    late > early,
+                    "{what}: D's envelope not growing ({early} → {late})"
+                );
+            }
+            lost += 1;
+        } else {
+            assert!(
+                alarms.is_empty(),
+                "{what}, {mode} on {node}, ρ̄ = {predicted}: {alarms:?}"
+            );
+            kept += 1;
+        }
+        runs += 1;
+    }
+    // Both verdicts occur.
+    assert!(lost >= 10 && kept >= 10, "{lost} lost, {kept} kept");
+    eprintln!(
+        "{runs} attacked runs: {lost} lost consensus (alarmed at once), {kept} kept it (no alarm)"
+    );
+}
