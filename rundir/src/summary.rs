@@ -198,10 +198,22 @@ pub struct Rate {
     /// The spectral radius the topology crate predicts for the disagreement.
     #[serde(deserialize_with = "num::f64")]
     pub predicted: f64,
-    /// exp of the least-squares slope of ln D over the fit window (None: too few
-    /// steps recorded after the event).
+    /// exp of the least-squares slope of the log of the regime's deviation over
+    /// its fit window ([`crate::rates`]); None when it cannot be measured.
     #[serde(default, deserialize_with = "num::opt")]
     pub measured: Option<f64>,
+    /// What was fitted: `disagreement` (D) or `increments` (‖x(k) − x(k − 1)‖,
+    /// when every leader stood still: the followers then settle at a fixed point,
+    /// and their increments decay at the regime's rate).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub series: Option<String>,
+    /// The fit window, first and last step.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub window: Option<[u64; 2]>,
+    /// Why nothing was measured, or what to keep in mind about the number (a
+    /// rate still changing over a window the round-off floor cut short).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub note: Option<String>,
 }
 
 /// One thing the defender noticed: a line of `events.jsonl`.

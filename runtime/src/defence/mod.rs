@@ -66,6 +66,12 @@ pub struct Defender {
     pub countermeasure_steps: Vec<u64>,
     /// Predicted rates after each event (measured by [`Defender::measure_rates`]).
     pub rates: Vec<Rate>,
+    /// Whether each rate's regime had leaders (index-aligned with `rates`).
+    rate_leaders: Vec<bool>,
+    /// What the fits of the rates are made from, step by step.
+    trace: rates::Trace,
+    /// x(k − 1), for the increments.
+    previous: Vec<State>,
     /// Every countermeasure decision (also in `events.jsonl`).
     pub decisions: Vec<Event>,
 }
@@ -84,6 +90,9 @@ impl Defender {
             pending: Vec::new(),
             countermeasure_steps: Vec::new(),
             rates: Vec::new(),
+            rate_leaders: Vec::new(),
+            trace: rates::Trace::default(),
+            previous: Vec::new(),
             decisions: Vec::new(),
         }
     }
@@ -177,6 +186,7 @@ impl Defender {
         }
         let (d, _) = disagreement(xs, &net.offsets, net.dim());
         self.alarm.push(d);
+        self.record(net.dim(), xs, d);
         // Track the first identified agent: the leader a defensive grounding
         // follows; the control carries it once there is a grounding to follow it.
         if let Some(relay) = self.ident.predict_leader(&law, xs) {
@@ -200,6 +210,34 @@ impl Defender {
             });
         }
         events
+    }
+
+    /// Records what the rates are later fitted from: D, ‖x‖, the increment and
+    /// whether the regime's leaders stood still.
+    fn record(&mut self, dim: usize, xs: &[State], d: f64) {
+        let norm2: f64 = xs.iter().flat_map(|x| x[..dim].iter()).map(|v| v * v).sum();
+        let (inc, still) = if self.previous.len() == xs.len() {
+            let inc2: f64 = xs
+                .iter()
+                .zip(&self.previous)
+                .flat_map(|(x, p)| (0..dim).map(move |c| x[c] - p[c]))
+                .map(|v| v * v)
+                .sum();
+            let leaders = self.leaders(self.ident.deviant());
+            let still = !leaders.is_empty()
+                && leaders
+                    .iter()
+                    .all(|&l| xs[l][..dim] == self.previous[l][..dim]);
+            (inc2.sqrt(), still)
+        } else {
+            (0.0, false)
+        };
+        self.trace.disagreement.push(d);
+        self.trace.norm.push(norm2.sqrt());
+        self.trace.increment.push(inc);
+        self.trace.leaders_still.push(still);
+        self.previous.clear();
+        self.previous.extend_from_slice(xs);
     }
 
     /// The leaders of a regime with agents `deviant` out of the law: they and
@@ -244,7 +282,11 @@ impl Defender {
                             step,
                             predicted: radius,
                             measured: None,
+                            series: None,
+                            window: None,
+                            note: None,
                         });
+                        self.rate_leaders.push(!leaders.is_empty());
                     }
                     let Some(alarm) = self.alarm.regime(step, radius, &leaders) else {
                         continue;
@@ -285,9 +327,13 @@ impl Defender {
                             step,
                             predicted,
                             measured: None,
+                            series: None,
+                            window: None,
+                            note: None,
                         });
                         // The countered regime: a loss if the defence leaves ρ ≥ 1.
                         let leaders = self.leaders(&deviant);
+                        self.rate_leaders.push(!leaders.is_empty());
                         after = self.alarm.regime(step, predicted, &leaders);
                     }
                     self.decisions.push(d.event.clone());
@@ -309,10 +355,10 @@ impl Defender {
         events
     }
 
-    /// Fits the measured rate of every predicted one from the observed D(k)
+    /// Fits the measured rate of every predicted one from what was observed
     /// ([`rates::measure`]).
     pub fn measure_rates(&mut self) {
-        rates::measure(&mut self.rates, self.alarm.disagreement());
+        rates::measure(&mut self.rates, &self.trace, &self.rate_leaders);
     }
 }
 
@@ -430,6 +476,78 @@ mod tests {
         );
         // The consensus mode (λ1 = 0, where A has eigenvalue 1) is not in it.
         assert!(last.predicted < 0.95, "{last:?}");
+    }
+
+    /// The rates of `text` run in-process with its defence, measured.
+    fn measured_rates(text: &str) -> Vec<Rate> {
+        let plan = Plan::build(&parse(Path::new("t.toml"), text.to_string()).unwrap()).unwrap();
+        let mut def = Defender::for_plan(&plan);
+        let mut steppers = plan.steppers();
+        run_steps(&plan, &mut steppers, |k, xs| {
+            def.observe_and_analyse(&plan, k, xs);
+            Ok(def.control())
+        })
+        .unwrap();
+        def.measure_rates();
+        def.rates
+    }
+
+    #[test]
+    fn a_frozen_leader_holds_the_followers_and_their_increments_decay_at_the_rate() {
+        // N = 24, unstable A, node 5 frozen at 60, ground-more: D settles on a
+        // non-zero value (the followers' fixed point), which a fit of ln D took
+        // for a rate near 1 (0.99946 against 0.99101).
+        let text = "name = \"r\"\nsteps = 600\n[graph]\nn = 24\nd = 6\nseed = 31337\n\
+                    [dynamics]\na = [[1.07, 1.0], [0.0, 1.0]]\nb = [0.0, 1.0]\n\
+                    [initial]\nseed = 7\nscale = 5.0\n[defence]\npolicy = \"ground-more\"\n\
+                    [[attack]]\nnode = 5\nat = 60\nmode = \"freeze\"\n";
+        let rates = measured_rates(text);
+        let cm = rates
+            .iter()
+            .find(|r| r.after == RateAfter::Countermeasure)
+            .expect("a countermeasure");
+        let m = cm.measured.expect("measured");
+        assert!((m - cm.predicted).abs() < 1e-3, "{cm:?}");
+        assert_eq!(cm.series.as_deref(), Some("increments"));
+        // The grounded regime it replaced at once lasted no step: not measured.
+        let g = &rates[0];
+        assert_eq!(
+            (g.after, g.step, g.measured),
+            (RateAfter::Grounded, 61, None)
+        );
+        assert!(
+            g.note
+                .as_deref()
+                .is_some_and(|w| w.contains("lasted 0 steps")),
+            "{g:?}"
+        );
+    }
+
+    #[test]
+    fn after_a_release_the_fit_stops_at_the_round_off_floor() {
+        // Frozen at 40, released at 100 on the section 6.2 network: the
+        // leaderless regime decays fast to round-off, which must not enter the fit.
+        let text = NETWORK_SCENARIO.replace("steps = 300", "steps = 500")
+            + "\n[[attack]]\nnode = 6\nat = 40\nmode = \"freeze\"\n\
+               [[attack]]\nnode = 6\nat = 100\nmode = \"release\"\n";
+        let rates = measured_rates(&text);
+        let back = rates
+            .iter()
+            .find(|r| r.after == RateAfter::Rejoined)
+            .expect("a rejoin");
+        // D falls to round-off within 120 steps while close modes still share
+        // it (its local rate creeps from 0.80 towards ρ = 0.8307): the window
+        // stops at the floor (a window running into round-off gave 0.948), and
+        // the rate says it was still changing.
+        let m = back.measured.unwrap_or_else(|| panic!("{back:?}"));
+        assert!(m < back.predicted && back.predicted - m < 0.01, "{back:?}");
+        let [from, to] = back.window.expect("window");
+        assert!(to - from < 100, "cut at the floor: {back:?}");
+        let why = back.note.as_deref().unwrap_or_default();
+        assert!(
+            why.contains("round-off floor") && why.contains("still changing"),
+            "{back:?}"
+        );
     }
 
     #[test]

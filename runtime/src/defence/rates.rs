@@ -1,39 +1,66 @@
-//! The measured rates: after the run, each predicted rate gets the fit
-//! [`rundir::rates`] defines, over the recorded D(k).
+//! The measured rates: after the run, each regime's predicted rate gets the fit
+//! [`rundir::rates`] defines, over the deviation the defender recorded.
 
-use rundir::rates::{RATE_FIT_SKIP, RATE_FIT_STEPS, fit_rate, settled_value};
-use rundir::summary::{Rate, RateAfter};
+use rundir::rates::{RATE_FIT_SKIP, RATE_FIT_STEPS, fit_window};
+use rundir::summary::Rate;
 
-/// Fits the measured rate of every predicted one from D(k). After a
-/// countermeasure D may settle on a non-zero value instead of vanishing (a frozen
-/// leader under unstable A holds the followers at a fixed point that is not
-/// consensus), so the fit is of |D(k) − D_end| when D has settled, and of D
-/// otherwise. A later event inside a window changes the dynamics: no fit.
-pub fn measure(rates: &mut [Rate], d: &[f64]) {
-    if d.is_empty() {
-        return;
-    }
-    let settled_at = settled_value(d);
-    let (settled, end) = (settled_at.is_some(), settled_at.unwrap_or(0.0));
+/// What the defender records of every step for the fits.
+#[derive(Debug, Clone, Default)]
+pub struct Trace {
+    /// D(k).
+    pub disagreement: Vec<f64>,
+    /// ‖x(k)‖: the round-off floor's scale.
+    pub norm: Vec<f64>,
+    /// ‖x(k) − x(k − 1)‖ over every agent (0 at k = 0).
+    pub increment: Vec<f64>,
+    /// Whether every leader of the regime in force stood still from k − 1 to k.
+    pub leaders_still: Vec<bool>,
+}
+
+/// Fits the measured rate of every predicted one. A regime's window starts
+/// [`RATE_FIT_SKIP`] steps after it began and ends [`RATE_FIT_STEPS`] later,
+/// before the next regime begins, or where the deviation reaches the round-off
+/// floor. The deviation is D — or, when the regime has leaders and every one
+/// stood still throughout the window (a frozen leader, and the agents grounded
+/// to follow it), the increments: the followers then settle at the fixed point
+/// the leaders hold them at (consensus only when A fixes the leaders' state),
+/// and x(k) − x(k − 1) follows the regime's dynamics exactly.
+pub fn measure(rates: &mut [Rate], trace: &Trace, has_leaders: &[bool]) {
     let steps: Vec<u64> = rates.iter().map(|r| r.step).collect();
-    for r in rates.iter_mut() {
+    for (i, r) in rates.iter_mut().enumerate() {
         let from = r.step as usize + RATE_FIT_SKIP;
-        let to = from + RATE_FIT_STEPS;
-        if to >= d.len() || steps.iter().any(|&s| s > r.step && (s as usize) < to) {
+        // Rates come in the order their regimes began; one that began at the
+        // same step as the next (identified, then countered at once) lasted none.
+        let next = steps.get(i + 1).map_or(usize::MAX, |&s| s as usize);
+        if next != usize::MAX && next < from + rundir::rates::RATE_FIT_MIN {
+            r.note = Some(format!(
+                "the regime lasted {} steps (the next began at step {next}); a fit skips \
+                 {RATE_FIT_SKIP} and needs {} more",
+                next - r.step as usize,
+                rundir::rates::RATE_FIT_MIN
+            ));
             continue;
         }
-        let w: Vec<f64> = d[from..=to]
-            .iter()
-            .map(|&v| {
-                if settled && r.after == RateAfter::Countermeasure {
-                    (v - end).abs()
-                } else {
-                    v
-                }
-            })
-            .collect();
-        if w.iter().all(|&v| v > 0.0) {
-            r.measured = Some(fit_rate(&w));
+        let to = (from + RATE_FIT_STEPS).min(next.saturating_sub(1));
+        let still = has_leaders.get(i).copied().unwrap_or(false)
+            && to >= from
+            && trace
+                .leaders_still
+                .get(from..=to.min(trace.leaders_still.len().saturating_sub(1)))
+                .is_some_and(|w| !w.is_empty() && w.iter().all(|&s| s));
+        let (series, name) = if still {
+            (&trace.increment, "increments")
+        } else {
+            (&trace.disagreement, "disagreement")
+        };
+        match fit_window(series, &trace.norm, from, to) {
+            Ok((rate, window, caveat)) => {
+                r.measured = Some(rate);
+                r.window = Some(window);
+                r.series = Some(name.to_string());
+                r.note = caveat;
+            }
+            Err(why) => r.note = Some(why),
         }
     }
 }
