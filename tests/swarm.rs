@@ -943,6 +943,34 @@ fn ground_more_regains_consensus_after_each_grounding_mode() {
 }
 
 #[test]
+fn a_defence_outliving_its_attack_is_undone_bit_equal_to_the_reference() {
+    // A disturbance on node 6 (steps 40–100) costs consensusability; ground-more
+    // grounds another node to follow it, and releases it when node 6 follows the
+    // law again — at one step, in the swarm as in the reference.
+    let ts = TestSwarm::new("undo");
+    let sc = ts.scenario(20, 6, 400, "");
+    let text = std::fs::read_to_string(&sc).expect("read")
+        + "\n[defence]\npolicy = \"ground-more\"\n[[attack]]\nnode = 6\nat = 40\n\
+           mode = \"disturb\"\ninput = 0.5\nuntil = 100\n";
+    std::fs::write(&sc, text).expect("write");
+    run_against_reference(&ts, &sc);
+    let events = std::fs::read_to_string(ts.out("run").join("events.jsonl")).expect("events");
+    assert!(
+        events.contains("\"event\":\"countermeasure-undone\""),
+        "{events}"
+    );
+    assert_eq!(
+        std::fs::read_to_string(ts.out("ref").join("events.jsonl")).expect("events"),
+        events
+    );
+    let s = summary(&ts.out("run"));
+    let last = s["rates"].as_array().and_then(|r| r.last()).expect("rates");
+    assert_eq!(last["after"], "rejoined");
+    assert!(last["measured"].as_f64().is_some_and(|m| m < 1.0), "{last}");
+    ts.assert_clean();
+}
+
+#[test]
 fn robust_gain_survives_a_grounding_unchanged_or_is_refused() {
     let ts = TestSwarm::new("robust");
     let text = format!(

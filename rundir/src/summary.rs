@@ -281,7 +281,19 @@ pub enum Event {
         /// Why.
         reason: String,
     },
-    /// D grew over the window: consensus is being lost.
+    /// Every identified agent follows the law again: the countermeasure is
+    /// undone from the next step — the agents the defender grounded follow the
+    /// law again, and the gain is the plan's once more.
+    CountermeasureUndone {
+        /// The step.
+        step: u64,
+        /// The agents the defender grounded, released.
+        released: Vec<usize>,
+        /// The gain restored (none: the gain was never changed).
+        k_restored: Option<Vec<f64>>,
+    },
+    /// A regime began whose predicted disagreement radius is ≥ 1: consensus is
+    /// lost (see the runtime's alarm).
     ConsensusLoss {
         /// The step.
         step: u64,
@@ -313,6 +325,7 @@ impl Event {
             | Event::Rejoined { step, .. }
             | Event::Countermeasure { step, .. }
             | Event::CountermeasureRefused { step, .. }
+            | Event::CountermeasureUndone { step, .. }
             | Event::ConsensusLoss { step, .. } => *step,
         }
     }

@@ -521,6 +521,20 @@ pub fn render(run: &RunData, a: &Analysis) -> String {
                 format!("countermeasure ({})", policy.name()),
                 format!("refused: {reason}"),
             )),
+            Event::CountermeasureUndone {
+                step,
+                released,
+                k_restored,
+            } => rows.push((
+                *step,
+                "countermeasure undone".into(),
+                format!(
+                    "every identified agent follows the law again: released {released:?}{}",
+                    k_restored
+                        .as_ref()
+                        .map_or_else(String::new, |k| format!(", K = {} restored", fv(k)))
+                ),
+            )),
             _ => {}
         }
     }
@@ -734,6 +748,20 @@ pub fn summary_text(s: &Summary) -> String {
             Event::CountermeasureRefused { step, reason, .. } => {
                 t += &format!("  defence     refused at step {step}: {reason}\n");
             }
+            Event::CountermeasureUndone {
+                step,
+                released,
+                k_restored,
+            } => {
+                t += &format!(
+                    "  defence     undone at step {step}: released {released:?}{}\n",
+                    if k_restored.is_some() {
+                        ", the plan's K restored"
+                    } else {
+                        ""
+                    }
+                );
+            }
             _ => {}
         }
     }
@@ -744,6 +772,14 @@ pub fn summary_text(s: &Summary) -> String {
                 r.after.name(),
                 r.step,
                 r.predicted
+            );
+        } else {
+            t += &format!(
+                "  rate        after {} at step {}: predicted {:.5}, not measured: {}\n",
+                r.after.name(),
+                r.step,
+                r.predicted,
+                r.note.as_deref().unwrap_or("no window")
             );
         }
     }

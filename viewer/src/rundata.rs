@@ -178,6 +178,20 @@ impl RunData {
                 Event::CountermeasureRefused { step, policy, .. } => {
                     (*step, format!("{} refused", policy.name()))
                 }
+                Event::CountermeasureUndone {
+                    step,
+                    released,
+                    k_restored,
+                } => {
+                    let mut label = String::from("defence undone");
+                    if !released.is_empty() {
+                        label += &format!(": released {released:?}");
+                    }
+                    if k_restored.is_some() {
+                        label += ", K restored";
+                    }
+                    (*step, label)
+                }
                 _ => continue,
             };
             markers.push(Marker {

@@ -157,11 +157,23 @@ impl Defender {
         // The control in force for the step just observed: what was issued after
         // the previous observation.
         let issued = self.control;
-        let law = self.law_in_force(net);
         let found = self.ident.observe(net, k, xs, &issued);
         for &node in &found.back {
             events.push(Event::Rejoined { step: k, node });
         }
+        // Every identified agent follows the law again: a defence against an
+        // attack that ended must not outlive it (an agent left grounded can
+        // alone make the network unconsensusable, a redesigned K need not
+        // stabilise the leaderless network).
+        if !found.back.is_empty()
+            && self.ident.deviant().is_empty()
+            && let Some(undone) = self.undo(net, k)
+        {
+            self.decisions.push(undone.clone());
+            events.push(undone);
+        }
+        // The law from the next step on (undone or not).
+        let law = self.law_in_force(net);
         if k == 0 || found.changed() {
             // A regime begins: the nominal one at step 0, another whenever agents
             // leave or rejoin the law.
@@ -238,6 +250,33 @@ impl Defender {
         self.trace.leaders_still.push(still);
         self.previous.clear();
         self.previous.extend_from_slice(xs);
+    }
+
+    /// Undoes the countermeasure in force, from the next step: the grounded
+    /// agents are released and the plan's gain restored. None when there is
+    /// nothing to undo.
+    fn undo(&mut self, net: &Network, k: u64) -> Option<Event> {
+        let released: Vec<usize> = self.control.grounded.iter().collect();
+        let changed_gain = self.control.gain_epoch != 0
+            && self.control.gain[..net.dim()] != net.law.k[..net.dim()];
+        if released.is_empty() && !changed_gain {
+            self.acted = false;
+            return None;
+        }
+        self.control.grounded = law::AgentSet::EMPTY;
+        let k_restored = changed_gain.then(|| {
+            // A new epoch carrying the plan's K: every agent switches at once.
+            self.control.gain_epoch += 1;
+            self.control.gain = net.law.k;
+            net.law.k[..net.dim()].to_vec()
+        });
+        // A later attack may be countered again.
+        self.acted = false;
+        Some(Event::CountermeasureUndone {
+            step: k,
+            released,
+            k_restored,
+        })
     }
 
     /// The leaders of a regime with agents `deviant` out of the law: they and
@@ -548,6 +587,83 @@ mod tests {
             why.contains("round-off floor") && why.contains("still changing"),
             "{back:?}"
         );
+    }
+
+    #[test]
+    fn a_defence_is_undone_when_the_attack_ends() {
+        // A disturbance on node 6 (steps 40–100) of the section 6.2 network: one
+        // agent out of the law costs consensusability, so ground-more grounds
+        // node 10 to follow it. When node 6 follows the law again, node 10 is
+        // released (alone it would keep the network unconsensusable) and the
+        // network converges at the leaderless rate.
+        let text = NETWORK_SCENARIO.replace("steps = 300", "steps = 500")
+            + "\n[defence]\npolicy = \"ground-more\"\n[[attack]]\nnode = 6\nat = 40\n\
+               mode = \"disturb\"\ninput = 0.5\nuntil = 100\n";
+        let plan = Plan::build(&parse(Path::new("t.toml"), text).unwrap()).unwrap();
+        let mut def = Defender::for_plan(&plan);
+        let mut events = Vec::new();
+        let mut steppers = plan.steppers();
+        run_steps(&plan, &mut steppers, |k, xs| {
+            events.extend(def.observe_and_analyse(&plan, k, xs));
+            Ok(def.control())
+        })
+        .unwrap();
+        def.measure_rates();
+        let added = events.iter().find_map(|e| match e {
+            Event::Countermeasure { added, step, .. } => Some((*step, added.clone())),
+            _ => None,
+        });
+        let (at, added) = added.unwrap_or_else(|| panic!("no countermeasure: {events:?}"));
+        assert_eq!(at, 41);
+        let back = def.rejoined().first().map(|r| r.1).expect("node 6 rejoins");
+        assert!(
+            events.contains(&Event::CountermeasureUndone {
+                step: back,
+                released: added.clone(),
+                k_restored: None,
+            }),
+            "{events:?}"
+        );
+        assert!(def.control().grounded.is_empty());
+        let last = def.rates.last().expect("a rate");
+        assert_eq!((last.after, last.step), (RateAfter::Rejoined, back));
+        assert!(last.predicted < 1.0, "{last:?}");
+        assert!(last.measured.is_some_and(|m| m < 1.0), "{last:?}");
+    }
+
+    #[test]
+    fn a_redesigned_gain_gives_way_to_the_plans_when_the_attacked_agent_is_released() {
+        let text = platoon(20, 1).replace("steps = 1500", "steps = 500")
+            + "\n[defence]\npolicy = \"redesign\"\nat = 60\n\
+               [[attack]]\nnode = 6\nat = 40\nmode = \"freeze\"\n\
+               [[attack]]\nnode = 6\nat = 300\nmode = \"release\"\n";
+        let plan = Plan::build(&parse(Path::new("t.toml"), text).unwrap()).unwrap();
+        let mut def = Defender::for_plan(&plan);
+        let mut events = Vec::new();
+        let mut steppers = plan.steppers();
+        run_steps(&plan, &mut steppers, |k, xs| {
+            events.extend(def.observe_and_analyse(&plan, k, xs));
+            Ok(def.control())
+        })
+        .unwrap();
+        let redesigned = events.iter().any(|e| {
+            matches!(e, Event::Countermeasure { step: 60, k_new, .. } if k_new[..] != plan.law.k[..2])
+        });
+        assert!(redesigned, "{events:?}");
+        let undone = events.iter().find_map(|e| match e {
+            Event::CountermeasureUndone {
+                step, k_restored, ..
+            } => Some((*step, k_restored.clone())),
+            _ => None,
+        });
+        assert_eq!(
+            undone,
+            Some((301, Some(plan.law.k[..2].to_vec()))),
+            "{events:?}"
+        );
+        // In force from the next step: the plan's K, in a new epoch.
+        assert_eq!(def.control().gain[..2], plan.law.k[..2]);
+        assert_eq!(def.control().gain_epoch, 2);
     }
 
     #[test]
