@@ -4,7 +4,7 @@
 #   1. the analysis — the designed leaderless gain; grounding node 0 destroys
 #      consensusability (δ̄ < M(A) < δ); the greedy countermeasure restores it;
 #   2. the swarm — 20 agent processes over iceoryx2 in lockstep; an attacker
-#      process freezes node 0 at step 50; the coordinator, told nothing, detects
+#      process grounds node 0 (holds it at 0) at step 50; the coordinator, told nothing, detects
 #      the loss, identifies node 0, grounds one more node and the network settles
 #      at the predicted rate — checked bit for bit against the in-process reference.
 # Builds what it needs; writes its files under --out.

@@ -30,7 +30,7 @@ figures=(
   section-6-1/figure-2 section-6-1/figure-2-disagreement
   section-6-2/run/states section-6-2/run/disagreement section-6-2/run/network
   section-6-3/figure-4 section-6-3/figure-4-disagreement
-  section-6-3/auto/disagreement section-6-3/auto/network
+  section-6-3/auto/disagreement section-6-3/auto/network section-6-3/held/disagreement
   figure-5/figure-5
 )
 for f in "${figures[@]}"; do

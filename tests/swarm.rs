@@ -870,7 +870,7 @@ fn redesign_recovers_a_grounded_double_integrator_at_the_predicted_rate() {
     // consensus is lost and no alarm goes up: the redesign is scripted (at = 60).
     let ts = TestSwarm::new("redesign");
     let text = format!(
-        "name = \"{}\"\nsteps = 400\n[graph]\nn = 20\nd = 6\nseed = 1\n[dynamics]\n\
+        "name = \"{}\"\nsteps = 650\n[graph]\nn = 20\nd = 6\nseed = 1\n[dynamics]\n\
          a = [[1.0, 1.0], [0.0, 1.0]]\nb = [0.0, 1.0]\nk = [0.0157, 0.1826]\n[initial]\nseed = 1\nscale = 5.0\n\
          [defence]\npolicy = \"redesign\"\nat = 60\n[[attack]]\nnode = 6\nmode = \"hijack\"\nat = 40\nk1 = [0.0157, 0.1826]\nc1 = 1.0\n",
         ts.name
@@ -904,8 +904,10 @@ fn ground_more_regains_consensus_after_each_grounding_mode() {
     // node 6 grounded at step 50; the defender detects, identifies node 6, grounds
     // the best extra node (δ̄ > M(A) = 1.07 again) and D settles at the rate the
     // topology crate predicts — bit-equal to the reference.
+    // Grounded to 0 (a state A fixes), followed with its own dynamics (cut
+    // input), or hijacked: in each the whole network agrees again by the end.
     let modes = [
-        ("freeze", "mode = \"freeze\""),
+        ("freeze", "mode = \"freeze\"\nvalue = [0.0, 0.0]"),
         ("cut", "mode = \"cut-input\""),
         (
             "hijack",
@@ -914,7 +916,7 @@ fn ground_more_regains_consensus_after_each_grounding_mode() {
     ];
     for (tag, mode) in modes {
         let ts = TestSwarm::new(&format!("gm{tag}"));
-        let sc = ts.scenario(20, 6, 900, "");
+        let sc = ts.scenario(20, 6, 1500, "");
         let text = std::fs::read_to_string(&sc).expect("read")
             + &format!(
                 "\n[defence]\npolicy = \"ground-more\"\n[[attack]]\nnode = 6\nat = 50\n{mode}\n"
@@ -928,6 +930,7 @@ fn ground_more_regains_consensus_after_each_grounding_mode() {
             "{tag}"
         );
         assert_eq!(s["recovered"], true, "{tag}: {s}");
+        assert_eq!(s["verdict"]["verdict"], "consensus", "{tag}: {s}");
         let (p, m) = countermeasure_rate(&s);
         assert!(
             p < 1.0 && (p - m).abs() < 5e-3,

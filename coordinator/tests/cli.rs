@@ -130,7 +130,7 @@ fn simulate_writes_a_complete_run_directory() {
     let s: serde_json::Value = serde_json::from_str(&stdout).expect("summary json");
     // The embedded default is the section 6.3 story.
     assert_eq!(s["n_agents"], 20);
-    assert_eq!(s["steps_completed"], 600);
+    assert_eq!(s["steps_completed"], 1100);
     assert_eq!(s["policy"], "ground-more");
     assert_eq!(s["identified"][0]["node"], 0, "{s}");
     for f in [
@@ -146,7 +146,7 @@ fn simulate_writes_a_complete_run_directory() {
     let traj = std::fs::read_to_string(out.join("trajectories.csv")).expect("read");
     let mut lines = traj.lines();
     assert_eq!(lines.next(), Some("step,agent,x1,x2"));
-    assert_eq!(lines.count(), 601 * 20);
+    assert_eq!(lines.count(), 1101 * 20);
     let g =
         topology::Graph::from_json(&std::fs::read_to_string(out.join("graph.json")).expect("read"))
             .expect("graph");

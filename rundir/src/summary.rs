@@ -101,9 +101,13 @@ pub struct Summary {
     /// (see [`crate::rates`]).
     #[serde(default)]
     pub rates: Vec<Rate>,
-    /// After a countermeasure: whether D decays again (measured rate < 1).
+    /// After a countermeasure: whether the run ends in consensus ([`Verdict::Consensus`]).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub recovered: Option<bool>,
+    /// What the run's end says about consensus, from the theory and the data:
+    /// the one verdict the terminal, `report.md` and `metrics` print.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub verdict: Option<Verdict>,
     /// How it ended.
     pub outcome: Outcome,
     /// The error, when not completed.
@@ -154,6 +158,88 @@ pub struct AppliedAttack {
     /// Why the coordinator refused to deliver it.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub refused: Option<String>,
+}
+
+/// What a run's end says about consensus: decided by the last regime's
+/// predicted disagreement radius ρ (the theory) and by how far its deviation
+/// had decayed by the end (the data).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "verdict", rename_all = "kebab-case", deny_unknown_fields)]
+pub enum Verdict {
+    /// ρ < 1 and D fell a millionfold in the last regime (absolutely, or
+    /// relative to ‖x‖ on a growing common trajectory): the
+    /// agents agree (a leader's followers reach its state when A fixes it, e.g.
+    /// a state of 0; a leader that keeps its own dynamics is tracked).
+    Consensus {
+        /// ρ of the last regime.
+        radius: f64,
+    },
+    /// ρ < 1 and the followers came to rest, but apart (what they still have to
+    /// travel is under 10⁻³ of D): the leaders hold them at a fixed point that
+    /// is not agreement (a frozen state c with (A − I)c ≠ 0). D settles at
+    /// `disagreement`.
+    Held {
+        /// ρ of the last regime.
+        radius: f64,
+        /// The D they settled at.
+        disagreement: f64,
+        /// D when the alarm went up, for scale.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        at_alarm: Option<f64>,
+    },
+    /// ρ ≥ 1: the last regime cannot reach consensus.
+    Diverging {
+        /// ρ of the last regime.
+        radius: f64,
+        /// Whether D grew over the last steps (it may not yet have, from a
+        /// converged start).
+        growing: bool,
+    },
+    /// ρ < 1, but the run ended before the last regime's deviation had decayed.
+    Undetermined {
+        /// ρ of the last regime.
+        radius: f64,
+        /// About how many more steps it needs.
+        more_steps: u64,
+    },
+}
+
+impl Verdict {
+    /// One line for a person.
+    pub fn text(&self) -> String {
+        match self {
+            Verdict::Consensus { radius } => format!("consensus (ρ = {radius:.5})"),
+            Verdict::Held {
+                radius,
+                disagreement,
+                at_alarm,
+            } => format!(
+                "held apart at the leaders' fixed point, D → {disagreement:.3e}{} (ρ = {radius:.5}): no consensus",
+                at_alarm.map_or_else(String::new, |a| format!(" against {a:.3e} at the alarm"))
+            ),
+            Verdict::Diverging { radius, growing } => format!(
+                "diverging (ρ = {radius:.5} ≥ 1{})",
+                if *growing {
+                    ", D growing"
+                } else {
+                    ", D not growing yet"
+                }
+            ),
+            Verdict::Undetermined { radius, more_steps } => format!(
+                "undetermined: the last regime (ρ = {radius:.5}) needs about {more_steps} more steps"
+            ),
+        }
+    }
+
+    /// Its name, as `metrics` prints it.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Verdict::Consensus { .. } => "consensus",
+            Verdict::Held { .. } => "held",
+            Verdict::Diverging { .. } => "diverging",
+            Verdict::Undetermined { .. } => "undetermined",
+        }
+    }
 }
 
 /// An agent and a step (identified, rejoined).

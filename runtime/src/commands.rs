@@ -8,7 +8,7 @@ use crate::record::Recorder;
 use crate::reference;
 use crate::swarm::{RunError, RunOptions, RunStats, Swarm};
 use rundir::scenario::{self, LoadedScenario, ScenarioError};
-use rundir::summary::{NodeStep, Outcome, RateAfter, RunMode, Summary};
+use rundir::summary::{NodeStep, Outcome, RunMode, Summary, Verdict};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::AtomicUsize;
@@ -76,7 +76,10 @@ fn summary(
         steps_requested: plan.steps,
         steps_completed: steps,
         final_disagreement: rec.last_disagreement,
-        converged: rec.converged(),
+        converged: match def.conclude() {
+            Some(v) => matches!(v, Verdict::Consensus { .. }),
+            None => rec.converged(),
+        },
         wall_time_s: wall.as_secs_f64(),
         steps_per_s: if loop_time.is_zero() {
             0.0
@@ -102,11 +105,10 @@ fn summary(
         countermeasure_steps: def.countermeasure_steps.clone(),
         countermeasures: def.decisions.clone(),
         rates: def.rates.clone(),
-        recovered: def
-            .rates
-            .iter()
-            .rfind(|r| r.after == RateAfter::Countermeasure)
-            .map(|r| r.measured.is_some_and(|m| m < 1.0)),
+        // One verdict for everything that says how the run ended.
+        recovered: (!def.countermeasure_steps.is_empty())
+            .then(|| matches!(def.conclude(), Some(Verdict::Consensus { .. }))),
+        verdict: def.conclude(),
         outcome: Outcome::Completed,
         error: None,
         run_dir: rec.dir().display().to_string(),
@@ -251,6 +253,7 @@ fn summary_without_recording(plan: &Plan, out: &Path) -> Summary {
         countermeasures: Vec::new(),
         rates: Vec::new(),
         recovered: None,
+        verdict: None,
         outcome: Outcome::Failed,
         error: None,
         run_dir: out.display().to_string(),

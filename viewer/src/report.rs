@@ -223,6 +223,17 @@ pub fn metrics(run: &RunData, a: &Analysis) -> Vec<(String, Value)> {
     );
     put("rate_last_measured", last.and_then(|r| r.measured).into());
     put("recovered", s.recovered.into());
+    put(
+        "verdict",
+        s.verdict.as_ref().map_or(Value::Null, |v| v.name().into()),
+    );
+    put(
+        "held_disagreement",
+        match &s.verdict {
+            Some(rundir::summary::Verdict::Held { disagreement, .. }) => plain(*disagreement),
+            _ => Value::Null,
+        },
+    );
     let from = settling_from(run);
     put("settling_from", from.into());
     for c in 0..run.dim {
@@ -391,11 +402,7 @@ pub fn render(run: &RunData, a: &Analysis) -> String {
         s.steps_requested,
         word(&s.outcome),
         s.final_disagreement,
-        if s.converged {
-            "consensus"
-        } else {
-            "no consensus"
-        }
+        verdict_text(s)
     );
 
     let _ = writeln!(t, "## The network and the gain\n");
@@ -673,6 +680,16 @@ pub fn render(run: &RunData, a: &Analysis) -> String {
 }
 
 /// The summary as `coordinator run` and `simulate` print it: one line, then one
+/// How the run ended as to consensus: the summary's verdict, or for a run
+/// directory from before verdicts, whether D fell below its relative floor.
+pub fn verdict_text(s: &Summary) -> String {
+    match &s.verdict {
+        Some(v) => v.text(),
+        None if s.converged => "consensus".into(),
+        None => "no consensus".into(),
+    }
+}
+
 /// line per attack, identification, alarm, countermeasure and measured rate.
 pub fn summary_text(s: &Summary) -> String {
     let mut t = format!(
@@ -683,15 +700,7 @@ pub fn summary_text(s: &Summary) -> String {
         s.steps_completed,
         s.steps_requested,
         s.final_disagreement,
-        if s.converged {
-            "consensus"
-        } else if s.recovered == Some(true) {
-            // A frozen leader under unstable A holds the followers at a fixed
-            // point: converged, but not to agreement.
-            "settled, held apart by the leader"
-        } else {
-            "no consensus"
-        },
+        verdict_text(s),
         s.steps_per_s,
         s.wall_time_s,
     );

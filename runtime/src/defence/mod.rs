@@ -24,7 +24,7 @@ use alarm::Alarm;
 use identify::Identifier;
 use law::{Control, Law, MAX_DIM, State};
 pub use rundir::scenario::{Policy, Trigger};
-use rundir::summary::{Event, Rate, RateAfter};
+use rundir::summary::{Event, Rate, RateAfter, Verdict};
 
 /// Analysis an observation asked for, done by [`Defender::analyse`] before the
 /// next step, in the order asked.
@@ -72,6 +72,8 @@ pub struct Defender {
     trace: rates::Trace,
     /// x(k − 1), for the increments.
     previous: Vec<State>,
+    /// The step the regime in force began.
+    regime_start: u64,
     /// Every countermeasure decision (also in `events.jsonl`).
     pub decisions: Vec<Event>,
 }
@@ -93,6 +95,7 @@ impl Defender {
             rate_leaders: Vec::new(),
             trace: rates::Trace::default(),
             previous: Vec::new(),
+            regime_start: 0,
             decisions: Vec::new(),
         }
     }
@@ -315,6 +318,7 @@ impl Defender {
                     let Some(radius) = policy::loop_radius(net, &k, &leaders) else {
                         continue;
                     };
+                    self.regime_start = step;
                     if let Some(after) = after {
                         self.rates.push(Rate {
                             after,
@@ -372,6 +376,7 @@ impl Defender {
                         });
                         // The countered regime: a loss if the defence leaves ρ ≥ 1.
                         let leaders = self.leaders(&deviant);
+                        self.regime_start = step;
                         self.rate_leaders.push(!leaders.is_empty());
                         after = self.alarm.regime(step, predicted, &leaders);
                     }
@@ -392,6 +397,76 @@ impl Defender {
             events.extend(self.analyse(net));
         }
         events
+    }
+
+    /// What the run's end says about consensus ([`Verdict`]): the last regime's
+    /// predicted radius decides divergence; otherwise the data decide whether
+    /// its deviation had decayed — D fell a millionfold, absolutely or relative
+    /// to ‖x‖ (consensus), or, with leaders that stood still, the followers came to rest
+    /// apart: what they still have to travel is under 10⁻³ of D (held) — or not
+    /// yet (undetermined, with about the steps it still needs at rate ρ).
+    pub fn conclude(&self) -> Option<Verdict> {
+        /// How far a deviation must fall, relative to its size early in the regime.
+        const DECAY: f64 = 1e-6;
+        let radius = self.alarm.radius()?;
+        let t = &self.trace;
+        let end = t.disagreement.len().checked_sub(1)?;
+        let start = (self.regime_start as usize).min(end);
+        if radius >= 1.0 - alarm::RADIUS_TOLERANCE {
+            let back = end.saturating_sub(50).max(start);
+            return Some(Verdict::Diverging {
+                radius,
+                growing: t.disagreement[end] > t.disagreement[back],
+            });
+        }
+        let early = start..=(start + rundir::rates::RATE_FIT_SKIP).min(end);
+        let peak = |v: &dyn Fn(usize) -> f64| early.clone().map(v).fold(0.0f64, f64::max);
+        // D fell a millionfold — absolutely, or relative to ‖x‖ when the agents
+        // agree on a trajectory that grows (a leader with its own unstable
+        // dynamics) — or to the round-off floor.
+        let d = |k: usize| t.disagreement[k];
+        let rel = |k: usize| t.disagreement[k] / t.norm[k].max(f64::MIN_POSITIVE);
+        let floor = rundir::rates::ROUND_OFF;
+        let target = (DECAY * peak(&d)).max(floor * t.norm[end]);
+        if d(end) <= target || rel(end) <= (DECAY * peak(&rel)).max(floor) {
+            return Some(Verdict::Consensus { radius });
+        }
+        // Still from the regime's second step (in its first, agents the defender
+        // grounded move onto the relay).
+        let still = start + 2 <= end
+            && !self.leaders(self.ident.deviant()).is_empty()
+            && t.leaders_still[start + 2..=end].iter().all(|&s| s);
+        // At rest apart: what the followers still have to travel, at most
+        // inc·ρ/(1 − ρ) (a geometric sum), is under HELD of how far apart they are.
+        const HELD: f64 = 1e-3;
+        let inc = |k: usize| t.increment[k];
+        let remaining = |k: usize| inc(k) * radius / (1.0 - radius);
+        let apart = t.disagreement[end];
+        if still && remaining(end) <= (HELD * apart).max(floor * t.norm[end]) {
+            return Some(Verdict::Held {
+                radius,
+                disagreement: t.disagreement[end],
+                at_alarm: self
+                    .alarm
+                    .raised()
+                    .and_then(|k| t.disagreement.get(k as usize).copied()),
+            });
+        }
+        // Not yet: at the regime's rate, when would it be?
+        let (now, goal) = if still {
+            (remaining(end), (HELD * apart).max(floor * t.norm[end]))
+        } else {
+            (d(end), target)
+        };
+        let more = ((goal / now).ln() / radius.ln()).ceil();
+        Some(Verdict::Undetermined {
+            radius,
+            more_steps: if more.is_finite() && more > 0.0 {
+                more as u64
+            } else {
+                1
+            },
+        })
     }
 
     /// Fits the measured rate of every predicted one from what was observed
