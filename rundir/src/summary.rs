@@ -357,6 +357,10 @@ pub enum Event {
         /// The predicted spectral radius of the grounded loop under the new K.
         #[serde(deserialize_with = "num::f64")]
         predicted_radius: f64,
+        /// The margins reached: δ̄ − M(A), and 1 − the predicted radius (none
+        /// in run directories from before they were recorded).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        margins: Option<[f64; 2]>,
     },
     /// The policy could not act, and why (e.g. no gain exists: M(A) ≥ δ̄).
     CountermeasureRefused {

@@ -61,8 +61,10 @@ pub struct Countermeasure {
 /// Grows `initial` greedily until `target` < δ̄(S) and at least `min_added` nodes
 /// are added, adding at most `max_added` (`min_added` = `max_added` = m grounds
 /// exactly m more: the paper's "two more nodes" converge faster than one). With
-/// dynamics, also checks the current gain `k` on the result and redesigns when it
-/// fails (and the target was reached).
+/// dynamics, it also keeps adding until a stabilising gain exists — the current
+/// gain `k`, or one designed for the grounded set: just above the target a
+/// design may find no certificate — then checks `k` on the result and redesigns
+/// when it fails (and the target was reached).
 pub fn ground_more(
     g: &Graph,
     initial: &GroundSet,
@@ -95,10 +97,29 @@ pub fn ground_more(
             g.n()
         )));
     }
-    while (added.len() < min_added || !consensus::consensusable(target, spec.delta()))
-        && added.len() < max_added
-        && set.len() + 1 < g.n()
-    {
+    // With dynamics, δ̄ > M(A) is necessary, not enough: at a thin margin no
+    // gain may be certified. Keep adding (within the budget) until the gain in
+    // use stabilises the grounded loop or one can be designed for it.
+    let gain_exists = |set: &GroundSet, spec: &Spectrum| -> Result<bool> {
+        let Some((dynamics, k)) = dynamics else {
+            return Ok(true);
+        };
+        if let Some(k) = k {
+            let modes = full_modes(g, set, spec, method)?;
+            if synthesis::loop_radius(dynamics, k, &modes, false).radius < 1.0 {
+                return Ok(true);
+            }
+        }
+        Ok(synthesis::grounded_for(spec, set, dynamics, None).is_ok())
+    };
+    loop {
+        let enough = added.len() >= min_added && consensus::consensusable(target, spec.delta());
+        if (enough && gain_exists(&set, &spec)?)
+            || added.len() >= max_added
+            || set.len() + 1 >= g.n()
+        {
+            break;
+        }
         let (v, s) = best_addition(g, &set, method)?;
         set = set.with(v);
         added.push(v);
@@ -253,6 +274,30 @@ mod tests {
             ground_more(&g, &s0, 1.07, None, Method::Dense, 19, 19),
             Err(Error::InvalidGroundSet(_))
         ));
+    }
+
+    #[test]
+    fn just_above_the_target_it_keeps_adding_until_a_gain_exists() {
+        // M(A) a hair below δ̄ after one more node: δ̄ > M(A), yet no gain can be
+        // certified at such a margin, so greedy goes on to a node where one can.
+        let g = generate::random_regular(20, 6, 1051, RegularMethod::Auto).unwrap();
+        let s0 = GroundSet::new(20, &[0]).unwrap();
+        let one = ground_more(&g, &s0, 1.0, None, Method::Dense, 1, 1).unwrap();
+        let m = one.delta_history[0] - 1e-6;
+        let a = format!("{m},1;0,1");
+        let dynamics = Dynamics::parse(&a, "0;1").unwrap();
+        assert!((dynamics.unstable_product() - m).abs() < 1e-12);
+        let set1 = GroundSet::new(20, &one.final_set).unwrap();
+        let spec1 = spectrum::grounded_spectrum(&g, &set1, Method::Dense, false).unwrap();
+        assert!(
+            synthesis::grounded_for(&spec1, &set1, &dynamics, None).is_err(),
+            "the margin is not thin enough to test anything"
+        );
+        let cm = ground_more(&g, &s0, m, Some((&dynamics, None)), Method::Dense, 0, 8).unwrap();
+        assert!(cm.added.len() >= 2, "{:?}", cm.added);
+        assert_eq!(cm.added[0], one.added[0]);
+        let design = cm.redesigned.expect("a gain for the final set");
+        assert!(design.spectral_radius.radius < 1.0);
     }
 
     #[test]

@@ -736,10 +736,11 @@ pub fn summary_text(s: &Summary) -> String {
                 delta,
                 k_old,
                 k_new,
+                margins,
                 ..
             } => {
                 t += &format!(
-                    "  defence     {} at step {step}: {}δ̄ = {}, K {}\n",
+                    "  defence     {} at step {step}: {}δ̄ = {}, K {}{}\n",
                     policy.name(),
                     if added.is_empty() {
                         String::new()
@@ -751,7 +752,10 @@ pub fn summary_text(s: &Summary) -> String {
                         "kept".to_string()
                     } else {
                         format!("redesigned to {k_new:?}")
-                    }
+                    },
+                    margins.map_or_else(String::new, |[dm, rm]| format!(
+                        " (margins: δ̄ − M(A) = {dm:.4}, 1 − ρ̄ = {rm:.4})"
+                    ))
                 );
             }
             Event::CountermeasureRefused { step, reason, .. } => {

@@ -93,6 +93,10 @@ pub fn decide(
                         k_old,
                         k_new: design.k.clone(),
                         predicted_radius: design.spectral_radius.radius,
+                        margins: Some([
+                            design.delta - design.unstable_product,
+                            1.0 - design.spectral_radius.radius,
+                        ]),
                     },
                     gain: Some(design.k.clone()),
                     grounded: None,
@@ -151,6 +155,10 @@ pub fn decide(
                     k_old,
                     k_new,
                     predicted_radius: predicted,
+                    margins: Some([
+                        cm.delta_history.last().unwrap_or(&cm.initial_delta) - m,
+                        1.0 - predicted,
+                    ]),
                 },
                 gain,
                 grounded: Some(grounded),
