@@ -426,7 +426,7 @@ pub fn render_countermeasure(cm: &Countermeasure) -> String {
             cm.added.len()
         ));
     }
-    if cm.added.is_empty() {
+    if cm.added.is_empty() && cm.achieved {
         out.push_str(&format!(
             "{:<16}nothing to add: δ̄ already exceeds the target\n",
             ""
@@ -448,6 +448,9 @@ pub fn render_countermeasure(cm: &Countermeasure) -> String {
             cm.current_k_radius.map_or(f64::NAN, |r| r.radius),
             if ok { "keeps it" } else { "redesign needed" }
         ));
+    }
+    if let Some(why) = &cm.redesign_failed {
+        out.push_str(&format!("{:<16}no gain designed for it: {why}\n", ""));
     }
     if let Some(d) = &cm.redesigned {
         out.push_str(&format!(

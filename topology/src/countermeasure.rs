@@ -56,6 +56,10 @@ pub struct Countermeasure {
     /// (or none was given); absent when no dynamics were given.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub redesigned: Option<Design>,
+    /// Why no gain could be designed for the final set, when one was needed and
+    /// none exists (everything else above was still computed).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub redesign_failed: Option<String>,
 }
 
 /// Grows `initial` greedily until `target` < δ̄(S) and at least `min_added` nodes
@@ -141,6 +145,7 @@ pub fn ground_more(
         current_k_stabilises: None,
         current_k_radius: None,
         redesigned: None,
+        redesign_failed: None,
     };
     if let Some((dynamics, k)) = dynamics {
         let needs_design = match k {
@@ -158,7 +163,10 @@ pub fn ground_more(
             None => true,
         };
         if needs_design && achieved {
-            cm.redesigned = Some(synthesis::grounded_for(&spec, &set, dynamics, None)?);
+            match synthesis::grounded_for(&spec, &set, dynamics, None) {
+                Ok(d) => cm.redesigned = Some(d),
+                Err(e) => cm.redesign_failed = Some(e.to_string()),
+            }
         }
     }
     Ok(cm)

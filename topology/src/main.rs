@@ -439,14 +439,50 @@ fn run(cli: Cli) -> Result<String> {
             let d = required_dynamics(&a.dynamics)?;
             let zeta = finite("--zeta", a.zeta)?;
             let method = a.graph.method.into();
+            let ground = a
+                .ground
+                .as_deref()
+                .map(|s| GroundSet::parse(g.n(), s))
+                .transpose()?;
             let design = if a.robust {
-                synthesis::robust(&g, &d, zeta, method)?
-            } else if let Some(s) = &a.ground {
-                synthesis::grounded(&g, &GroundSet::parse(g.n(), s)?, &d, zeta, method)?
+                synthesis::robust(&g, &d, zeta, method)
+            } else if let Some(set) = &ground {
+                synthesis::grounded(&g, set, &d, zeta, method)
             } else {
-                synthesis::leaderless(&g, &d, zeta, method)?
+                synthesis::leaderless(&g, &d, zeta, method)
             };
-            emit(a.graph.json, &design, || analysis::render_design(&design))
+            match design {
+                Ok(design) => emit(a.graph.json, &design, || analysis::render_design(&design)),
+                // A question with no answer: what was computed, then the reason.
+                Err(e @ (Error::NotConsensusable { .. } | Error::MariFailed { .. })) => {
+                    let s = match &ground {
+                        Some(set) => topology::spectrum::grounded_spectrum(&g, set, method, false)?,
+                        None => topology::spectrum::laplacian_spectrum(&g, method, false)?,
+                    };
+                    let (lo, hi, delta) = (s.lo, s.hi, s.delta());
+                    let m = d.unstable_product();
+                    let out = if a.graph.json {
+                        serde_json::to_string_pretty(&serde_json::json!({
+                            "interval": [lo, hi],
+                            "delta": delta,
+                            "unstable_product": m,
+                            "error": e.to_string(),
+                        }))? + "\n"
+                    } else {
+                        format!(
+                            "design          no gain for [{lo:.6}, {hi:.6}] ({}): δ = {delta:.6}, M(A) = {m:.6}\n",
+                            if ground.is_some() {
+                                "λ̄1, λ̄max"
+                            } else {
+                                "λ2, λN"
+                            }
+                        )
+                    };
+                    print!("{out}");
+                    Err(e.into())
+                }
+                Err(e) => Err(e.into()),
+            }
         }
         Cmd::Countermeasure(a) => {
             let g = read_graph(&a.graph.graph)?;
@@ -457,10 +493,15 @@ fn run(cli: Cli) -> Result<String> {
                 Some(k) => Some(d.parse_gain(k)?),
                 None => {
                     let s = topology::spectrum::laplacian_spectrum(&g, method, false)?;
+                    // No leaderless gain (none exists, or none was certified):
+                    // the countermeasure is still computed, with a gain designed
+                    // for the grounded set.
                     match synthesis::leaderless_for(&s, &d, None) {
                         Ok(des) => Some(d.gain(&des.k)?),
-                        Err(Error::NotConsensusable { .. }) => None,
-                        Err(e) => return Err(e.into()),
+                        Err(e) => {
+                            eprintln!("topology: note: no leaderless K to check: {e}");
+                            None
+                        }
                     }
                 }
             };

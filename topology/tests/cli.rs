@@ -345,3 +345,55 @@ fn a_device_or_a_huge_graph_is_refused_at_once() {
     assert_ne!(o.status.code(), Some(0));
     assert!(err.contains("larger than this tool takes"), "{err}");
 }
+
+#[test]
+fn a_question_with_no_answer_still_prints_what_was_computed_and_why() {
+    let dir = tempdir::Dir::new("noanswer");
+    let g = graph_file(&dir, "g.json", &["--n", "20", "--d", "6", "--seed", "1051"]);
+    // M(A) a hair below δ = 1.654054: no leaderless gain is certified.
+    let thin = ["--graph", &g, "--a", "1.654,1;0,1", "--b", "0;1"];
+    let o = topology(&[&["design"][..], &thin].concat());
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    assert!(
+        stdout(&o)
+            .contains("no gain for [2.431836, 9.868030] (λ2, λN): δ = 1.654054, M(A) = 1.654000"),
+        "{}",
+        stdout(&o)
+    );
+    assert!(stderr(&o).contains("no certificate"), "{}", stderr(&o));
+    let o = topology(&[&["design"][..], &thin, &["--json"]].concat());
+    assert_eq!(o.status.code(), Some(1));
+    let v: serde_json::Value = serde_json::from_str(&stdout(&o)).expect("json");
+    assert!(
+        v["error"]
+            .as_str()
+            .is_some_and(|e| e.contains("no certificate")),
+        "{v}"
+    );
+    assert!((v["delta"].as_f64().expect("δ") - 1.654054).abs() < 1e-6);
+    // The countermeasure, with no leaderless K to check, still answers.
+    let o = topology(&[&["countermeasure", "--ground", "0"][..], &thin].concat());
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stdout(&o).contains("redesigned K"), "{}", stdout(&o));
+    assert!(
+        stderr(&o).contains("no leaderless K to check"),
+        "{}",
+        stderr(&o)
+    );
+    // A budget of none says it did not reach the target, not that nothing was needed.
+    let o = topology(&[
+        "countermeasure",
+        "--graph",
+        &g,
+        "--ground",
+        "0",
+        "--a",
+        "1.07,1;0,1",
+        "--b",
+        "0;1",
+        "--max-added",
+        "0",
+    ]);
+    assert!(stdout(&o).contains("target NOT reached"), "{}", stdout(&o));
+    assert!(!stdout(&o).contains("already exceeds"), "{}", stdout(&o));
+}
