@@ -20,6 +20,7 @@
 
 pub mod analysis;
 pub mod cheeger;
+pub mod choice;
 pub mod consensus;
 pub mod countermeasure;
 pub mod error;

@@ -50,6 +50,38 @@ enum Cmd {
         after_help = "Example:\n  topology sweep --d 4 --n 10,20,50 --seeds 5 --nodes 8 -o sweep.json"
     )]
     Sweep(SweepArgs),
+    /// Where a countermeasure's numbers fall: λ̄1 and δ̄ after grounding m more
+    /// nodes, chosen greedily and at random, over seeded random graphs.
+    #[command(
+        after_help = "Example:\n  topology choices --n 20 --d 6 --seeds 50 --ground 0 --more 2 --value 1:0.5654:1.1266 --value 2:0.7026"
+    )]
+    Choices(ChoicesArgs),
+}
+
+#[derive(Args)]
+struct ChoicesArgs {
+    /// Nodes N.
+    #[arg(long, default_value_t = 20)]
+    n: usize,
+    /// Degree d.
+    #[arg(long, default_value_t = 6)]
+    d: usize,
+    /// Graphs: seeds 1..=seeds of the runtime's generator.
+    #[arg(long, default_value_t = 200)]
+    seeds: usize,
+    /// The grounded set every graph starts from, e.g. "0".
+    #[arg(long, default_value = "0")]
+    ground: String,
+    /// Up to how many more nodes.
+    #[arg(long, default_value_t = 2)]
+    more: usize,
+    /// A value to place, "m:λ̄1" or "m:λ̄1:δ̄" (repeatable): its percentile
+    /// among greedy and among random choices of m more nodes.
+    #[arg(long)]
+    value: Vec<String>,
+    /// Print JSON.
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -483,6 +515,106 @@ fn run(cli: Cli) -> Result<String> {
                 }
                 Err(e) => Err(e.into()),
             }
+        }
+        Cmd::Choices(a) => {
+            let probe = GroundSet::parse(a.n.max(1), &a.ground)?;
+            let c = topology::choice::choices(a.n, a.d, a.seeds, probe.nodes(), a.more)?;
+            let mut values = Vec::new();
+            for v in &a.value {
+                let parts: Vec<&str> = v.split(':').collect();
+                let bad = || Error::InvalidArgument(format!("--value {v:?}: write m:λ̄1 or m:λ̄1:δ̄"));
+                if !(2..=3).contains(&parts.len()) {
+                    return Err(bad().into());
+                }
+                let m: usize = parts[0].parse().map_err(|_| bad())?;
+                let nums: Vec<f64> = parts[1..]
+                    .iter()
+                    .map(|p| {
+                        p.parse::<f64>()
+                            .ok()
+                            .filter(|x| x.is_finite())
+                            .ok_or_else(bad)
+                    })
+                    .collect::<std::result::Result<_, _>>()?;
+                if m == 0 || m > a.more {
+                    return Err(Error::InvalidArgument(format!(
+                        "--value {v:?}: m must be within 1..={}",
+                        a.more
+                    ))
+                    .into());
+                }
+                values.push((m, nums));
+            }
+            let ps = [1.0, 5.0, 25.0, 50.0, 75.0, 95.0, 99.0];
+            use topology::choice::{percentile, quantile};
+            let mut json = serde_json::json!({
+                "n": c.n, "d": c.d, "seeds": c.seeds, "initial": c.initial,
+                "percentiles": ps, "more": [], "values": [],
+            });
+            let mut text = format!(
+                "choices         N = {}, d = {}, {} graphs (seeds 1..={}), grounded {:?}; greedy: max r̄ (Lemma 3), random: every subset alike\n",
+                c.n, c.d, c.seeds, c.seeds, c.initial
+            );
+            for dist in &c.distributions {
+                let q = |v: &[f64]| ps.iter().map(|&p| quantile(v, p)).collect::<Vec<f64>>();
+                let row = |v: &[f64]| {
+                    q(v).iter()
+                        .map(|x| format!("{x:.4}"))
+                        .collect::<Vec<_>>()
+                        .join("  ")
+                };
+                text += &format!(
+                    "  {} more       percentile  {}\n    λ̄1 greedy    {}\n    λ̄1 random    {}\n    δ̄  greedy    {}\n    δ̄  random    {}\n",
+                    dist.more,
+                    ps.iter()
+                        .map(|p| format!("{:>6}", format!("p{p}")))
+                        .collect::<Vec<_>>()
+                        .join(""),
+                    row(&dist.greedy_lambda_bar1),
+                    row(&dist.random_lambda_bar1),
+                    row(&dist.greedy_delta),
+                    row(&dist.random_delta),
+                );
+                if let Some(arr) = json["more"].as_array_mut() {
+                    arr.push(serde_json::json!({
+                        "more": dist.more,
+                        "greedy_lambda_bar1": q(&dist.greedy_lambda_bar1),
+                        "random_lambda_bar1": q(&dist.random_lambda_bar1),
+                        "greedy_delta": q(&dist.greedy_delta),
+                        "random_delta": q(&dist.random_delta),
+                    }));
+                }
+            }
+            for (m, nums) in &values {
+                let dist = &c.distributions[m - 1];
+                let mut entry = serde_json::json!({ "more": m, "lambda_bar1": nums[0],
+                    "lambda_bar1_percentile_greedy": percentile(&dist.greedy_lambda_bar1, nums[0]),
+                    "lambda_bar1_percentile_random": percentile(&dist.random_lambda_bar1, nums[0]) });
+                text += &format!(
+                    "  λ̄1 = {} with {m} more: percentile {:.1} of greedy choices, {:.1} of random ones\n",
+                    nums[0],
+                    percentile(&dist.greedy_lambda_bar1, nums[0]),
+                    percentile(&dist.random_lambda_bar1, nums[0])
+                );
+                if let Some(&delta) = nums.get(1) {
+                    entry["delta"] = delta.into();
+                    entry["delta_percentile_greedy"] = percentile(&dist.greedy_delta, delta).into();
+                    entry["delta_percentile_random"] = percentile(&dist.random_delta, delta).into();
+                    text += &format!(
+                        "  δ̄  = {delta} with {m} more: percentile {:.1} of greedy choices, {:.1} of random ones\n",
+                        percentile(&dist.greedy_delta, delta),
+                        percentile(&dist.random_delta, delta)
+                    );
+                }
+                if let Some(arr) = json["values"].as_array_mut() {
+                    arr.push(entry);
+                }
+            }
+            Ok(if a.json {
+                serde_json::to_string_pretty(&json)? + "\n"
+            } else {
+                text
+            })
         }
         Cmd::Countermeasure(a) => {
             let g = read_graph(&a.graph.graph)?;

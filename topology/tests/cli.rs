@@ -397,3 +397,42 @@ fn a_question_with_no_answer_still_prints_what_was_computed_and_why() {
     assert!(stdout(&o).contains("target NOT reached"), "{}", stdout(&o));
     assert!(!stdout(&o).contains("already exceeds"), "{}", stdout(&o));
 }
+
+#[test]
+fn choices_places_a_value_among_greedy_and_random_choices() {
+    let o = topology(&[
+        "choices",
+        "--n",
+        "12",
+        "--d",
+        "3",
+        "--seeds",
+        "6",
+        "--ground",
+        "0",
+        "--more",
+        "2",
+        "--value",
+        "1:0.3:1.05",
+        "--value",
+        "2:99",
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_str(&stdout(&o)).expect("json");
+    assert_eq!(v["more"].as_array().map(Vec::len), Some(2));
+    let greedy = &v["more"][0]["greedy_delta"];
+    let random = &v["more"][0]["random_delta"];
+    // Greedy's median beats random's median.
+    assert!(greedy[3].as_f64().expect("p50") >= random[3].as_f64().expect("p50"));
+    // A λ̄1 above every choice is at the 100th percentile of both.
+    assert_eq!(v["values"][1]["lambda_bar1_percentile_random"], 100.0);
+    assert_eq!(v["values"][1]["lambda_bar1_percentile_greedy"], 100.0);
+    for bad in ["3:0.5", "1:x", "0.5"] {
+        let o = topology(&[
+            "choices", "--n", "12", "--d", "3", "--seeds", "1", "--value", bad,
+        ]);
+        assert_eq!(o.status.code(), Some(2), "{bad}: {}", stderr(&o));
+        assert!(stderr(&o).contains("--value"), "{bad}: {}", stderr(&o));
+    }
+}
