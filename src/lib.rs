@@ -1,5 +1,5 @@
 //! grounding-swarm: the workspace root. Its `tests/` spawn the workspace's real
-//! binaries; this library only helps them find those binaries.
+//! binaries; this library only helps them find those binaries and wait for them.
 
 use std::path::PathBuf;
 
@@ -30,4 +30,34 @@ fn built(name: &str, sub: &str) -> PathBuf {
         bin.display()
     );
     bin
+}
+
+/// Waits for `child` at most `within`, then kills it and fails the test.
+pub fn wait_bounded(
+    child: &mut std::process::Child,
+    within: std::time::Duration,
+) -> std::process::ExitStatus {
+    let t = std::time::Instant::now();
+    loop {
+        if let Some(s) = child.try_wait().expect("try_wait") {
+            return s;
+        }
+        if t.elapsed() >= within {
+            let _ = child.kill();
+            let _ = child.wait();
+            panic!("process did not finish within {within:?}");
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+}
+
+/// A child killed when dropped (a test's helper process, gone even when the
+/// test fails).
+pub struct KillOnDrop(pub std::process::Child);
+
+impl Drop for KillOnDrop {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
 }

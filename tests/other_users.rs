@@ -4,10 +4,10 @@
 //! passes vacuously elsewhere. The user, its processes, the private shm base and
 //! every file are removed at the end, pass or fail.
 
-use grounding_swarm::workspace_bin;
+use grounding_swarm::{KillOnDrop, wait_bounded, workspace_bin};
 use std::os::unix::fs::PermissionsExt;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Output, Stdio};
+use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
 /// A test user and a scratch directory, removed on drop.
@@ -154,21 +154,6 @@ fn text(o: &Output) -> String {
     )
 }
 
-fn wait_bounded(child: &mut Child, within: Duration) -> std::process::ExitStatus {
-    let t = Instant::now();
-    loop {
-        if let Some(s) = child.try_wait().expect("try_wait") {
-            return s;
-        }
-        if t.elapsed() >= within {
-            let _ = child.kill();
-            let _ = child.wait();
-            panic!("process did not finish within {within:?}");
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    }
-}
-
 #[test]
 fn another_user_can_neither_reach_nor_block_roots_swarm_nor_be_blocked() {
     if agent::protocol::current_uid() != 0 {
@@ -310,14 +295,4 @@ fn another_user_can_neither_reach_nor_block_roots_swarm_nor_be_blocked() {
     );
     // Nothing of root's was made in it.
     assert_eq!(std::fs::read_dir(&planted).expect("read").count(), 0);
-}
-
-/// A child killed when dropped.
-struct KillOnDrop(Child);
-
-impl Drop for KillOnDrop {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
 }

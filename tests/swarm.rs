@@ -3,7 +3,7 @@
 //! swarm name, bounds every wait, and cleans up (processes and shared memory) even
 //! when it fails.
 
-use grounding_swarm::workspace_bin;
+use grounding_swarm::{KillOnDrop, wait_bounded, workspace_bin};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
@@ -148,22 +148,6 @@ impl Drop for TestSwarm {
             }
         }
         let _ = std::fs::remove_dir_all(&self.dir);
-    }
-}
-
-/// Waits for a child with a watchdog: a hang fails the test instead of blocking it.
-fn wait_bounded(child: &mut Child, within: Duration) -> ExitStatus {
-    let t = Instant::now();
-    loop {
-        if let Some(s) = child.try_wait().expect("try_wait") {
-            return s;
-        }
-        if t.elapsed() >= within {
-            let _ = child.kill();
-            let _ = child.wait();
-            panic!("process did not finish within {within:?}");
-        }
-        std::thread::sleep(Duration::from_millis(20));
     }
 }
 
@@ -1440,16 +1424,6 @@ fn a_state_that_leaves_f64_ends_the_run_with_the_step_named() {
     ts.assert_clean();
 }
 
-/// A child killed when dropped (a test's helper process that no swarm marker finds).
-struct KillOnDrop(Child);
-
-impl Drop for KillOnDrop {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
-
 /// Starts `attacker --swarm NAME ARGS…` and returns its output.
 fn attack(ts: &TestSwarm, args: &[&str]) -> std::process::Output {
     Command::new(workspace_bin("attacker"))
@@ -1620,11 +1594,9 @@ fn no_accepted_order_is_lost_and_a_full_port_is_refused() {
     ts.assert_clean();
 }
 
-#[test]
-fn a_killed_attacker_holding_the_port_does_not_disable_it() {
-    let ts = TestSwarm::new("deadwriter");
-    let mut coord = start_long_run(&ts, 8);
-    // An attacker that took the port's one writer, killed while holding it.
+/// Starts the `hold_writer` example on the swarm and waits until it holds the
+/// attack port's writer.
+fn hold_writer(ts: &TestSwarm) -> KillOnDrop {
     let mut holder = KillOnDrop(
         Command::new(grounding_swarm::workspace_example("hold_writer"))
             .arg(&ts.name)
@@ -1638,6 +1610,15 @@ fn a_killed_attacker_holding_the_port_does_not_disable_it() {
         .read_line(&mut line)
         .expect("read");
     assert_eq!(line.trim(), "holding");
+    holder
+}
+
+#[test]
+fn a_killed_attacker_holding_the_port_does_not_disable_it() {
+    let ts = TestSwarm::new("deadwriter");
+    let mut coord = start_long_run(&ts, 8);
+    // An attacker that took the port's one writer, killed while holding it.
+    let mut holder = hold_writer(&ts);
     // While it lives, an attacker waits for its turn, and says so at the end.
     let o = attack(
         &ts,
@@ -1671,19 +1652,7 @@ fn a_killed_attacker_holding_the_port_does_not_disable_it() {
 fn an_attached_attacker_does_not_stop_the_clean_up() {
     let ts = TestSwarm::new("attached");
     let mut coord = start_long_run(&ts, 8);
-    let mut holder = KillOnDrop(
-        Command::new(grounding_swarm::workspace_example("hold_writer"))
-            .arg(&ts.name)
-            .stdout(Stdio::piped())
-            .spawn()
-            .expect("hold_writer"),
-    );
-    let mut line = String::new();
-    use std::io::BufRead;
-    std::io::BufReader::new(holder.0.stdout.take().expect("stdout"))
-        .read_line(&mut line)
-        .expect("read");
-    assert_eq!(line.trim(), "holding");
+    let mut holder = hold_writer(&ts);
     terminate(&mut coord);
     // Still attached, and yet nothing of the swarm is left.
     assert!(holder.0.try_wait().expect("try_wait").is_none());

@@ -530,24 +530,12 @@ mod tests {
         // Section 5, 2a on the section 6.1 platoon: node 6 frozen at step 40 (the
         // network now follows a leader); the redesigned K for L̄({6}) makes D decay
         // at the predicted grounded radius.
-        let text = platoon(20, 1).replace("steps = 1500", "steps = 700")
-            + "\n[[attack]]\nnode = 6\nat = 40\nmode = \"hijack\"\nk1 = [0.0157, 0.1826]\nc1 = 1.0\n";
-        let plan = Plan::build(&parse(Path::new("t.toml"), text).unwrap()).unwrap();
         // The grounded loop still converges under the leaderless K (slowly): no
         // loss, so no alarm; the redesign is scripted at step 60.
-        let mut def = Defender::default()
-            .with_policy(Policy::Redesign)
-            .with_trigger(Trigger {
-                at: Some(60),
-                add: None,
-            });
-        let mut events = Vec::new();
-        let mut steppers = plan.steppers();
-        run_steps(&plan, &mut steppers, |k, xs| {
-            events.extend(def.observe_and_analyse(&plan, k, xs));
-            Ok(def.control())
-        })
-        .unwrap();
+        let text = platoon(20, 1).replace("steps = 1500", "steps = 700")
+            + "\n[defence]\npolicy = \"redesign\"\nat = 60\n\
+               [[attack]]\nnode = 6\nat = 40\nmode = \"hijack\"\nk1 = [0.0157, 0.1826]\nc1 = 1.0\n";
+        let (_, mut def, events) = defended(&text);
         def.measure_rates();
         assert_eq!(def.identified(), vec![(6, 41)], "{events:?}");
         assert!(
@@ -592,16 +580,24 @@ mod tests {
         assert!(last.predicted < 0.95, "{last:?}");
     }
 
-    /// The rates of `text` run in-process with its defence, measured.
-    fn measured_rates(text: &str) -> Vec<Rate> {
+    /// `text` run in-process with its scenario's defence acting, as the swarm
+    /// runs it: the plan, the defender afterwards, and its events.
+    fn defended(text: &str) -> (Plan, Defender, Vec<Event>) {
         let plan = Plan::build(&parse(Path::new("t.toml"), text.to_string()).unwrap()).unwrap();
         let mut def = Defender::for_plan(&plan);
+        let mut events = Vec::new();
         let mut steppers = plan.steppers();
         run_steps(&plan, &mut steppers, |k, xs| {
-            def.observe_and_analyse(&plan, k, xs);
+            events.extend(def.observe_and_analyse(&plan, k, xs));
             Ok(def.control())
         })
         .unwrap();
+        (plan, def, events)
+    }
+
+    /// The rates of `text` run in-process with its defence, measured.
+    fn measured_rates(text: &str) -> Vec<Rate> {
+        let (_, mut def, _) = defended(text);
         def.measure_rates();
         def.rates
     }
@@ -674,15 +670,7 @@ mod tests {
         let text = NETWORK_SCENARIO.replace("steps = 300", "steps = 500")
             + "\n[defence]\npolicy = \"ground-more\"\n[[attack]]\nnode = 6\nat = 40\n\
                mode = \"disturb\"\ninput = 0.5\nuntil = 100\n";
-        let plan = Plan::build(&parse(Path::new("t.toml"), text).unwrap()).unwrap();
-        let mut def = Defender::for_plan(&plan);
-        let mut events = Vec::new();
-        let mut steppers = plan.steppers();
-        run_steps(&plan, &mut steppers, |k, xs| {
-            events.extend(def.observe_and_analyse(&plan, k, xs));
-            Ok(def.control())
-        })
-        .unwrap();
+        let (_, mut def, events) = defended(&text);
         def.measure_rates();
         let added = events.iter().find_map(|e| match e {
             Event::Countermeasure { added, step, .. } => Some((*step, added.clone())),
@@ -712,15 +700,7 @@ mod tests {
             + "\n[defence]\npolicy = \"redesign\"\nat = 60\n\
                [[attack]]\nnode = 6\nat = 40\nmode = \"freeze\"\n\
                [[attack]]\nnode = 6\nat = 300\nmode = \"release\"\n";
-        let plan = Plan::build(&parse(Path::new("t.toml"), text).unwrap()).unwrap();
-        let mut def = Defender::for_plan(&plan);
-        let mut events = Vec::new();
-        let mut steppers = plan.steppers();
-        run_steps(&plan, &mut steppers, |k, xs| {
-            events.extend(def.observe_and_analyse(&plan, k, xs));
-            Ok(def.control())
-        })
-        .unwrap();
+        let (plan, def, events) = defended(&text);
         let redesigned = events.iter().any(|e| {
             matches!(e, Event::Countermeasure { step: 60, k_new, .. } if k_new[..] != plan.law.k[..2])
         });
