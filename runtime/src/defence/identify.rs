@@ -3,11 +3,24 @@
 //! [`AgentStepper`] — the very code the agents run — under the control it issued:
 //! an honest agent's x_i(k+1) matches bit for bit, so any difference names a
 //! grounded agent, from the first step it deviates; an identified agent bit-equal
-//! to the law again has rejoined.
+//! to the law again has rejoined — when that step could tell the law apart from
+//! a frozen or input-less agent (at states so large that the law's input rounds
+//! to nothing, it cannot, and the agent stays identified).
 
 use crate::plan::Network;
 use law::attack::step_mode;
 use law::{AgentStepper, Control, Law, MAX_DIM, Mode, State};
+
+/// x's next state under the cut-input mode with Ā = A: A·x, no input.
+fn cut(law: &Law, x: &State) -> State {
+    step_mode(
+        law,
+        &Mode::CutInput { abar: law.a },
+        x,
+        &[0.0; MAX_DIM],
+        std::iter::empty(),
+    )
+}
 
 /// What one observation found.
 #[derive(Debug, Clone, Default, PartialEq)]
@@ -69,8 +82,13 @@ impl Identifier {
                             self.identified.push((i, k));
                         }
                     }
-                    // Bit-equal to the law again: it listens to its neighbours.
-                    (true, Ok(at)) => {
+                    // Bit-equal to the law again: it listens to its neighbours —
+                    // if that step tells the law apart from staying put (a
+                    // freeze) and from moving by A alone (a cut input): where
+                    // the law's input rounds to nothing, it cannot.
+                    (true, Ok(at))
+                        if expected != prev[i] && expected != cut(&net.law, &prev[i]) =>
+                    {
                         self.deviant.remove(at);
                         self.rejoined.push((i, k));
                         found.back.push(i);
@@ -100,18 +118,9 @@ impl Identifier {
     /// followed one step behind (a hijacked leader settles, and so does the lag).
     pub fn predict_leader(&mut self, law: &Law, xs: &[State]) -> Option<State> {
         let now = xs[*self.deviant.first()?];
-        let cut = |x: &State| {
-            step_mode(
-                law,
-                &Mode::CutInput { abar: law.a },
-                x,
-                &[0.0; MAX_DIM],
-                std::iter::empty(),
-            )
-        };
         let next = match &self.leader_last {
             Some(last) if *last == now => now,
-            Some(last) if cut(last) == now => cut(&now),
+            Some(last) if cut(law, last) == now => cut(law, &now),
             _ => now,
         };
         self.leader_last = Some(now);

@@ -722,6 +722,29 @@ mod tests {
     }
 
     #[test]
+    fn an_agent_whose_law_input_rounds_to_nothing_is_not_seen_rejoining() {
+        // Cut input under unstable A: the attacked agent's state grows as 1.07^k
+        // and, once the followers track it closely, the law's input no longer
+        // changes its step in floating point. Bit-equal to the law then proves
+        // nothing: it must stay identified, or its defence would be undone and
+        // redone at every such step.
+        let text = NETWORK_SCENARIO.replace("steps = 300", "steps = 900")
+            + "\n[defence]\npolicy = \"ground-more\"\n[[attack]]\nnode = 6\nat = 50\nmode = \"cut-input\"\n";
+        let (_, def, events) = defended(&text);
+        assert!(def.rejoined().is_empty(), "{:?}", def.rejoined());
+        let decisions = events
+            .iter()
+            .filter(|e| {
+                matches!(
+                    e,
+                    Event::Countermeasure { .. } | Event::CountermeasureUndone { .. }
+                )
+            })
+            .count();
+        assert_eq!(decisions, 1, "{events:?}");
+    }
+
+    #[test]
     fn redesign_refuses_with_the_numbers_when_no_gain_exists() {
         // The section 6.2 network: after one grounding M(A) = 1.07 ≥ δ̄ ≈ 1.056.
         let text = NETWORK_SCENARIO.replace("steps = 300", "steps = 120")
