@@ -25,26 +25,21 @@ use rundir::summary::Event;
 /// called consensus.
 pub const RADIUS_TOLERANCE: f64 = 1e-9;
 
-/// The alarm's state over a run: D(k) of every step, the radius of the regime
-/// in force, and the step the alarm first went up.
+/// The alarm's state over a run: the radius of the regime in force, and the
+/// step the alarm first went up.
 #[derive(Debug, Clone, Default)]
 pub struct Alarm {
-    history: Vec<f64>,
     /// ρ of the regime in force (None before the first regime is known).
     radius: Option<f64>,
     raised: Option<u64>,
 }
 
 impl Alarm {
-    /// Takes D(k) (steps in order from 0).
-    pub fn push(&mut self, d: f64) {
-        self.history.push(d);
-    }
-
     /// A regime begins at step `k` with leaders `nodes` and disagreement radius
-    /// `radius`: returns the alarm's event when consensus is lost in it and was
-    /// not in the regime before (so each loss is raised once, when it begins).
-    pub fn regime(&mut self, k: u64, radius: f64, nodes: &[usize]) -> Option<Event> {
+    /// `radius` (`d`: D(0..=k) as observed): returns the alarm's event when
+    /// consensus is lost in it and was not in the regime before (so each loss is
+    /// raised once, when it begins).
+    pub fn regime(&mut self, k: u64, radius: f64, nodes: &[usize], d: &[f64]) -> Option<Event> {
         let lost = |r: f64| r >= 1.0 - RADIUS_TOLERANCE;
         let was_lost = self.radius.is_some_and(lost);
         self.radius = Some(radius);
@@ -52,10 +47,10 @@ impl Alarm {
             return None;
         }
         self.raised.get_or_insert(k);
-        let d_now = self.history.get(k as usize).copied().unwrap_or(f64::NAN);
+        let d_now = d.get(k as usize).copied().unwrap_or(f64::NAN);
         let d_before = k
             .checked_sub(1)
-            .and_then(|j| self.history.get(j as usize).copied())
+            .and_then(|j| d.get(j as usize).copied())
             .unwrap_or(f64::NAN);
         Some(Event::ConsensusLoss {
             step: k,
@@ -76,11 +71,6 @@ impl Alarm {
     pub fn radius(&self) -> Option<f64> {
         self.radius
     }
-
-    /// D(k) of every step pushed.
-    pub fn disagreement(&self) -> &[f64] {
-        &self.history
-    }
 }
 
 #[cfg(test)]
@@ -90,11 +80,9 @@ mod tests {
     #[test]
     fn it_goes_up_when_a_regime_loses_consensus_and_once_per_loss() {
         let mut a = Alarm::default();
-        for d in [4.0, 3.0, 2.0, 1.0, 1.5, 2.0] {
-            a.push(d);
-        }
-        assert_eq!(a.regime(0, 0.97, &[]), None, "a consensus regime");
-        let e = a.regime(3, 1.0117, &[0]).expect("the loss");
+        let d = [4.0, 3.0, 2.0, 1.0, 1.5, 2.0];
+        assert_eq!(a.regime(0, 0.97, &[], &d), None, "a consensus regime");
+        let e = a.regime(3, 1.0117, &[0], &d).expect("the loss");
         assert_eq!(
             e,
             Event::ConsensusLoss {
@@ -107,13 +95,13 @@ mod tests {
             }
         );
         assert_eq!(
-            a.regime(4, 1.02, &[0, 5]),
+            a.regime(4, 1.02, &[0, 5], &d),
             None,
             "still lost: not raised again"
         );
-        assert_eq!(a.regime(5, 0.98, &[0, 7]), None, "recovered");
+        assert_eq!(a.regime(5, 0.98, &[0, 7], &d), None, "recovered");
         assert!(
-            a.regime(5, 1.0, &[0]).is_some(),
+            a.regime(5, 1.0, &[0], &d).is_some(),
             "lost again: ρ = 1 does not converge"
         );
         assert_eq!(a.raised(), Some(3));
@@ -124,14 +112,16 @@ mod tests {
     fn a_regime_below_one_never_raises_it_whatever_d_does() {
         let mut a = Alarm::default();
         // A transient that grows D tenfold on its way to consensus.
-        for k in 0..200 {
-            a.push(if k < 20 {
-                1.5f64.powi(k)
-            } else {
-                0.9f64.powi(k)
-            });
-        }
-        assert_eq!(a.regime(0, 0.9, &[]), None);
+        let d: Vec<f64> = (0..200)
+            .map(|k| {
+                if k < 20 {
+                    1.5f64.powi(k)
+                } else {
+                    0.9f64.powi(k)
+                }
+            })
+            .collect();
+        assert_eq!(a.regime(0, 0.9, &[], &d), None);
         assert_eq!(a.raised(), None);
     }
 }

@@ -200,7 +200,6 @@ impl Defender {
             });
         }
         let (d, _) = disagreement(xs, &net.offsets, net.dim());
-        self.alarm.push(d);
         self.record(net.dim(), xs, d);
         // Track the first identified agent: the leader a defensive grounding
         // follows; the control carries it once there is a grounding to follow it.
@@ -331,7 +330,10 @@ impl Defender {
                         });
                         self.rate_leaders.push(!leaders.is_empty());
                     }
-                    let Some(alarm) = self.alarm.regime(step, radius, &leaders) else {
+                    let Some(alarm) =
+                        self.alarm
+                            .regime(step, radius, &leaders, &self.trace.disagreement)
+                    else {
                         continue;
                     };
                     events.push(alarm);
@@ -378,7 +380,9 @@ impl Defender {
                         let leaders = self.leaders(&deviant);
                         self.regime_start = step;
                         self.rate_leaders.push(!leaders.is_empty());
-                        after = self.alarm.regime(step, predicted, &leaders);
+                        after =
+                            self.alarm
+                                .regime(step, predicted, &leaders, &self.trace.disagreement);
                     }
                     self.decisions.push(d.event.clone());
                     events.push(d.event);
