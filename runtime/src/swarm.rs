@@ -347,6 +347,9 @@ pub struct Swarm<'a> {
     heartbeat: u64,
     /// When the tick (and so the heartbeat) was last written.
     last_beat: Instant,
+    /// Seconds this process itself did not run (past the agents' patience),
+    /// noticed when it next wrote the tick.
+    stalled: Option<f64>,
     current: Tick,
     last_scan: Instant,
     xs: Vec<State>,
@@ -590,6 +593,7 @@ impl<'a> Swarm<'a> {
             signal,
             heartbeat: 0,
             last_beat: Instant::now(),
+            stalled: None,
             current: Tick::INITIAL,
             last_scan: Instant::now(),
             steps: StepClock::default(),
@@ -629,6 +633,13 @@ impl<'a> Swarm<'a> {
     }
 
     fn publish_tick(&mut self, tick: Tick) {
+        // Whatever path writes the tick after a stall (a paced step due at once,
+        // the next RUN), the stall is kept for `health` to report: the fresh
+        // heartbeat must not hide it.
+        let silent = self.last_beat.elapsed();
+        if silent >= Duration::from_millis(protocol::COORDINATOR_SILENCE_MS) {
+            self.stalled.get_or_insert(silent.as_secs_f64());
+        }
         self.heartbeat += 1;
         self.last_beat = Instant::now();
         self.current = Tick {
@@ -749,11 +760,11 @@ impl<'a> Swarm<'a> {
         // (stopped, or starved): its agents gave up on it, through no fault of
         // theirs.
         let silent = self.last_beat.elapsed();
-        if silent >= Duration::from_millis(protocol::COORDINATOR_SILENCE_MS) {
-            return Err(RunError::CoordinatorStalled {
-                step,
-                seconds: silent.as_secs_f64(),
-            });
+        if let Some(seconds) = self.stalled.or_else(|| {
+            (silent >= Duration::from_millis(protocol::COORDINATOR_SILENCE_MS))
+                .then_some(silent.as_secs_f64())
+        }) {
+            return Err(RunError::CoordinatorStalled { step, seconds });
         }
         if self.current.command == Command::WAIT {
             // Before step 0 no agent is computing: orders go out as they come.
