@@ -171,5 +171,22 @@ pub enum Error {
     GraphFormat(String),
 }
 
+impl Error {
+    /// Whether this is a valid question with no answer (no stabilising gain, no
+    /// certificate, a solver or generator that gave up) rather than bad input:
+    /// the command line exits 1 for these and 2 for the rest, and the Python
+    /// package raises `NoAnswer` for these and `ValueError` for the rest.
+    pub fn is_no_answer(&self) -> bool {
+        matches!(
+            self,
+            Error::NotConsensusable { .. }
+                | Error::MariFailed { .. }
+                | Error::VerificationFailed { .. }
+                | Error::NoConvergence { .. }
+                | Error::GenerationFailed { .. }
+        )
+    }
+}
+
 /// Shorthand for results of this crate.
 pub type Result<T> = std::result::Result<T, Error>;

@@ -37,6 +37,30 @@ pub enum RegularMethod {
     StegerWormald,
 }
 
+impl RegularMethod {
+    /// Every method with its name, as the command line and the Python package
+    /// spell it.
+    pub const NAMES: [(&'static str, RegularMethod); 3] = [
+        ("auto", RegularMethod::Auto),
+        ("pairing", RegularMethod::Pairing),
+        ("steger-wormald", RegularMethod::StegerWormald),
+    ];
+
+    /// The method called `name`; an unknown name is an error listing the known.
+    pub fn from_name(name: &str) -> Result<RegularMethod> {
+        Self::NAMES
+            .iter()
+            .find(|(n, _)| *n == name)
+            .map(|&(_, m)| m)
+            .ok_or_else(|| {
+                Error::InvalidArgument(format!(
+                    "random regular method {name:?}: expected one of {}",
+                    Self::NAMES.map(|(n, _)| n).join(", ")
+                ))
+            })
+    }
+}
+
 /// The largest degree for which `Auto` uses the pairing model.
 pub const PAIRING_MAX_DEGREE: usize = 4;
 /// Bound on whole-graph draws of the pairing model.

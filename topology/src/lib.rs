@@ -19,6 +19,7 @@
 //! ```
 
 pub mod analysis;
+pub mod answer;
 pub mod cheeger;
 pub mod choice;
 pub mod consensus;

@@ -7,8 +7,9 @@ use clap::{Args, Parser, Subcommand, ValueEnum};
 use std::io::Write;
 use std::process::ExitCode;
 use topology::analysis::{self, AnalyzeOptions};
+use topology::answer::{self, DesignAnswer, DesignFor};
 use topology::generate::{self, RegularMethod};
-use topology::{Dynamics, Error, Graph, GroundSet, Method, cheeger, countermeasure, synthesis};
+use topology::{Dynamics, Error, Graph, GroundSet, Method, countermeasure};
 
 #[derive(Parser)]
 #[command(
@@ -470,50 +471,35 @@ fn run(cli: Cli) -> Result<String> {
             let g = read_graph(&a.graph.graph)?;
             let d = required_dynamics(&a.dynamics)?;
             let zeta = finite("--zeta", a.zeta)?;
-            let method = a.graph.method.into();
             let ground = a
                 .ground
                 .as_deref()
                 .map(|s| GroundSet::parse(g.n(), s))
                 .transpose()?;
-            let design = if a.robust {
-                synthesis::robust(&g, &d, zeta, method)
-            } else if let Some(set) = &ground {
-                synthesis::grounded(&g, set, &d, zeta, method)
-            } else {
-                synthesis::leaderless(&g, &d, zeta, method)
+            let what = match (&ground, a.robust) {
+                (_, true) => DesignFor::Robust,
+                (Some(set), false) => DesignFor::Grounded(set),
+                (None, false) => DesignFor::Leaderless,
             };
-            match design {
-                Ok(design) => emit(a.graph.json, &design, || analysis::render_design(&design)),
+            match answer::design(&g, &d, what, zeta, a.graph.method.into())? {
+                DesignAnswer::Gain(design) => {
+                    emit(a.graph.json, &design, || analysis::render_design(&design))
+                }
                 // A question with no answer: what was computed, then the reason.
-                Err(e @ (Error::NotConsensusable { .. } | Error::MariFailed { .. })) => {
-                    let s = match &ground {
-                        Some(set) => topology::spectrum::grounded_spectrum(&g, set, method, false)?,
-                        None => topology::spectrum::laplacian_spectrum(&g, method, false)?,
-                    };
-                    let (lo, hi, delta) = (s.lo, s.hi, s.delta());
-                    let m = d.unstable_product();
-                    let out = if a.graph.json {
-                        serde_json::to_string_pretty(&serde_json::json!({
-                            "interval": [lo, hi],
-                            "delta": delta,
-                            "unstable_product": m,
-                            "error": e.to_string(),
-                        }))? + "\n"
-                    } else {
+                DesignAnswer::NoGain(no, e) => {
+                    let out = emit(a.graph.json, &no, || {
                         format!(
-                            "design          no gain for [{lo:.6}, {hi:.6}] ({}): δ = {delta:.6}, M(A) = {m:.6}\n",
-                            if ground.is_some() {
-                                "λ̄1, λ̄max"
-                            } else {
-                                "λ2, λN"
-                            }
+                            "design          no gain for [{:.6}, {:.6}] ({}): δ = {:.6}, M(A) = {:.6}\n",
+                            no.interval[0],
+                            no.interval[1],
+                            no.symbols,
+                            no.delta,
+                            no.unstable_product
                         )
-                    };
+                    })?;
                     print!("{out}");
                     Err(e.into())
                 }
-                Err(e) => Err(e.into()),
             }
         }
         Cmd::Choices(a) => {
@@ -620,33 +606,21 @@ fn run(cli: Cli) -> Result<String> {
             let g = read_graph(&a.graph.graph)?;
             let d = required_dynamics(&a.dynamics)?;
             let set = GroundSet::parse(g.n(), &a.ground)?;
-            let method: Method = a.graph.method.into();
-            let k = match &a.k {
-                Some(k) => Some(d.parse_gain(k)?),
-                None => {
-                    let s = topology::spectrum::laplacian_spectrum(&g, method, false)?;
-                    // No leaderless gain (none exists, or none was certified):
-                    // the countermeasure is still computed, with a gain designed
-                    // for the grounded set.
-                    match synthesis::leaderless_for(&s, &d, None) {
-                        Ok(des) => Some(d.gain(&des.k)?),
-                        Err(e) => {
-                            eprintln!("topology: note: no leaderless K to check: {e}");
-                            None
-                        }
-                    }
-                }
-            };
-            let target = finite("--target", a.target)?.unwrap_or_else(|| d.unstable_product());
-            let cm = countermeasure::ground_more(
+            let k = a.k.as_deref().map(|k| d.parse_gain(k)).transpose()?;
+            let answer = answer::countermeasure(
                 &g,
+                &d,
                 &set,
-                target,
-                Some((&d, k.as_ref())),
-                method,
+                k,
+                finite("--target", a.target)?,
+                a.graph.method.into(),
                 a.min_added,
-                a.max_added.max(a.min_added),
+                a.max_added,
             )?;
+            if let Some(note) = &answer.note {
+                eprintln!("topology: note: {note}");
+            }
+            let cm = answer.countermeasure;
             emit(a.graph.json, &cm, || analysis::render_countermeasure(&cm))
         }
         Cmd::Sweep(a) => {
@@ -677,26 +651,16 @@ fn run(cli: Cli) -> Result<String> {
         }
         Cmd::Cheeger(a) => {
             let g = read_graph(&a.graph)?;
-            let c = cheeger::cheeger(&g)?;
-            let d = g.max_degree();
-            let value = serde_json::json!({
-                "h": c.h,
-                "boundary": c.boundary,
-                "set": c.set,
-                "max_degree": d,
-                "lambda2_lower_bound": cheeger::lambda2_lower_bound(c.h, d),
-                "lambda2_upper_bound": cheeger::lambda2_upper_bound(c.h),
-                "eigenratio_lower_bound": cheeger::eigenratio_lower_bound(c.h, d),
-            });
-            emit(a.json, &value, || {
+            let c = answer::cheeger(&g)?;
+            emit(a.json, &c, || {
                 format!(
                     "h(G) = {:.6} (|∂X| = {}, X = {:?})\nλ2 ∈ [{:.6}, {:.6}] (eq. 12), λ2/λN ≥ {:.6} (eq. 13)\n",
                     c.h,
                     c.boundary,
                     c.set,
-                    cheeger::lambda2_lower_bound(c.h, d),
-                    cheeger::lambda2_upper_bound(c.h),
-                    cheeger::eigenratio_lower_bound(c.h, d)
+                    c.lambda2_lower_bound,
+                    c.lambda2_upper_bound,
+                    c.eigenratio_lower_bound
                 )
             })
         }
@@ -706,13 +670,7 @@ fn run(cli: Cli) -> Result<String> {
 /// Exit 1 for questions that are valid but have no answer; 2 for bad input.
 fn exit_code(e: &anyhow::Error) -> u8 {
     match e.downcast_ref::<Error>() {
-        Some(
-            Error::NotConsensusable { .. }
-            | Error::MariFailed { .. }
-            | Error::VerificationFailed { .. }
-            | Error::NoConvergence { .. }
-            | Error::GenerationFailed { .. },
-        ) => 1,
+        Some(e) if e.is_no_answer() => 1,
         _ => 2,
     }
 }

@@ -33,6 +33,28 @@ pub enum Method {
 }
 
 impl Method {
+    /// Every method with its name, as the command line, the JSON reports and the
+    /// Python package spell it.
+    pub const NAMES: [(&'static str, Method); 3] = [
+        ("auto", Method::Auto),
+        ("dense", Method::Dense),
+        ("sparse", Method::Sparse),
+    ];
+
+    /// The method called `name`; an unknown name is an error listing the known.
+    pub fn from_name(name: &str) -> Result<Method> {
+        Self::NAMES
+            .iter()
+            .find(|(n, _)| *n == name)
+            .map(|&(_, m)| m)
+            .ok_or_else(|| {
+                Error::InvalidArgument(format!(
+                    "spectrum method {name:?}: expected one of {}",
+                    Self::NAMES.map(|(n, _)| n).join(", ")
+                ))
+            })
+    }
+
     fn dense_for(self, n: usize) -> bool {
         match self {
             Method::Auto => n <= DENSE_MAX_N,
@@ -194,6 +216,19 @@ pub fn grounded_spectrum(g: &Graph, s: &GroundSet, method: Method, all: bool) ->
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn method_names_are_the_json_names() {
+        for (name, m) in Method::NAMES {
+            assert_eq!(
+                serde_json::to_string(&m).expect("serialise"),
+                format!("\"{name}\"")
+            );
+            assert_eq!(Method::from_name(name), Ok(m));
+        }
+        let e = Method::from_name("Dense").expect_err("case matters");
+        assert!(e.to_string().contains("auto, dense, sparse"), "{e}");
+    }
     use crate::generate::{self, RegularMethod};
     use std::f64::consts::PI;
 

@@ -379,21 +379,33 @@ pub fn grounded_for(
     ))
 }
 
-/// The robust design (section 5, item 1): one K for the leaderless network and
-/// every single-node grounding, covering [min_v λ̄1({v}), λN]. By interlacing
-/// λ̄max({v}) ≤ λN, so this interval holds every mode of every case.
-pub fn robust(g: &Graph, dynamics: &Dynamics, zeta: Option<f64>, method: Method) -> Result<Design> {
+/// The spectra the robust design covers: L's, and L̄({v}) for every node v.
+#[allow(clippy::type_complexity)]
+pub fn robust_spectra(g: &Graph, method: Method) -> Result<(Spectrum, Vec<(usize, Spectrum)>)> {
     let full = spectrum::laplacian_spectrum(g, method, false)?;
     let mut singles = Vec::with_capacity(g.n());
     for v in 0..g.n() {
         let s = GroundSet::new(g.n(), &[v])?;
         singles.push((v, spectrum::grounded_spectrum(g, &s, method, false)?));
     }
+    Ok((full, singles))
+}
+
+/// The robust design's interval [min_v λ̄1({v}), λN].
+pub fn robust_interval(full: &Spectrum, singles: &[(usize, Spectrum)]) -> (f64, f64) {
     let lo = singles
         .iter()
         .map(|(_, s)| s.lo)
         .fold(f64::INFINITY, f64::min);
-    let hi = full.hi;
+    (lo, full.hi)
+}
+
+/// The robust design (section 5, item 1): one K for the leaderless network and
+/// every single-node grounding, covering [min_v λ̄1({v}), λN]. By interlacing
+/// λ̄max({v}) ≤ λN, so this interval holds every mode of every case.
+pub fn robust(g: &Graph, dynamics: &Dynamics, zeta: Option<f64>, method: Method) -> Result<Design> {
+    let (full, singles) = robust_spectra(g, method)?;
+    let (lo, hi) = robust_interval(&full, &singles);
     let parts = design_interval(
         dynamics,
         lo,
