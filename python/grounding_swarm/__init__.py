@@ -1,0 +1,287 @@
+"""grounding_swarm: the analysis of grounding-swarm from Python, and a reader
+for its run directories.
+
+The numbers are the ``topology`` crate's own, computed by the same code as the
+``topology`` command line: ``analyze`` returns the dict ``topology analyze
+--json`` prints, ``random_regular`` draws the runtime's own graph (the
+xoshiro256** / Steger–Wormald stream, which networkx cannot reproduce), and
+``design`` returns ``topology design --json``. Every graph argument accepts a
+:class:`Graph`, a ``networkx.Graph``, a ``(n, edges)`` pair or an edge list;
+matrices are nested lists or numpy arrays.
+
+Bad input (a ragged matrix, a node id >= n, a disconnected graph, NaN) raises
+``ValueError`` with the command line's message. A valid question with no
+answer (no stabilising gain exists, or none was certified) raises
+:class:`NoAnswer`, whose ``computed`` holds what was found on the way.
+
+>>> import grounding_swarm as gs
+>>> g = gs.random_regular(20, 6, seed=1051)
+>>> r = gs.analyze(g, a=[[1.07, 1], [0, 1]], b=[0, 1], ground=[0])
+>>> r["grounded"]["delta"] < r["dynamics"]["unstable_product"]
+True
+"""
+
+import json
+import numbers
+import warnings
+
+import numpy as np
+
+from . import _native
+from ._native import Graph, circulant, complete, cycle, petersen
+from .run import FORMAT_VERSION, Run, read_run
+
+__all__ = [
+    "Graph",
+    "NoAnswer",
+    "Run",
+    "FORMAT_VERSION",
+    "analyze",
+    "as_graph",
+    "cheeger",
+    "circulant",
+    "complete",
+    "countermeasure",
+    "cycle",
+    "design",
+    "from_networkx",
+    "laplacian_eigenvalues",
+    "petersen",
+    "random_regular",
+    "read_graph",
+    "read_run",
+    "to_networkx",
+]
+
+DEFAULT_MAX_ADDED = _native.DEFAULT_MAX_ADDED
+
+
+class NoAnswer(RuntimeError):
+    """A valid question with no answer (the command line's exit 1): no
+    stabilising gain exists for the interval, the Riccati iteration found no
+    certificate, or a solver gave up. ``computed`` is what was found on the way
+    (for a design: the interval, its delta and M(A)), or None."""
+
+    def __init__(self, message, computed=None):
+        super().__init__(message)
+        self.computed = computed
+
+
+def _call(f, *args, **kwargs):
+    try:
+        return f(*args, **kwargs)
+    except _native.NoAnswerError as e:
+        message, computed = e.args
+        raise NoAnswer(message, None if computed is None else json.loads(computed)) from None
+
+
+def random_regular(n, d, seed=1, method="auto"):
+    """The random d-regular graph the runtime draws for ``[graph] n, d, seed``:
+    equal to ``topology generate --n N --d D --seed S --method M``. ``method``
+    is ``"auto"`` (pairing for d <= 4, Steger–Wormald above), ``"pairing"`` or
+    ``"steger-wormald"``."""
+    return _call(_native.random_regular, n, d, seed, method)
+
+
+def read_graph(path):
+    """Reads a graph file in any format the project reads (its JSON,
+    networkx's node-link JSON, an edge list)."""
+    with open(path, encoding="utf-8") as f:
+        return Graph.parse(f.read())
+
+
+def from_networkx(g):
+    """A networkx graph as a :class:`Graph`, by the rule ``topology`` applies
+    to node-link JSON: node ids 0..n-1 are kept, any others are numbered in the
+    order of ``g.nodes``. Directed graphs and multigraphs are refused."""
+    ids = list(g.nodes)
+    keep = all(isinstance(v, numbers.Integral) for v in ids) and sorted(ids) == list(range(len(ids)))
+    text = json.dumps(
+        {
+            "directed": bool(g.is_directed()),
+            "multigraph": bool(g.is_multigraph()),
+            "nodes": [{"id": int(v) if keep else repr(v)} for v in ids],
+            "edges": [
+                {"source": int(u) if keep else repr(u), "target": int(v) if keep else repr(v)}
+                for u, v in g.edges()
+            ],
+        }
+    )
+    return Graph.parse(text)
+
+
+def to_networkx(g):
+    """A :class:`Graph` (or anything :func:`as_graph` takes) as a
+    ``networkx.Graph`` on nodes 0..n-1."""
+    import networkx as nx
+
+    g = as_graph(g)
+    out = nx.Graph()
+    out.add_nodes_from(range(g.n))
+    out.add_edges_from(g.edges)
+    return out
+
+
+def _edge_rows(edges):
+    if hasattr(edges, "tolist"):
+        edges = edges.tolist()
+    return [list(e) for e in edges]
+
+
+def as_graph(g):
+    """Any graph argument as a :class:`Graph`: a Graph, a networkx graph, a
+    ``(n, edges)`` pair, or an edge list (n is then the largest id + 1)."""
+    if isinstance(g, Graph):
+        return g
+    if hasattr(g, "is_directed") and hasattr(g, "nodes"):
+        return from_networkx(g)
+    if isinstance(g, tuple) and len(g) == 2 and isinstance(g[0], numbers.Integral):
+        return Graph(int(g[0]), _edge_rows(g[1]))
+    if isinstance(g, (str, bytes, dict)) or not hasattr(g, "__iter__"):
+        raise TypeError(
+            f"a graph is a grounding_swarm.Graph, a networkx graph, an (n, edges) pair or an edge list, not {type(g).__name__}"
+        )
+    rows = _edge_rows(g)
+    n = 1 + max((max(e) for e in rows if len(e) > 0), default=-1)
+    return Graph(n, rows)
+
+
+def _matrix(name, m):
+    """Rows of a matrix for the extension, which checks their shape and values
+    (a ragged or NaN matrix is named there, as on the command line)."""
+    if m is None:
+        return None
+    if hasattr(m, "tolist"):
+        m = m.tolist()
+    if isinstance(m, (str, bytes)):
+        raise TypeError(f"{name} is a matrix (nested lists or a numpy array), not a string")
+    rows = list(m)
+    return [list(r) if hasattr(r, "__iter__") else r for r in rows]
+
+
+def _column(name, b):
+    """B given as a flat vector [b1, ..., bn] is the column it means."""
+    rows = _matrix(name, b)
+    if rows is None:
+        return None
+    if all(isinstance(r, numbers.Number) for r in rows):
+        return [[r] for r in rows]
+    return rows
+
+
+def _vector(name, v):
+    if v is None:
+        return None
+    if hasattr(v, "tolist"):
+        v = v.tolist()
+    flat = []
+    for x in v:
+        if hasattr(x, "__iter__"):
+            flat.extend(x)
+        else:
+            flat.append(x)
+    return flat
+
+
+def _nodes(v):
+    if v is None:
+        return None
+    if isinstance(v, numbers.Integral):
+        return [int(v)]
+    if hasattr(v, "tolist"):
+        v = v.tolist()
+    return list(v)
+
+
+def analyze(
+    graph,
+    a=None,
+    b=None,
+    ground=None,
+    k=None,
+    target=None,
+    zeta=None,
+    method="auto",
+    all_eigenvalues=False,
+    max_added=DEFAULT_MAX_ADDED,
+):
+    """Spectra, eigenratios, consensusability, gain radii and the greedy
+    countermeasure: the dict ``topology analyze --json`` prints, with the same
+    keys and the same numbers.
+
+    ``a`` (n x n) and ``b`` (n x 1, or a flat vector) give the agents'
+    dynamics; ``ground`` the grounded nodes; ``k`` a gain to check (designed
+    for the leaderless network when absent); ``target`` replaces M(A) as the
+    bound the countermeasure must beat; ``method`` is ``"auto"``, ``"dense"``
+    or ``"sparse"`` (Lanczos)."""
+    text = _call(
+        _native.analyze,
+        as_graph(graph),
+        _matrix("a", a),
+        _column("b", b),
+        _nodes(ground),
+        _vector("k", k),
+        target,
+        zeta,
+        method,
+        all_eigenvalues,
+        max_added,
+    )
+    return json.loads(text)
+
+
+def design(graph, a, b, ground=None, robust=False, zeta=None, method="auto"):
+    """A gain K by the modified algebraic Riccati inequality: for the
+    leaderless network, for the network grounded at ``ground``, or
+    (``robust=True``) one K for the leaderless network and every single
+    grounding. Returns the dict ``topology design --json`` prints; raises
+    :class:`NoAnswer` (with the interval, delta and M(A) in ``computed``) when
+    there is no gain."""
+    text = _call(
+        _native.design,
+        as_graph(graph),
+        _matrix("a", a),
+        _column("b", b),
+        _nodes(ground),
+        robust,
+        zeta,
+        method,
+    )
+    return json.loads(text)
+
+
+def countermeasure(
+    graph, a, b, ground, k=None, target=None, method="auto", max_added=DEFAULT_MAX_ADDED, min_added=0
+):
+    """Grounds more nodes after ``ground``, greedily (Lemma 3), until the
+    network is consensusable again and a stabilising gain exists: the dict
+    ``topology countermeasure --json`` prints. ``k`` is the gain in use
+    (the designed leaderless one when absent)."""
+    text, note = _call(
+        _native.countermeasure,
+        as_graph(graph),
+        _matrix("a", a),
+        _column("b", b),
+        _nodes(ground),
+        _vector("k", k),
+        target,
+        method,
+        max_added,
+        min_added,
+    )
+    if note is not None:
+        warnings.warn(note, stacklevel=2)
+    return json.loads(text)
+
+
+def cheeger(graph):
+    """The exact Cheeger constant h(G) (n <= 24) and the paper's bounds from it
+    (eqs. 12, 13): the dict ``topology cheeger --json`` prints."""
+    return json.loads(_call(_native.cheeger, as_graph(graph)))
+
+
+def laplacian_eigenvalues(graph, ground=None):
+    """Every eigenvalue of the Laplacian L, or of the grounded Laplacian
+    L̄(S) with ``ground``, ascending, as a numpy array (dense solver; up to
+    10,000 rows)."""
+    return np.asarray(_call(_native.eigenvalues, as_graph(graph), _nodes(ground)), dtype=float)
