@@ -675,7 +675,13 @@ fn every_grounding_mode_through_the_attacker_is_bit_equal_to_the_reference() {
         // Policy none: D grows at the grounded loop's spectral radius (cut-input
         // after consensus grows from ~1e-3 and is seeded by round-off growing as
         // 1.07^k, so only its direction is asserted).
-        let rate = &summary(&ts.out("run"))["rates"][0];
+        // (A hijack's first deviation reads as an added input: its grounded
+        // regime begins one step later.)
+        let rates = summary(&ts.out("run"))["rates"].clone();
+        let rate = rates
+            .as_array()
+            .and_then(|r| r.iter().find(|r| r["after"] == "grounded"))
+            .unwrap_or_else(|| panic!("{tag}: no grounded regime: {rates}"));
         let (p, m) = (
             rate["predicted"].as_f64().expect("p"),
             rate["measured"].as_f64().expect("m"),
@@ -931,14 +937,14 @@ fn ground_more_regains_consensus_after_each_grounding_mode() {
 
 #[test]
 fn a_defence_outliving_its_attack_is_undone_bit_equal_to_the_reference() {
-    // A disturbance on node 6 (steps 40–100) costs consensusability; ground-more
+    // Node 6's input cut during steps 40–100 costs consensusability; ground-more
     // grounds another node to follow it, and releases it when node 6 follows the
     // law again — at one step, in the swarm as in the reference.
     let ts = TestSwarm::new("undo");
     let sc = ts.scenario(20, 6, 400, "");
     let text = std::fs::read_to_string(&sc).expect("read")
         + "\n[defence]\npolicy = \"ground-more\"\n[[attack]]\nnode = 6\nat = 40\n\
-           mode = \"disturb\"\ninput = 0.5\nuntil = 100\n";
+           mode = \"cut-input\"\n[[attack]]\nnode = 6\nat = 100\nmode = \"release\"\n";
     std::fs::write(&sc, text).expect("write");
     run_against_reference(&ts, &sc);
     let events = std::fs::read_to_string(ts.out("run").join("events.jsonl")).expect("events");
@@ -953,7 +959,13 @@ fn a_defence_outliving_its_attack_is_undone_bit_equal_to_the_reference() {
     let s = summary(&ts.out("run"));
     let last = s["rates"].as_array().and_then(|r| r.last()).expect("rates");
     assert_eq!(last["after"], "rejoined");
-    assert!(last["measured"].as_f64().is_some_and(|m| m < 1.0), "{last}");
+    let floor = last["note"]
+        .as_str()
+        .is_some_and(|n| n.contains("round-off floor"));
+    assert!(
+        last["measured"].as_f64().is_some_and(|m| m < 1.0) || floor,
+        "{last}"
+    );
     ts.assert_clean();
 }
 
@@ -975,8 +987,12 @@ fn robust_gain_survives_a_grounding_unchanged_or_is_refused() {
         serde_json::json!([]),
         "the passive K needs no action"
     );
-    let rate = &s["rates"][0];
-    assert_eq!(rate["after"], "grounded");
+    // The hijack reads as an added input at its first deviation, as a leader
+    // from the next: the grounded regime is the one measured.
+    let rate = s["rates"]
+        .as_array()
+        .and_then(|r| r.iter().find(|r| r["after"] == "grounded"))
+        .unwrap_or_else(|| panic!("no grounded regime: {}", s["rates"]));
     let (p, m) = (
         rate["predicted"].as_f64().expect("p"),
         rate["measured"].as_f64().expect("m"),

@@ -108,7 +108,7 @@ def test_bad_run_directories_are_named(story, tmp_path):
     s = json.loads((newer / "summary.json").read_text())
     s["format"] = gs.FORMAT_VERSION + 1
     (newer / "summary.json").write_text(json.dumps(s))
-    with pytest.raises(ValueError, match=r"summary.json: format 3 is newer than this reader"):
+    with pytest.raises(ValueError, match=rf"summary.json: format {gs.FORMAT_VERSION + 1} is newer than this reader"):
         gs.read_run(newer)
     shuffled = tmp_path / "shuffled"
     shutil.copytree(story, shuffled)

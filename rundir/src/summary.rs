@@ -13,8 +13,9 @@ use topology::analysis::{ser_f64_inf, ser_vec_inf};
 /// The version of the run directory's layout that `summary.json`'s `format`
 /// names. Readers accept this one and older; files written before the field
 /// existed read as 0 (their layout is version 1's without the field). Version 2
-/// added `attacks.jsonl` and the summary's `applied_attacks`.
-pub const FORMAT_VERSION: u32 = 2;
+/// added `attacks.jsonl` and the summary's `applied_attacks`; version 3 the rate
+/// after `disturbed` (agents that listen with an input added).
+pub const FORMAT_VERSION: u32 = 3;
 
 /// How the run was made.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -261,6 +262,9 @@ pub enum RateAfter {
     Countermeasure,
     /// Every identified agent follows the law again: the leaderless loop.
     Rejoined,
+    /// The agents out of the law all still listen, each adding a constant
+    /// input (a disturbance): the leaderless loop, forced.
+    Disturbed,
 }
 
 impl RateAfter {
@@ -270,6 +274,7 @@ impl RateAfter {
             RateAfter::Grounded => "grounded",
             RateAfter::Countermeasure => "countermeasure",
             RateAfter::Rejoined => "rejoined",
+            RateAfter::Disturbed => "disturbed",
         }
     }
 }

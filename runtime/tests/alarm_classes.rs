@@ -3,7 +3,9 @@
 //! block) A, 2×2 and 3×3, and formations — on seeded random networks generated
 //! here. Nominal runs must never raise it; attacked runs must raise it exactly
 //! when the grounded loop's predicted radius is ≥ 1, at the step the attacked
-//! agent is identified (its first deviating state), and D must then grow.
+//! agent is identified (its first deviating state) — one step later for a
+//! hijack, whose first deviation reads as an added input — and D must then
+//! grow; a disturbance (the law plus an input) never raises it.
 
 use law::Control;
 use rundir::scenario::parse;
@@ -209,9 +211,9 @@ fn nominal_runs_never_raise_the_alarm_in_any_class() {
 #[test]
 fn attacked_runs_raise_it_exactly_when_consensus_is_lost_and_at_once() {
     let mut rng = Rng(7_031_337);
-    let (mut runs, mut lost, mut kept) = (0, 0, 0);
+    let (mut runs, mut lost, mut kept, mut disturbed, mut would_have) = (0, 0, 0, 0, 0);
     let mut attempts = 0;
-    while runs < 60 {
+    while runs < 80 {
         attempts += 1;
         assert!(attempts < 1000, "too few buildable scenarios");
         // Classes where one grounding may or may not cost consensusability.
@@ -219,7 +221,21 @@ fn attacked_runs_raise_it_exactly_when_consensus_is_lost_and_at_once() {
         let (what, text) = scenario(&mut rng, class, false, 400);
         let Some(base) = build(&text) else { continue };
         let node = rng.pick(base.n());
-        let mode = ["mode = \"freeze\"", "mode = \"cut-input\""][rng.pick(2)];
+        // The hijacker's own feedback: the plan's K (any gain would do).
+        let k1 = base.law.k[..base.dim()]
+            .iter()
+            .map(|v| format!("{v:?}"))
+            .collect::<Vec<_>>()
+            .join(", ");
+        let hijack = format!("mode = \"hijack\"\nk1 = [{k1}]\nc1 = 1.0");
+        let modes = [
+            "mode = \"freeze\"".to_string(),
+            "mode = \"cut-input\"".to_string(),
+            hijack,
+            "mode = \"disturb\"\ninput = 0.5\nuntil = 300".to_string(),
+        ];
+        let which = runs % modes.len();
+        let mode = &modes[which];
         let attacked = format!("{text}[[attack]]\nnode = {node}\nat = 30\n{mode}\n");
         let Some(plan) = build(&attacked) else {
             continue;
@@ -239,10 +255,17 @@ fn attacked_runs_raise_it_exactly_when_consensus_is_lost_and_at_once() {
                 _ => None,
             })
             .collect();
-        if predicted >= 1.0 {
+        if which == 3 {
+            // The disturbed agent still listens: the network stays leaderless.
+            assert!(alarms.is_empty(), "{what}, {mode} on {node}: {alarms:?}");
+            disturbed += 1;
+            // Where grounding it would cost consensus: the old defender alarmed.
+            would_have += usize::from(predicted >= 1.0);
+        } else if predicted >= 1.0 {
+            let at = if which == 2 { 32 } else { 31 };
             assert_eq!(
                 alarms,
-                vec![(31, Some(predicted))],
+                vec![(at, Some(predicted))],
                 "{what}, {mode} on {node}"
             );
             if predicted > 1.01 {
@@ -266,9 +289,13 @@ fn attacked_runs_raise_it_exactly_when_consensus_is_lost_and_at_once() {
         }
         runs += 1;
     }
-    // Both verdicts occur.
-    assert!(lost >= 10 && kept >= 10, "{lost} lost, {kept} kept");
+    // Both verdicts occur, and disturbances of networks a grounding would cost.
+    assert!(
+        lost >= 10 && kept >= 10 && disturbed >= 15 && would_have >= 5,
+        "{lost} lost, {kept} kept, {disturbed} disturbed ({would_have} where a grounding loses)"
+    );
     eprintln!(
-        "{runs} attacked runs: {lost} lost consensus (alarmed at once), {kept} kept it (no alarm)"
+        "{runs} attacked runs: {lost} lost consensus (alarmed at once), {kept} kept it (no alarm), \
+         {disturbed} disturbed (no alarm; {would_have} of them where a grounding would lose it)"
     );
 }

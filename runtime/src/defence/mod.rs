@@ -66,8 +66,8 @@ pub struct Defender {
     pub countermeasure_steps: Vec<u64>,
     /// Predicted rates after each event (measured by [`Defender::measure_rates`]).
     pub rates: Vec<Rate>,
-    /// Whether each rate's regime had leaders (index-aligned with `rates`).
-    rate_leaders: Vec<bool>,
+    /// Each rate's kind of regime (index-aligned with `rates`).
+    rate_kinds: Vec<rates::RegimeKind>,
     /// What the fits of the rates are made from, step by step.
     trace: rates::Trace,
     /// x(k − 1), for the increments.
@@ -92,7 +92,7 @@ impl Defender {
             pending: Vec::new(),
             countermeasure_steps: Vec::new(),
             rates: Vec::new(),
-            rate_leaders: Vec::new(),
+            rate_kinds: Vec::new(),
             trace: rates::Trace::default(),
             previous: Vec::new(),
             regime_start: 0,
@@ -179,17 +179,19 @@ impl Defender {
         let law = self.law_in_force(net);
         if k == 0 || found.changed() {
             // A regime begins: the nominal one at step 0, another whenever agents
-            // leave or rejoin the law.
-            let deviant = self.ident.deviant().to_vec();
+            // leave or rejoin the law, or stop listening.
+            let leaders = self.ident.leaders();
             self.pending.push(Pending::Regime {
-                after: (k > 0).then_some(if deviant.is_empty() {
+                after: (k > 0).then_some(if self.ident.deviant().is_empty() {
                     RateAfter::Rejoined
+                } else if leaders.is_empty() {
+                    RateAfter::Disturbed
                 } else {
                     RateAfter::Grounded
                 }),
                 step: k,
                 k: law.k[..net.dim()].to_vec(),
-                leaders: self.leaders(&deviant),
+                leaders: self.leaders(&leaders),
             });
         }
         if !found.nodes.is_empty() {
@@ -214,13 +216,13 @@ impl Defender {
         if let Some(at) = self.trigger.at
             && k >= at
             && !self.acted
-            && !self.ident.deviant().is_empty()
+            && !self.ident.leaders().is_empty()
         {
             self.acted = true;
             self.pending.push(Pending::Decide {
                 step: k,
                 law: Box::new(law),
-                deviant: self.ident.deviant().to_vec(),
+                deviant: self.ident.leaders(),
             });
         }
         events
@@ -230,26 +232,41 @@ impl Defender {
     /// whether the regime's leaders stood still.
     fn record(&mut self, dim: usize, xs: &[State], d: f64) {
         let norm2: f64 = xs.iter().flat_map(|x| x[..dim].iter()).map(|v| v * v).sum();
-        let (inc, still) = if self.previous.len() == xs.len() {
+        let (inc, still, dev) = if self.previous.len() == xs.len() {
             let inc2: f64 = xs
                 .iter()
                 .zip(&self.previous)
                 .flat_map(|(x, p)| (0..dim).map(move |c| x[c] - p[c]))
                 .map(|v| v * v)
                 .sum();
-            let leaders = self.leaders(self.ident.deviant());
+            let leaders = self.leaders(&self.ident.leaders());
             let still = !leaders.is_empty()
                 && leaders
                     .iter()
                     .all(|&l| xs[l][..dim] == self.previous[l][..dim]);
-            (inc2.sqrt(), still)
+            // Δe_i = Δx_i − mean Δx (the offsets are constant).
+            let n = xs.len() as f64;
+            let mut mean = [0.0; MAX_DIM];
+            for (x, p) in xs.iter().zip(&self.previous) {
+                for c in 0..dim {
+                    mean[c] += (x[c] - p[c]) / n;
+                }
+            }
+            let dev2: f64 = xs
+                .iter()
+                .zip(&self.previous)
+                .flat_map(|(x, p)| (0..dim).map(move |c| x[c] - p[c] - mean[c]))
+                .map(|v| v * v)
+                .sum();
+            (inc2.sqrt(), still, dev2.sqrt())
         } else {
-            (0.0, false)
+            (0.0, false, 0.0)
         };
         self.trace.disagreement.push(d);
         self.trace.norm.push(norm2.sqrt());
         self.trace.increment.push(inc);
         self.trace.leaders_still.push(still);
+        self.trace.deviation_increment.push(dev);
         self.previous.clear();
         self.previous.extend_from_slice(xs);
     }
@@ -328,7 +345,10 @@ impl Defender {
                             window: None,
                             note: None,
                         });
-                        self.rate_leaders.push(!leaders.is_empty());
+                        self.rate_kinds.push(rates::RegimeKind {
+                            leaders: !leaders.is_empty(),
+                            forced: after == RateAfter::Disturbed,
+                        });
                     }
                     let Some(alarm) =
                         self.alarm
@@ -338,7 +358,7 @@ impl Defender {
                     };
                     events.push(alarm);
                     // Acting on the alarm: decide now, for the step it went up.
-                    let deviant = self.ident.deviant().to_vec();
+                    let deviant = self.ident.leaders();
                     if self.trigger.at.is_none() && !self.acted && !deviant.is_empty() {
                         self.acted = true;
                         queue.push_front(Pending::Decide {
@@ -379,7 +399,10 @@ impl Defender {
                         // The countered regime: a loss if the defence leaves ρ ≥ 1.
                         let leaders = self.leaders(&deviant);
                         self.regime_start = step;
-                        self.rate_leaders.push(!leaders.is_empty());
+                        self.rate_kinds.push(rates::RegimeKind {
+                            leaders: !leaders.is_empty(),
+                            forced: !self.ident.disturbed().is_empty(),
+                        });
                         after =
                             self.alarm
                                 .regime(step, predicted, &leaders, &self.trace.disagreement);
@@ -438,7 +461,7 @@ impl Defender {
         // Still from the regime's second step (in its first, agents the defender
         // grounded move onto the relay).
         let still = start + 2 <= end
-            && !self.leaders(self.ident.deviant()).is_empty()
+            && !self.leaders(&self.ident.leaders()).is_empty()
             && t.leaders_still[start + 2..=end].iter().all(|&s| s);
         // At rest apart: what the followers still have to travel, at most
         // inc·ρ/(1 − ρ) (a geometric sum), is under HELD of how far apart they are.
@@ -476,7 +499,7 @@ impl Defender {
     /// Fits the measured rate of every predicted one from what was observed
     /// ([`rates::measure`]).
     pub fn measure_rates(&mut self) {
-        rates::measure(&mut self.rates, &self.trace, &self.rate_leaders);
+        rates::measure(&mut self.rates, &self.trace, &self.rate_kinds);
     }
 }
 
@@ -584,6 +607,108 @@ mod tests {
         assert!(last.predicted < 0.95, "{last:?}");
     }
 
+    #[test]
+    fn a_disturbed_agent_still_listens_so_the_network_stays_leaderless() {
+        // The section 6.2 network (unstable A): one leader would cost
+        // consensusability, but node 6 pushed by a constant input during steps
+        // 40–400 still follows the law plus that input. No alarm, no
+        // countermeasure; the regime is the leaderless one, forced: D settles
+        // at the offset the input holds, and its increments decay at the
+        // leaderless rate.
+        let text = NETWORK_SCENARIO.replace("steps = 300", "steps = 600")
+            + "\n[defence]\npolicy = \"ground-more\"\n[[attack]]\nnode = 6\nat = 40\n\
+               mode = \"disturb\"\ninput = 0.5\nuntil = 400\n";
+        let (_, mut def, events) = defended(&text);
+        def.measure_rates();
+        assert_eq!(def.identified(), vec![(6, 41)], "{events:?}");
+        assert_eq!(def.detection_step(), None, "{events:?}");
+        assert!(def.decisions.is_empty(), "{events:?}");
+        assert!(def.control().grounded.is_empty());
+        let nominal = def.rates.first().map(|r| r.predicted);
+        let forced = def
+            .rates
+            .iter()
+            .find(|r| r.after == RateAfter::Disturbed)
+            .unwrap_or_else(|| panic!("no disturbed regime: {:?}", def.rates));
+        assert_eq!(forced.step, 41);
+        // The leaderless radius: what the plan's K gives the network with nobody grounded.
+        let plan = Plan::build(&parse(Path::new("t.toml"), text.clone()).unwrap()).unwrap();
+        let leaderless = policy::loop_radius(&plan, &plan.law.k[..2], &[]).expect("radius");
+        assert_eq!(forced.predicted, leaderless, "{forced:?}");
+        assert!(nominal.is_none() || forced.predicted < 1.0);
+        // Under unstable A the states grow, so the deviation meets the
+        // round-off floor (relative to ‖x‖) early: a short window, said.
+        let m = forced
+            .measured
+            .unwrap_or_else(|| panic!("not measured: {forced:?}"));
+        assert_eq!(
+            forced.series.as_deref(),
+            Some("deviation increments"),
+            "{forced:?}"
+        );
+        assert!((m - forced.predicted).abs() < 1e-2, "{forced:?}");
+        assert!(
+            forced
+                .note
+                .as_deref()
+                .is_some_and(|n| n.contains("round-off floor")),
+            "{forced:?}"
+        );
+        assert_eq!(def.rejoined(), vec![(6, 402)], "{events:?}");
+    }
+
+    #[test]
+    fn a_long_disturbance_of_the_platoon_decays_at_the_leaderless_rate() {
+        // Section 6.1, leaderless, vehicle 5 pushed from step 10 to 900: D
+        // settles at the offset the push holds; its increments decay at ρ.
+        let text = include_str!("../../../scenarios/section-6-1-leaderless-20.toml")
+            .replace("until = 20", "until = 900")
+            .replace("steps = 1500", "steps = 1000");
+        let (_, mut def, events) = defended(&text);
+        def.measure_rates();
+        assert_eq!(def.detection_step(), None, "{events:?}");
+        let forced = def
+            .rates
+            .iter()
+            .find(|r| r.after == RateAfter::Disturbed)
+            .unwrap_or_else(|| panic!("no disturbed regime: {:?}", def.rates));
+        // The leaderless ρ, not the 0.977 of vehicle 5 grounded; within 5e-3,
+        // not 1e-3: the window ends at the round-off floor before the slowest
+        // mode has fully taken over, which the note says.
+        let m = forced
+            .measured
+            .unwrap_or_else(|| panic!("not measured: {forced:?}"));
+        assert!((m - forced.predicted).abs() < 5e-3, "{forced:?}");
+        assert!((0.9..0.92).contains(&forced.predicted), "{forced:?}");
+        assert!(
+            forced
+                .note
+                .as_deref()
+                .is_some_and(|n| n.contains("still changing")),
+            "{forced:?}"
+        );
+    }
+
+    #[test]
+    fn a_hijacked_agent_is_a_leader_once_its_input_follows_its_own_state() {
+        // A hijack's first deviation reads as the law plus an input; the next,
+        // whose input differs, shows the agent no longer listens: a leader
+        // from then, so the grounded loop's alarm follows one step after the
+        // identification.
+        let text = NETWORK_SCENARIO.replace("steps = 300", "steps = 120")
+            + "\n[[attack]]\nnode = 6\nat = 40\nmode = \"hijack\"\nk1 = [0.0448, 0.2045]\nc1 = 1.0\n";
+        let (def, events) = watch(&text);
+        assert_eq!(def.identified(), vec![(6, 41)], "{events:?}");
+        assert_eq!(def.detection_step(), Some(42), "{events:?}");
+        let after: Vec<(RateAfter, u64)> = def.rates.iter().map(|r| (r.after, r.step)).collect();
+        assert_eq!(
+            after,
+            vec![(RateAfter::Disturbed, 41), (RateAfter::Grounded, 42)],
+            "{:?}",
+            def.rates
+        );
+    }
+
     /// `text` run in-process with its scenario's defence acting, as the swarm
     /// runs it: the plan, the defender afterwards, and its events.
     fn defended(text: &str) -> (Plan, Defender, Vec<Event>) {
@@ -666,14 +791,14 @@ mod tests {
 
     #[test]
     fn a_defence_is_undone_when_the_attack_ends() {
-        // A disturbance on node 6 (steps 40–100) of the section 6.2 network: one
-        // agent out of the law costs consensusability, so ground-more grounds
-        // node 10 to follow it. When node 6 follows the law again, node 10 is
-        // released (alone it would keep the network unconsensusable) and the
-        // network converges at the leaderless rate.
+        // Node 6's input cut during steps 40–100 on the section 6.2 network: one
+        // leader costs consensusability, so ground-more grounds node 10 to
+        // follow it. When node 6 follows the law again, node 10 is released
+        // (alone it would keep the network unconsensusable) and the network
+        // converges at the leaderless rate.
         let text = NETWORK_SCENARIO.replace("steps = 300", "steps = 500")
             + "\n[defence]\npolicy = \"ground-more\"\n[[attack]]\nnode = 6\nat = 40\n\
-               mode = \"disturb\"\ninput = 0.5\nuntil = 100\n";
+               mode = \"cut-input\"\n[[attack]]\nnode = 6\nat = 100\nmode = \"release\"\n";
         let (_, mut def, events) = defended(&text);
         def.measure_rates();
         let added = events.iter().find_map(|e| match e {
@@ -695,7 +820,11 @@ mod tests {
         let last = def.rates.last().expect("a rate");
         assert_eq!((last.after, last.step), (RateAfter::Rejoined, back));
         assert!(last.predicted < 1.0, "{last:?}");
-        assert!(last.measured.is_some_and(|m| m < 1.0), "{last:?}");
+        let floor = last
+            .note
+            .as_deref()
+            .is_some_and(|n| n.contains("round-off floor"));
+        assert!(last.measured.is_some_and(|m| m < 1.0) || floor, "{last:?}");
     }
 
     #[test]

@@ -15,6 +15,19 @@ pub struct Trace {
     pub increment: Vec<f64>,
     /// Whether every leader of the regime in force stood still from k − 1 to k.
     pub leaders_still: Vec<bool>,
+    /// ‖e(k) − e(k − 1)‖ of the deviation from the mean e (0 at k = 0): under a
+    /// constant input it decays at the leaderless rate, as D settles at the
+    /// offset the input holds.
+    pub deviation_increment: Vec<f64>,
+}
+
+/// What kind of regime a rate belongs to: what its deviation is fitted from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct RegimeKind {
+    /// It has leaders (agents out of the law that do not listen, or grounded).
+    pub leaders: bool,
+    /// Agents that listen add constant inputs (a disturbance).
+    pub forced: bool,
 }
 
 /// Fits the measured rate of every predicted one. A regime's window starts
@@ -24,8 +37,10 @@ pub struct Trace {
 /// stood still throughout the window (a frozen leader, and the agents grounded
 /// to follow it), the increments: the followers then settle at the fixed point
 /// the leaders hold them at (consensus only when A fixes the leaders' state),
-/// and x(k) − x(k − 1) follows the regime's dynamics exactly.
-pub fn measure(rates: &mut [Rate], trace: &Trace, has_leaders: &[bool]) {
+/// and x(k) − x(k − 1) follows the regime's dynamics exactly. In a leaderless
+/// regime forced by constant inputs, D settles at the offset they hold, and the
+/// deviation's increments are fitted instead.
+pub fn measure(rates: &mut [Rate], trace: &Trace, kinds: &[RegimeKind]) {
     let steps: Vec<u64> = rates.iter().map(|r| r.step).collect();
     for (i, r) in rates.iter_mut().enumerate() {
         let from = r.step as usize + RATE_FIT_SKIP;
@@ -42,7 +57,8 @@ pub fn measure(rates: &mut [Rate], trace: &Trace, has_leaders: &[bool]) {
             continue;
         }
         let to = (from + RATE_FIT_STEPS).min(next.saturating_sub(1));
-        let still = has_leaders.get(i).copied().unwrap_or(false)
+        let kind = kinds.get(i).copied().unwrap_or_default();
+        let still = kind.leaders
             && to >= from
             && trace
                 .leaders_still
@@ -50,6 +66,8 @@ pub fn measure(rates: &mut [Rate], trace: &Trace, has_leaders: &[bool]) {
                 .is_some_and(|w| !w.is_empty() && w.iter().all(|&s| s));
         let (series, name) = if still {
             (&trace.increment, "increments")
+        } else if kind.forced && !kind.leaders {
+            (&trace.deviation_increment, "deviation increments")
         } else {
             (&trace.disagreement, "disagreement")
         };
