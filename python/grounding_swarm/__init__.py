@@ -23,6 +23,8 @@ True
 
 import json
 import numbers
+import os
+import stat
 import warnings
 
 import numpy as np
@@ -85,29 +87,49 @@ def random_regular(n, d, seed=1, method="auto"):
 
 def read_graph(path):
     """Reads a graph file in any format the project reads (its JSON,
-    networkx's node-link JSON, an edge list)."""
-    with open(path, encoding="utf-8") as f:
-        return Graph.parse(f.read())
+    networkx's node-link JSON, an edge list). Like ``topology --graph``, it
+    refuses what is not a regular file, or one over 1 GiB, before reading it."""
+    path = os.fspath(path)
+    st = os.stat(path)
+    if not stat.S_ISREG(st.st_mode):
+        raise ValueError(f"graph file {path} is not a regular file")
+    if st.st_size > _native.MAX_GRAPH_FILE:
+        raise ValueError(f"graph file {path} is larger than {_native.MAX_GRAPH_FILE} bytes")
+    try:
+        with open(path, encoding="utf-8") as f:
+            text = f.read()
+    except UnicodeDecodeError as e:
+        raise ValueError(f"graph file {path}: not UTF-8 text ({e})") from None
+    try:
+        return Graph.parse(text)
+    except ValueError as e:
+        raise ValueError(f"in {path}: {e}") from None
+
+
+def _is_int(v):
+    return isinstance(v, numbers.Integral) and not isinstance(v, (bool, np.bool_))
+
+
+def _identity_labels(g):
+    """Whether a networkx graph's nodes are the integers 0..n-1 (in any order)."""
+    ids = list(g.nodes)
+    return all(_is_int(v) for v in ids) and sorted(int(v) for v in ids) == list(range(len(ids)))
 
 
 def from_networkx(g):
     """A networkx graph as a :class:`Graph`, by the rule ``topology`` applies
-    to node-link JSON: node ids 0..n-1 are kept, any others are numbered in the
-    order of ``g.nodes``. Directed graphs and multigraphs are refused."""
-    ids = list(g.nodes)
-    keep = all(isinstance(v, numbers.Integral) for v in ids) and sorted(ids) == list(range(len(ids)))
-    text = json.dumps(
-        {
-            "directed": bool(g.is_directed()),
-            "multigraph": bool(g.is_multigraph()),
-            "nodes": [{"id": int(v) if keep else repr(v)} for v in ids],
-            "edges": [
-                {"source": int(u) if keep else repr(u), "target": int(v) if keep else repr(v)}
-                for u, v in g.edges()
-            ],
-        }
-    )
-    return Graph.parse(text)
+    to node-link JSON: node ids 0..n-1 are kept, any other labels are numbered
+    in the order of ``g.nodes`` (so node i of the result is ``list(g.nodes)[i]``).
+    Directed graphs and multigraphs are refused."""
+    if g.is_directed():
+        raise ValueError("a directed networkx graph: the consensus law runs on undirected graphs")
+    if g.is_multigraph():
+        raise ValueError("a networkx multigraph: a graph here has at most one edge per pair")
+    if _identity_labels(g):
+        index = {v: int(v) for v in g.nodes}
+    else:
+        index = {v: i for i, v in enumerate(g.nodes)}
+    return Graph(len(index), [[index[u], index[v]] for u, v in g.edges()])
 
 
 def to_networkx(g):
@@ -125,17 +147,30 @@ def to_networkx(g):
 def _edge_rows(edges):
     if hasattr(edges, "tolist"):
         edges = edges.tolist()
-    return [list(e) for e in edges]
+    rows = []
+    for k, e in enumerate(edges):
+        if not hasattr(e, "__iter__") or isinstance(e, (str, bytes)):
+            raise ValueError(f"edge {k} is {e!r}; an edge is a pair of node ids")
+        e = list(e)
+        if not all(_is_int(v) for v in e):
+            raise ValueError(f"edge {k} is {e!r}; node ids are integers")
+        rows.append([int(v) for v in e])
+    return rows
+
+
+def _is_networkx(g):
+    return hasattr(g, "is_directed") and hasattr(g, "nodes") and hasattr(g, "is_multigraph")
 
 
 def as_graph(g):
-    """Any graph argument as a :class:`Graph`: a Graph, a networkx graph, a
-    ``(n, edges)`` pair, or an edge list (n is then the largest id + 1)."""
+    """Any graph argument as a :class:`Graph`: a Graph, a networkx graph (see
+    :func:`from_networkx`), an ``(n, edges)`` pair, or an edge list (n is then
+    the largest id + 1)."""
     if isinstance(g, Graph):
         return g
-    if hasattr(g, "is_directed") and hasattr(g, "nodes"):
+    if _is_networkx(g):
         return from_networkx(g)
-    if isinstance(g, tuple) and len(g) == 2 and isinstance(g[0], numbers.Integral):
+    if isinstance(g, (tuple, list)) and len(g) == 2 and _is_int(g[0]):
         return Graph(int(g[0]), _edge_rows(g[1]))
     if isinstance(g, (str, bytes, dict)) or not hasattr(g, "__iter__"):
         raise TypeError(
@@ -146,51 +181,80 @@ def as_graph(g):
     return Graph(n, rows)
 
 
+def _graph_for_nodes(g, ground):
+    """The graph, refusing node ids given with a networkx graph whose labels
+    are not 0..n-1: they would be read as positions in ``g.nodes``."""
+    if ground is not None and _is_networkx(g) and not _identity_labels(g):
+        raise ValueError(
+            "this networkx graph's nodes are not 0..n-1, so ground would be read as positions in "
+            "G.nodes, not as its labels: relabel it (networkx.convert_node_labels_to_integers(G, "
+            "label_attribute='label') keeps them) and give positions"
+        )
+    return as_graph(g)
+
+
 def _matrix(name, m):
-    """Rows of a matrix for the extension, which checks their shape and values
+    """Rows of a matrix for the extension, which checks their lengths and values
     (a ragged or NaN matrix is named there, as on the command line)."""
     if m is None:
         return None
     if hasattr(m, "tolist"):
         m = m.tolist()
-    if isinstance(m, (str, bytes)):
-        raise TypeError(f"{name} is a matrix (nested lists or a numpy array), not a string")
-    rows = list(m)
-    return [list(r) if hasattr(r, "__iter__") else r for r in rows]
+    if isinstance(m, (str, bytes)) or not hasattr(m, "__iter__"):
+        raise ValueError(f"{name.upper()} is a matrix (nested lists or a numpy array), not {type(m).__name__}")
+    rows = []
+    for r, row in enumerate(m):
+        if isinstance(row, (str, bytes)) or not hasattr(row, "__iter__"):
+            raise ValueError(f"{name.upper()}: row {r} is {row!r}, not a row of numbers")
+        row = list(row)
+        for v in row:
+            if not isinstance(v, numbers.Real):
+                raise ValueError(f"{name.upper()}: row {r} holds {v!r}, not a number")
+        rows.append([float(v) for v in row])
+    return rows
 
 
 def _column(name, b):
     """B given as a flat vector [b1, ..., bn] is the column it means."""
-    rows = _matrix(name, b)
-    if rows is None:
+    if b is None:
         return None
-    if all(isinstance(r, numbers.Number) for r in rows):
-        return [[r] for r in rows]
-    return rows
+    if hasattr(b, "tolist"):
+        b = b.tolist()
+    if hasattr(b, "__iter__") and not isinstance(b, (str, bytes)):
+        b = list(b)
+        if all(isinstance(v, numbers.Real) for v in b):
+            return [[float(v)] for v in b]
+    return _matrix(name, b)
 
 
 def _vector(name, v):
+    """K as a flat list (a 1 x n matrix is flattened)."""
     if v is None:
         return None
     if hasattr(v, "tolist"):
         v = v.tolist()
-    flat = []
-    for x in v:
-        if hasattr(x, "__iter__"):
-            flat.extend(x)
-        else:
-            flat.append(x)
-    return flat
+    if isinstance(v, (str, bytes)) or not hasattr(v, "__iter__"):
+        raise ValueError(f"{name.upper()} is a vector of numbers, not {type(v).__name__}")
+    v = list(v)
+    if all(isinstance(x, numbers.Real) for x in v):
+        return [float(x) for x in v]
+    return [x for row in _matrix(name, v) for x in row]
 
 
 def _nodes(v):
+    """Node ids: an int or a sequence of ints (numpy's too); booleans are not
+    ids (a mask is ``numpy.flatnonzero(mask)``)."""
     if v is None:
         return None
-    if isinstance(v, numbers.Integral):
-        return [int(v)]
+    if hasattr(v, "dtype") and v.dtype == bool:
+        raise ValueError("ground is a boolean mask; give node ids (numpy.flatnonzero(mask))")
     if hasattr(v, "tolist"):
         v = v.tolist()
-    return list(v)
+    items = [v] if not hasattr(v, "__iter__") or isinstance(v, (str, bytes)) else list(v)
+    for x in items:
+        if not _is_int(x):
+            raise ValueError(f"ground holds {x!r}; node ids are integers")
+    return [int(x) for x in items]
 
 
 def analyze(
@@ -216,7 +280,7 @@ def analyze(
     or ``"sparse"`` (Lanczos)."""
     text = _call(
         _native.analyze,
-        as_graph(graph),
+        _graph_for_nodes(graph, ground),
         _matrix("a", a),
         _column("b", b),
         _nodes(ground),
@@ -239,7 +303,7 @@ def design(graph, a, b, ground=None, robust=False, zeta=None, method="auto"):
     there is no gain."""
     text = _call(
         _native.design,
-        as_graph(graph),
+        _graph_for_nodes(graph, ground),
         _matrix("a", a),
         _column("b", b),
         _nodes(ground),
@@ -259,7 +323,7 @@ def countermeasure(
     (the designed leaderless one when absent)."""
     text, note = _call(
         _native.countermeasure,
-        as_graph(graph),
+        _graph_for_nodes(graph, ground),
         _matrix("a", a),
         _column("b", b),
         _nodes(ground),
@@ -283,5 +347,8 @@ def cheeger(graph):
 def laplacian_eigenvalues(graph, ground=None):
     """Every eigenvalue of the Laplacian L, or of the grounded Laplacian
     L̄(S) with ``ground``, ascending, as a numpy array (dense solver; up to
-    10,000 rows)."""
-    return np.asarray(_call(_native.eigenvalues, as_graph(graph), _nodes(ground)), dtype=float)
+    10,000 rows).
+
+    Like every call here it runs in native code with the GIL released, and
+    Ctrl-C is seen when it returns."""
+    return np.asarray(_call(_native.eigenvalues, _graph_for_nodes(graph, ground), _nodes(ground)), dtype=float)

@@ -1,5 +1,6 @@
 """Reading a run directory (``coordinator run`` / ``coordinator simulate
---out DIR``) into numpy: plain Python, no extension needed.
+--out DIR``) into numpy: plain Python over numpy (only the graph goes through
+the extension's parser).
 
 The layout is the ``rundir`` crate's (its ``files`` module names every file,
 its ``summary`` module the JSON types); ``FORMAT_VERSION`` and the file names
@@ -10,6 +11,7 @@ is dropped and said in ``Run.notes``.
 
 import json
 import os
+import warnings
 
 import numpy as np
 
@@ -61,12 +63,17 @@ class Run:
         if not os.path.isdir(self.path):
             raise ValueError(f"{self.path}: not a run directory (no such directory)")
         self.plan = self._json(PLAN)
-        self.name = self.plan["name"]
-        self.n = int(self.plan["n_agents"])
-        self.dim = int(self.plan["dim"])
+        try:
+            self.name = str(self.plan["name"])
+            self.n = _count(self.plan["n_agents"])
+            self.dim = _count(self.plan["dim"])
+        except (TypeError, KeyError, ValueError) as e:
+            raise ValueError(f"{self._file(PLAN)}: not a plan ({_why(e)})") from None
         self.summary = self._json(SUMMARY, required=False)
         if self.summary is not None:
-            version = self.summary.get("format", 1)
+            version = self.summary.get("format", 0) if isinstance(self.summary, dict) else None
+            if not isinstance(version, int) or isinstance(version, bool):
+                raise ValueError(f"{self._file(SUMMARY)}: not a summary (its format is {version!r})")
             if version > FORMAT_VERSION:
                 raise ValueError(
                     f"{self._file(SUMMARY)}: format {version} is newer than this reader "
@@ -79,20 +86,16 @@ class Run:
             self.scenario = _toml.loads(self.scenario_text)
         except _toml.TOMLDecodeError as e:
             raise ValueError(f"{self._file(SCENARIO)}: {e}") from None
-        self.graph = Graph.parse(self._text(GRAPH))
+        try:
+            self.graph = Graph.parse(self._text(GRAPH))
+        except ValueError as e:
+            raise ValueError(f"{self._file(GRAPH)}: {e}") from None
         if self.graph.n != self.n:
             raise ValueError(f"{self._file(GRAPH)}: {self.graph.n} nodes, plan.json has {self.n} agents")
-        offsets = self.scenario.get("formation", {}).get("offsets")
-        self.offsets = (
-            np.zeros((self.n, self.dim)) if offsets is None else np.asarray(offsets, dtype=float)
-        )
-        if self.offsets.shape != (self.n, self.dim):
-            raise ValueError(
-                f"{self._file(SCENARIO)}: formation.offsets is {self.offsets.shape}, expected {(self.n, self.dim)}"
-            )
+        self.offsets = self._offsets()
         self.states = self._trajectories()
         d = self._table(DISAGREEMENT, 2)
-        self.disagreement = d[:, 1] if len(d) else np.zeros(0)
+        self.disagreement = d[:, 1].copy() if len(d) else np.zeros(0)
         k = min(len(self.states), len(self.disagreement))
         if k < max(len(self.states), len(self.disagreement)):
             self.notes.append(
@@ -151,56 +154,98 @@ class Run:
             if required:
                 raise ValueError(f"{self._file(name)}: missing; {self.path} is not a complete run directory") from None
             return None
+        except UnicodeDecodeError as e:
+            raise ValueError(f"{self._file(name)}: not UTF-8 text ({e})") from None
 
     def _json(self, name, required=True):
         text = self._text(name, required)
         if text is None:
             return None
         try:
-            return json.loads(text)
+            value = json.loads(text)
         except json.JSONDecodeError as e:
             raise ValueError(f"{self._file(name)}: {e}") from None
+        if not isinstance(value, dict):
+            raise ValueError(f"{self._file(name)}: a JSON object expected, found {type(value).__name__}")
+        return value
 
     def _jsonl(self, name):
-        text = self._text(name, required=False)
-        if text is None:
+        path = self._file(name)
+        if not os.path.exists(path):
             self.notes.append(f"no {name}")
             return []
         out = []
-        for i, line in enumerate(self._complete_lines(name, text)):
+        for i, line in enumerate(self._lines(name)):
             if line.strip():
                 try:
-                    out.append(json.loads(line))
+                    value = json.loads(line)
                 except json.JSONDecodeError as e:
-                    raise ValueError(f"{self._file(name)}, line {i + 1}: {e}") from None
+                    raise ValueError(f"{path}, line {i + 1}: {e}") from None
+                if not isinstance(value, dict):
+                    raise ValueError(f"{path}, line {i + 1}: a JSON object expected")
+                out.append(value)
         return out
 
-    def _complete_lines(self, name, text):
-        lines = text.split("\n")
-        if lines[-1] != "":
-            self.notes.append(f"{name}: a last line left half-written was dropped")
-        return lines[:-1]
+    def _lines(self, name):
+        """The file's complete lines, streamed; a last line without its newline
+        (a write cut short) is dropped and said in ``notes``."""
+        path = self._file(name)
+        try:
+            with open(path, encoding="utf-8", newline="") as f:
+                held = None
+                for line in f:
+                    if held is not None:
+                        yield held
+                    held = line
+                if held is not None:
+                    if held.endswith("\n"):
+                        yield held
+                    else:
+                        self.notes.append(f"{name}: a last line left half-written was dropped")
+        except FileNotFoundError:
+            raise ValueError(f"{path}: missing; {self.path} is not a complete run directory") from None
+        except UnicodeDecodeError as e:
+            raise ValueError(f"{path}: not UTF-8 text ({e})") from None
 
     def _table(self, name, columns):
-        """A CSV file with a header line, as a float array (rows x columns)."""
-        lines = self._complete_lines(name, self._text(name))
-        if not lines:
+        """A CSV file with a header line, as a float array (rows x columns),
+        parsed as it is read (a long run's file is never held whole)."""
+        lines = self._lines(name)
+        header = next(lines, None)
+        if header is None:
             raise ValueError(f"{self._file(name)}: empty (no header)")
-        header = lines[0].split(",")
-        if len(header) != columns:
+        fields = header.rstrip("\r\n").split(",")
+        if len(fields) != columns:
             raise ValueError(
-                f"{self._file(name)}: header {lines[0]!r} has {len(header)} columns, expected {columns}"
+                f"{self._file(name)}: header {header.rstrip()!r} has {len(fields)} columns, expected {columns}"
             )
-        body = lines[1:]
-        if not body:
-            return np.zeros((0, columns))
         try:
-            table = np.loadtxt(body, delimiter=",", ndmin=2, dtype=float)
+            with warnings.catch_warnings():
+                # A header alone (a run stopped before its first step) is no data, not a fault.
+                warnings.filterwarnings("ignore", message=".*input contained no data")
+                table = np.loadtxt(lines, delimiter=",", ndmin=2, dtype=float)
         except ValueError as e:
             raise ValueError(f"{self._file(name)}: {e}") from None
+        if table.size == 0:
+            return np.zeros((0, columns))
         if table.shape[1] != columns:
             raise ValueError(f"{self._file(name)}: rows of {table.shape[1]} fields, expected {columns}")
         return table
+
+    def _offsets(self):
+        formation = self.scenario.get("formation", {})
+        offsets = formation.get("offsets") if isinstance(formation, dict) else None
+        if offsets is None:
+            return np.zeros((self.n, self.dim))
+        try:
+            h = np.asarray(offsets, dtype=float)
+        except (TypeError, ValueError) as e:
+            raise ValueError(f"{self._file(SCENARIO)}: formation.offsets: {e}") from None
+        if h.shape != (self.n, self.dim):
+            raise ValueError(
+                f"{self._file(SCENARIO)}: formation.offsets is {h.shape}, expected {(self.n, self.dim)}"
+            )
+        return h
 
     def _trajectories(self):
         t = self._table(TRAJECTORIES, 2 + self.dim)
@@ -210,20 +255,26 @@ class Run:
             t = t[: whole * self.n]
         step = t[:, 0].astype(np.int64)
         agent = t[:, 1].astype(np.int64)
-        if not (
-            np.array_equal(step, np.repeat(np.arange(whole), self.n))
-            and np.array_equal(agent, np.tile(np.arange(self.n), whole))
-        ):
-            bad = int(
-                np.flatnonzero(
-                    (step != np.repeat(np.arange(whole), self.n)) | (agent != np.tile(np.arange(self.n), whole))
-                )[0]
-            )
+        want_step = np.repeat(np.arange(whole), self.n)
+        want_agent = np.tile(np.arange(self.n), whole)
+        wrong = (step != want_step) | (agent != want_agent)
+        if wrong.any():
+            bad = int(np.flatnonzero(wrong)[0])
             raise ValueError(
                 f"{self._file(TRAJECTORIES)}, line {bad + 2}: expected step {bad // self.n}, "
                 f"agent {bad % self.n}; found step {step[bad]}, agent {agent[bad]}"
             )
-        return t[:, 2:].reshape(whole, self.n, self.dim)
+        return t[:, 2:].reshape(whole, self.n, self.dim).copy()
+
+
+def _count(v):
+    if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+        raise ValueError(f"{v!r} is not a positive count")
+    return v
+
+
+def _why(e):
+    return f"no {e}" if isinstance(e, KeyError) else str(e)
 
 
 def read_run(path):

@@ -35,14 +35,19 @@ fn to_json<T: serde::Serialize>(v: &T) -> PyResult<String> {
     serde_json::to_string(v).map_err(|e| PyRuntimeError::new_err(format!("serialising: {e}")))
 }
 
-/// A count or id given as a Python int: negative is bad input, named.
-fn index(what: &str, v: i64) -> PyResult<usize> {
+/// A count or id given as a Python int: negative or beyond the platform's
+/// range is bad input, named. (Taken as i128 so that neither is an
+/// OverflowError before it can be named.)
+fn index(what: &str, v: i128) -> PyResult<usize> {
     usize::try_from(v).map_err(|_| {
-        PyValueError::new_err(format!("{what} = {v}: expected a non-negative integer"))
+        PyValueError::new_err(format!(
+            "{what} = {v}: expected a non-negative integer below 2^{}",
+            usize::BITS
+        ))
     })
 }
 
-fn indices(what: &str, v: &[i64]) -> PyResult<Vec<usize>> {
+fn indices(what: &str, v: &[i128]) -> PyResult<Vec<usize>> {
     v.iter().map(|&x| index(what, x)).collect()
 }
 
@@ -50,8 +55,8 @@ fn indices(what: &str, v: &[i64]) -> PyResult<Vec<usize>> {
 /// the runtime runs on. Build one from an edge list (`Graph(n, edges)`), parse
 /// any file format the project reads (`Graph.parse(text)`), or draw one with
 /// `random_regular` and the other generators.
-#[pyclass(name = "Graph", module = "grounding_swarm", frozen, eq)]
-#[derive(PartialEq)]
+#[pyclass(name = "Graph", module = "grounding_swarm", frozen, eq, hash)]
+#[derive(PartialEq, Hash)]
 pub struct PyGraph {
     inner: Graph,
 }
@@ -62,7 +67,7 @@ impl PyGraph {
     /// an E×2 array). Self-loops, repeated edges and ids ≥ n are refused with
     /// the edge named.
     #[new]
-    fn new(n: i64, edges: Vec<Vec<i64>>) -> PyResult<Self> {
+    fn new(n: i128, edges: Vec<Vec<i128>>) -> PyResult<Self> {
         let n = index("n", n)?;
         let mut pairs = Vec::with_capacity(edges.len());
         for (k, e) in edges.iter().enumerate() {
@@ -115,7 +120,7 @@ impl PyGraph {
     }
 
     /// The neighbours of node v, ascending.
-    fn neighbors(&self, v: i64) -> PyResult<Vec<usize>> {
+    fn neighbors(&self, v: i128) -> PyResult<Vec<usize>> {
         let v = index("node", v)?;
         if v >= self.inner.n() {
             return Err(PyValueError::new_err(format!(
@@ -175,7 +180,7 @@ fn graph(g: Graph) -> PyGraph {
 /// a scenario's `[graph]`.
 #[pyfunction]
 #[pyo3(signature = (n, d, seed = 1, method = "auto"))]
-fn random_regular(py: Python<'_>, n: i64, d: i64, seed: i64, method: &str) -> PyResult<PyGraph> {
+fn random_regular(py: Python<'_>, n: i128, d: i128, seed: i128, method: &str) -> PyResult<PyGraph> {
     let (n, d) = (index("n", n)?, index("d", d)?);
     let seed = u64::try_from(seed).map_err(|_| {
         PyValueError::new_err(format!("seed = {seed}: expected a non-negative integer"))
@@ -188,19 +193,19 @@ fn random_regular(py: Python<'_>, n: i64, d: i64, seed: i64, method: &str) -> Py
 
 /// The cycle C_n.
 #[pyfunction]
-fn cycle(n: i64) -> PyResult<PyGraph> {
+fn cycle(n: i128) -> PyResult<PyGraph> {
     generate::cycle(index("n", n)?).map(graph).map_err(raise)
 }
 
 /// The complete graph K_n.
 #[pyfunction]
-fn complete(n: i64) -> PyResult<PyGraph> {
+fn complete(n: i128) -> PyResult<PyGraph> {
     generate::complete(index("n", n)?).map(graph).map_err(raise)
 }
 
 /// The circulant graph C_n(offsets).
 #[pyfunction]
-fn circulant(n: i64, offsets: Vec<i64>) -> PyResult<PyGraph> {
+fn circulant(n: i128, offsets: Vec<i128>) -> PyResult<PyGraph> {
     generate::circulant(index("n", n)?, &indices("an offset", &offsets)?)
         .map(graph)
         .map_err(raise)
@@ -230,7 +235,7 @@ fn required(d: Option<Dynamics>) -> PyResult<Dynamics> {
     d.ok_or_else(|| raise(Error::Dimension("this question needs a and b".into())))
 }
 
-fn ground_set(g: &Graph, ground: Option<Vec<i64>>) -> PyResult<Option<GroundSet>> {
+fn ground_set(g: &Graph, ground: Option<Vec<i128>>) -> PyResult<Option<GroundSet>> {
     ground
         .map(|v| GroundSet::new(g.n(), &indices("a grounded node", &v)?).map_err(raise))
         .transpose()
@@ -249,20 +254,20 @@ fn method(name: &str) -> PyResult<Method> {
 
 /// `topology analyze --json`, as JSON text.
 #[pyfunction]
-#[pyo3(signature = (graph, a = None, b = None, ground = None, k = None, target = None, zeta = None, method = "auto", all_eigenvalues = false, max_added = DEFAULT_MAX_ADDED))]
+#[pyo3(signature = (graph, a = None, b = None, ground = None, k = None, target = None, zeta = None, method = "auto", all_eigenvalues = false, max_added = DEFAULT_MAX_ADDED as i128))]
 #[allow(clippy::too_many_arguments)]
 fn analyze(
     py: Python<'_>,
     graph: &Bound<'_, PyGraph>,
     a: Option<Vec<Vec<f64>>>,
     b: Option<Vec<Vec<f64>>>,
-    ground: Option<Vec<i64>>,
+    ground: Option<Vec<i128>>,
     k: Option<Vec<f64>>,
     target: Option<f64>,
     zeta: Option<f64>,
     method: &str,
     all_eigenvalues: bool,
-    max_added: usize,
+    max_added: i128,
 ) -> PyResult<String> {
     let g = &graph.get().inner;
     let d = dynamics(a, b)?;
@@ -281,7 +286,7 @@ fn analyze(
         zeta: finite("zeta", zeta)?,
         method: self::method(method)?,
         all_eigenvalues,
-        max_added,
+        max_added: index("max_added", max_added)?,
     };
     let report = py.detach(|| analysis::analyze(g, &opts)).map_err(raise)?;
     to_json(&report)
@@ -297,7 +302,7 @@ fn design(
     graph: &Bound<'_, PyGraph>,
     a: Vec<Vec<f64>>,
     b: Vec<Vec<f64>>,
-    ground: Option<Vec<i64>>,
+    ground: Option<Vec<i128>>,
     robust: bool,
     zeta: Option<f64>,
     method: &str,
@@ -330,24 +335,27 @@ fn design(
 /// `topology countermeasure --json`, as JSON text, and the note the command
 /// line prints on stderr (no leaderless gain to check), if any.
 #[pyfunction]
-#[pyo3(signature = (graph, a, b, ground, k = None, target = None, method = "auto", max_added = DEFAULT_MAX_ADDED, min_added = 0))]
+#[pyo3(signature = (graph, a, b, ground, k = None, target = None, method = "auto", max_added = DEFAULT_MAX_ADDED as i128, min_added = 0))]
 #[allow(clippy::too_many_arguments)]
 fn countermeasure(
     py: Python<'_>,
     graph: &Bound<'_, PyGraph>,
     a: Vec<Vec<f64>>,
     b: Vec<Vec<f64>>,
-    ground: Vec<i64>,
+    ground: Vec<i128>,
     k: Option<Vec<f64>>,
     target: Option<f64>,
     method: &str,
-    max_added: usize,
-    min_added: usize,
+    max_added: i128,
+    min_added: i128,
 ) -> PyResult<(String, Option<String>)> {
     let g = &graph.get().inner;
     let d = required(dynamics(Some(a), Some(b))?)?;
-    let set =
-        ground_set(g, Some(ground))?.ok_or_else(|| PyValueError::new_err("ground is required"))?;
+    let set = GroundSet::new(g.n(), &indices("a grounded node", &ground)?).map_err(raise)?;
+    let (min_added, max_added) = (
+        index("min_added", min_added)?,
+        index("max_added", max_added)?,
+    );
     let k = k.map(|k| d.gain(&k)).transpose().map_err(raise)?;
     let (target, method) = (finite("target", target)?, self::method(method)?);
     let answer = py
@@ -369,7 +377,7 @@ fn cheeger(py: Python<'_>, graph: &Bound<'_, PyGraph>) -> PyResult<String> {
 fn eigenvalues(
     py: Python<'_>,
     graph: &Bound<'_, PyGraph>,
-    ground: Option<Vec<i64>>,
+    ground: Option<Vec<i128>>,
 ) -> PyResult<Vec<f64>> {
     let g = &graph.get().inner;
     let set = ground_set(g, ground)?;
@@ -383,6 +391,8 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyGraph>()?;
     m.add("NoAnswerError", m.py().get_type::<NoAnswerError>())?;
     m.add("DEFAULT_MAX_ADDED", DEFAULT_MAX_ADDED)?;
+    m.add("MAX_GRAPH_FILE", topology::graph::MAX_GRAPH_FILE)?;
+    m.add("DENSE_LIMIT", topology::spectrum::DENSE_LIMIT)?;
     for f in [
         wrap_pyfunction!(random_regular, m)?,
         wrap_pyfunction!(cycle, m)?,

@@ -173,10 +173,20 @@ def test_graphs_in_every_form(bins, tmp_path):
         data = nx.node_link_data(relabelled)  # older: "links", which topology reads too
     path.write_text(json.dumps(data))
     a, b = [[1.07, 1.0], [0.0, 1.0]], [0.0, 1.0]
+    want = cli_json(bins, "analyze", "--graph", path, "--a", matrix_text(a), "--b", matrix_text(b))
+    assert gs.analyze(relabelled, a=a, b=b) == want
+    # Node ids with labelled nodes would be positions, not labels: refused.
+    with pytest.raises(ValueError, match="not 0..n-1, so ground would be read as positions"):
+        gs.analyze(relabelled, a=a, b=b, ground=[0])
+    shifted = nx.relabel_nodes(gs.to_networkx(g), {v: v + 1 for v in range(20)})
+    with pytest.raises(ValueError, match="relabel it"):
+        gs.laplacian_eigenvalues(shifted, ground=[1])
+    # Relabelled to 0..n-1 in node order, the positions are the ids.
+    back = nx.convert_node_labels_to_integers(relabelled, label_attribute="label")
     want = cli_json(bins, "analyze", "--graph", path, "--a", matrix_text(a), "--b", matrix_text(b), "--ground", "0")
-    assert gs.analyze(relabelled, a=a, b=b, ground=[0]) == want
-    # networkx's own random regular graph is not the runtime's.
-    assert gs.from_networkx(nx.random_regular_graph(6, 20, seed=1051)) != g
+    assert gs.analyze(back, a=a, b=b, ground=[0]) == want
+    # Graphs hash by their edges (usable as dict keys and in sets).
+    assert len({g, gs.random_regular(20, 6, seed=1051), gs.random_regular(20, 6, seed=2)}) == 2
 
 
 GRAPH = gs.random_regular(20, 6, seed=1051)
@@ -192,9 +202,23 @@ A, B = [[1.07, 1.0], [0.0, 1.0]], [0.0, 1.0]
         (lambda: gs.analyze(GRAPH, ground=[20]), ["--ground", "20"], "node 20 does not exist"),
         (lambda: gs.analyze(GRAPH, ground=[3, 3]), ["--ground", "3,3"], "invalid grounded set"),
         (lambda: gs.analyze(GRAPH, a=A, b=B, ground=[0], target=float("nan")), None, "target contains NaN"),
-        (lambda: gs.analyze(GRAPH, a=[[float("nan"), 1.0], [0.0, 1.0]], b=B), None, "A contains NaN"),
-        (lambda: gs.analyze(GRAPH, a=A, b=[float("inf"), 1.0]), None, "B contains NaN or infinity"),
-        (lambda: gs.analyze(GRAPH, a=A, b=B, k=[float("nan"), 0.2]), None, "K contains NaN"),
+        (lambda: gs.analyze(GRAPH, a=[[1.07, 1.0], [float("nan"), 1.0]], b=B), None, "A (row 1, entry NaN) contains NaN"),
+        (lambda: gs.analyze(GRAPH, a=A, b=[float("inf"), 1.0]), None, "B (row 0, entry inf) contains NaN or infinity"),
+        (lambda: gs.analyze(GRAPH, a=A, b=B, k=[float("nan"), 0.2]), None, "K (row 0, entry NaN) contains NaN"),
+        (lambda: gs.analyze(GRAPH, a=[[1.07, 1.0], 0.0], b=B), None, "A: row 1 is 0.0, not a row of numbers"),
+        (lambda: gs.analyze(GRAPH, a=[1.07, 1.0], b=B), None, "A: row 0 is 1.07"),
+        (lambda: gs.analyze(GRAPH, a=np.zeros((2, 2, 2)), b=B), None, "A: row 0 holds [0.0, 0.0], not a number"),
+        (lambda: gs.analyze(GRAPH, a="1,1;0,1", b=B), None, "A is a matrix"),
+        (lambda: gs.analyze(GRAPH, ground=[2**64]), None, "a grounded node = 18446744073709551616"),
+        (lambda: gs.analyze(GRAPH, ground=np.array([True, False])), None, "boolean mask"),
+        (lambda: gs.analyze(GRAPH, ground=True), None, "ground holds True"),
+        (lambda: gs.analyze(GRAPH, ground=[1.0]), None, "ground holds 1.0"),
+        (lambda: gs.countermeasure(GRAPH, A, B, ground=[0], max_added=-1), None, "max_added = -1"),
+        (lambda: gs.analyze(GRAPH, a=A, b=B, target=1.1), None, "a target sets the countermeasure's bound"),
+        (lambda: gs.random_regular(20, 6, seed=-1), None, "seed = -1"),
+        (lambda: gs.analyze(gs.cycle(20_000), method="dense"), None, "up to 10000 rows"),
+        (lambda: gs.analyze(gs.cycle(20_000), all_eigenvalues=True), None, "up to 10000 rows"),
+        (lambda: gs.as_graph((3, [(0, "1")])), None, "node ids are integers"),
         (lambda: gs.analyze(GRAPH, a=A), None, "a and b go together"),
         (lambda: gs.analyze(GRAPH, method="Dense"), None, "expected one of auto, dense, sparse"),
         (lambda: gs.random_regular(21, 3), None, "no 3-regular graph on 21 nodes"),
@@ -206,8 +230,11 @@ A, B = [[1.07, 1.0], [0.0, 1.0]], [0.0, 1.0]
         (lambda: gs.Graph(3, [(1, 1)]), None, "edge [1, 1] is a self-loop"),
         (lambda: gs.Graph(3, [(0, 1), (1, 0)]), None, "edge [0, 1] is listed twice"),
         (lambda: gs.Graph(3, [(0, -1)]), None, "a node id = -1"),
-        (lambda: gs.as_graph(nx.DiGraph([(0, 1), (1, 2)])), None, '"directed": true'),
-        (lambda: gs.as_graph(nx.MultiGraph([(0, 1), (0, 1)])), None, '"multigraph": true'),
+        (lambda: gs.Graph(3, [(0, 2**64)]), None, "a node id = 18446744073709551616"),
+        (lambda: gs.as_graph(nx.DiGraph([(0, 1), (1, 2)])), None, "a directed networkx graph"),
+        (lambda: gs.as_graph(nx.MultiGraph([(0, 1), (0, 1)])), None, "a networkx multigraph"),
+        (lambda: gs.as_graph(nx.Graph([(0, 0), (0, 1)])), None, "edge [0, 0] is a self-loop"),
+        (lambda: gs.read_graph("/dev/zero"), None, "graph file /dev/zero is not a regular file"),
     ],
 )
 def test_bad_input_is_a_value_error_with_the_cli_message(bins, tmp_path, call, cli, message):
@@ -241,9 +268,28 @@ def test_bad_graphs_are_named_as_on_the_command_line(bins, tmp_path, graph, mess
         gs.analyze(gs.read_graph(path))
 
 
-def test_no_answer_is_not_a_value_error():
+def test_nan_is_named_by_row_as_on_the_command_line(bins, tmp_path):
+    path = tmp_path / "g.json"
+    path.write_text(GRAPH.to_json())
+    p = run_cli(bins, "topology", "analyze", "--graph", path, "--a", "1.07,1;nan,1", "--b", "0;1", check=False)
+    assert p.returncode == 2 and 'A (row 1, entry "nan") contains NaN' in p.stderr, p.stderr
+    with pytest.raises(ValueError, match=r"A \(row 1, entry NaN\) contains NaN"):
+        gs.analyze(GRAPH, a=[[1.07, 1.0], [float("nan"), 1.0]], b=B)
+
+
+def test_a_robust_design_with_no_gain_says_its_own_interval():
     with pytest.raises(gs.NoAnswer) as e:
         gs.design(GRAPH, A, B, robust=True)
-    assert not isinstance(e.value, ValueError)
-    assert e.value.computed["interval"][1] == gs.analyze(GRAPH)["laplacian"]["lambda_max"]
+    # [min λ̄1({v}), λN]: the upper end is L's, the lower end below L's λ2.
+    laplacian = gs.analyze(GRAPH)["laplacian"]
+    assert e.value.computed["interval"][1] == laplacian["lambda_max"]
+    assert e.value.computed["interval"][0] < laplacian["lambda2"]
+    assert e.value.computed["delta"] < e.value.computed["unstable_product"]
     assert gs.analyze(GRAPH, a=[[1.8, 1.0], [0.0, 1.0]], b=B)["gain_error"].startswith("no stabilising gain")
+
+
+def test_the_module_example_runs():
+    import doctest
+
+    result = doctest.testmod(gs, raise_on_error=False, verbose=False)
+    assert result.attempted >= 3 and result.failed == 0, result

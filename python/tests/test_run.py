@@ -83,6 +83,17 @@ def test_a_formation_run_measures_disagreement_after_its_offsets(bins, tmp_path)
     assert np.sqrt((raw[-1] ** 2).sum()) > 1.0 > run.disagreement[-1]
 
 
+def test_a_run_as_a_pandas_frame(story):
+    import pandas as pd
+    run = gs.read_run(story)
+    frame = run.to_pandas()
+    assert isinstance(frame, pd.DataFrame)
+    assert list(frame.columns) == ["step", "agent", "x1", "x2", "disagreement"]
+    assert len(frame) == run.states.size // run.dim
+    row = frame[(frame.step == 60) & (frame.agent == 3)].iloc[0]
+    assert row.x2 == run.states[60, 3, 1] and row.disagreement == run.disagreement[60]
+
+
 def test_a_run_cut_short_is_read_as_far_as_it_got(story, tmp_path):
     cut = tmp_path / "cut"
     shutil.copytree(story, cut)
@@ -119,9 +130,22 @@ def test_bad_run_directories_are_named(story, tmp_path):
         gs.read_run(shuffled)
     garbled = tmp_path / "garbled"
     shutil.copytree(story, garbled)
-    (garbled / "plan.json").write_text("{")
-    with pytest.raises(ValueError, match="plan.json"):
-        gs.read_run(garbled)
+    for name, text, says in [
+        ("plan.json", "{", "plan.json: Expecting"),
+        ("plan.json", "[]", "plan.json: a JSON object expected"),
+        ("plan.json", '{"name": "x", "dim": 2}', "plan.json: not a plan (no 'n_agents')"),
+        ("summary.json", "[1]", "summary.json: a JSON object expected"),
+        ("summary.json", '{"format": "2"}', "summary.json: not a summary"),
+        ("graph.json", "{", "graph.json: graph file"),
+        ("events.jsonl", "[1]\n", "events.jsonl, line 1: a JSON object expected"),
+        ("trajectories.csv", "step,agent,x1,x2\n0,0,\xff\n", "trajectories.csv: not UTF-8"),
+    ]:
+        keep = (garbled / name).read_bytes()
+        (garbled / name).write_bytes(text.encode("latin-1"))
+        with pytest.raises(ValueError, match=re.escape(says)):
+            gs.read_run(garbled)
+        (garbled / name).write_bytes(keep)
+    gs.read_run(garbled)  # whole again
     (garbled / "plan.json").unlink()
     with pytest.raises(ValueError, match="plan.json: missing"):
         gs.read_run(garbled)

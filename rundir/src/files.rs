@@ -318,13 +318,15 @@ impl RunWriter {
             self.line.clear();
             let _ = write!(self.line, "{k},{i}");
             for v in &x[..self.dim] {
-                // `{}` is the shortest decimal that parses back to the same bits.
-                let _ = write!(self.line, ",{v}");
+                // `{:?}` is the shortest decimal that parses back to the same
+                // bits, with an exponent where it is shorter (`{}` writes 1e-300
+                // with 300 zeros: a converged run's states are tiny numbers).
+                let _ = write!(self.line, ",{v:?}");
             }
             self.line.push('\n');
             self.traj.write_all(self.line.as_bytes())?;
         }
-        writeln!(self.dis, "{k},{d}")?;
+        writeln!(self.dis, "{k},{d:?}")?;
         if self.flushed.elapsed() >= FLUSH_PERIOD {
             self.flush()?;
         }

@@ -184,8 +184,7 @@ fn list_all(n: usize, opts: &AnalyzeOptions) -> bool {
 pub fn analyze(g: &Graph, opts: &AnalyzeOptions) -> Result<Analysis> {
     if opts.target.is_some() && opts.ground.is_none() {
         return Err(Error::InvalidGroundSet(
-            "--target sets the countermeasure's bound, which needs a grounded set (--ground)"
-                .into(),
+            "a target sets the countermeasure's bound, which needs a grounded set".into(),
         ));
     }
     if let (Some(k), Some(d)) = (&opts.k, &opts.dynamics) {

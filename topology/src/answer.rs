@@ -199,17 +199,8 @@ pub fn cheeger(g: &Graph) -> Result<CheegerReport> {
 }
 
 /// Every eigenvalue of L (no grounded set) or of L̄(S), ascending, by the dense
-/// symmetric solver, refused above [`ALL_EIGENVALUES_MAX_N`] rows (the matrix
-/// alone would take n² doubles).
+/// symmetric solver (refused above [`spectrum::DENSE_LIMIT`] rows).
 pub fn eigenvalues(g: &Graph, ground: Option<&GroundSet>) -> Result<Vec<f64>> {
-    let rows = g.n() - ground.map_or(0, GroundSet::len);
-    if rows > ALL_EIGENVALUES_MAX_N {
-        return Err(Error::InvalidArgument(format!(
-            "every eigenvalue of a {rows}-row Laplacian is a dense {rows}×{rows} problem; \
-             this tool lists them up to {ALL_EIGENVALUES_MAX_N} rows (λ2 and λN of larger \
-             graphs come from analyze)"
-        )));
-    }
     let s = match ground {
         Some(set) => spectrum::grounded_spectrum(g, set, Method::Dense, true)?,
         None => spectrum::laplacian_spectrum(g, Method::Dense, true)?,
@@ -217,10 +208,6 @@ pub fn eigenvalues(g: &Graph, ground: Option<&GroundSet>) -> Result<Vec<f64>> {
     s.eigenvalues
         .ok_or_else(|| Error::InvalidArgument("the dense solver listed no eigenvalues".into()))
 }
-
-/// The largest Laplacian whose every eigenvalue [`eigenvalues`] lists: 10,000
-/// rows is 800 MB of matrix and minutes of work.
-pub const ALL_EIGENVALUES_MAX_N: usize = 10_000;
 
 #[cfg(test)]
 mod tests {
@@ -298,7 +285,7 @@ mod tests {
 
     #[test]
     fn eigenvalues_are_refused_beyond_the_dense_limit_by_name() {
-        let g = generate::cycle(ALL_EIGENVALUES_MAX_N + 1).expect("cycle");
+        let g = generate::cycle(spectrum::DENSE_LIMIT + 1).expect("cycle");
         let e = eigenvalues(&g, None).expect_err("too large");
         assert!(e.to_string().contains("10000"), "{e}");
         let p = generate::petersen();

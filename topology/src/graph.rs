@@ -13,7 +13,7 @@ use serde::{Deserialize, Serialize};
 /// An undirected simple graph. Edges are stored with `i < j`, sorted, and every
 /// adjacency list is ascending — the order in which the consensus law sums
 /// neighbours.
-#[derive(Debug, Clone, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq, Eq, Hash)]
 pub struct Graph {
     n: usize,
     edges: Vec<(usize, usize)>,
@@ -57,6 +57,11 @@ struct NodeLinkEdge {
 fn has_key(text: &str, key: &str) -> bool {
     text.contains(&format!("\"{key}\""))
 }
+
+/// The most bytes read from a graph file: a random 6-regular graph of
+/// [`MAX_NODES`] nodes fits with room to spare; more is refused before it is
+/// read whole (a device such as /dev/zero never ends).
+pub const MAX_GRAPH_FILE: u64 = 1 << 30;
 
 /// The largest graph any function here builds: a hundred times the largest the
 /// analysis is measured at (N = 100,000), and far below what memory holds. A

@@ -44,8 +44,10 @@ pub fn from_rows(name: &str, rows: &[Vec<f64>]) -> Result<DMatrix<f64>> {
             why: format!("row {r} has {} entries, row 0 has {ncols}", row.len()),
         });
     }
-    if rows.iter().flatten().any(|v| !v.is_finite()) {
-        return Err(Error::NotFinite(name.to_string()));
+    for (r, row) in rows.iter().enumerate() {
+        if let Some(v) = row.iter().find(|v| !v.is_finite()) {
+            return Err(Error::NotFinite(format!("{name} (row {r}, entry {v})")));
+        }
     }
     Ok(DMatrix::from_fn(rows.len(), ncols, |i, j| rows[i][j]))
 }
@@ -190,8 +192,8 @@ pub fn check_gain(k: &DMatrix<f64>, n: usize) -> Result<()> {
             k.ncols()
         )));
     }
-    if k.iter().any(|v| !v.is_finite()) {
-        return Err(Error::NotFinite("K".into()));
+    if let Some(v) = k.iter().find(|v| !v.is_finite()) {
+        return Err(Error::NotFinite(format!("K (row 0, entry {v})")));
     }
     Ok(())
 }

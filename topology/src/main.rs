@@ -9,6 +9,7 @@ use std::process::ExitCode;
 use topology::analysis::{self, AnalyzeOptions};
 use topology::answer::{self, DesignAnswer, DesignFor};
 use topology::generate::{self, RegularMethod};
+use topology::graph::MAX_GRAPH_FILE;
 use topology::{Dynamics, Error, Graph, GroundSet, Method, countermeasure};
 
 #[derive(Parser)]
@@ -334,10 +335,6 @@ struct CheegerArgs {
     #[arg(long)]
     json: bool,
 }
-
-/// The most bytes read from a graph file: a random 6-regular graph of
-/// `graph::MAX_NODES` nodes fits with room to spare.
-const MAX_GRAPH_FILE: u64 = 1 << 30;
 
 fn read_graph(path: &str) -> Result<Graph> {
     use std::io::Read;

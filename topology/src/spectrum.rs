@@ -85,6 +85,24 @@ pub fn grounded_laplacian(g: &Graph, s: &GroundSet) -> DMatrix<f64> {
     l.select_rows(keep.iter()).select_columns(keep.iter())
 }
 
+/// The largest matrix the dense solver takes: 10,000 rows is 800 MB of matrix
+/// and minutes of work; above it a dense request (`--method dense`, every
+/// eigenvalue) is refused by name instead of exhausting memory.
+pub const DENSE_LIMIT: usize = 10_000;
+
+/// Every eigenvalue of the `rows`-row matrix `build` makes, by the dense solver,
+/// refused above [`DENSE_LIMIT`] rows before anything is allocated.
+fn dense(rows: usize, build: impl FnOnce() -> DMatrix<f64>) -> Result<Vec<f64>> {
+    if rows > DENSE_LIMIT {
+        return Err(Error::InvalidArgument(format!(
+            "the dense eigensolver on {rows} rows would hold a {rows}×{rows} matrix; it takes \
+             up to {DENSE_LIMIT} rows (the sparse method gives λ2 and λN of larger graphs, \
+             without the list of every eigenvalue)"
+        )));
+    }
+    Ok(sorted_eigenvalues(build()))
+}
+
 /// All eigenvalues of a symmetric matrix, ascending.
 pub fn sorted_eigenvalues(m: DMatrix<f64>) -> Vec<f64> {
     let mut v: Vec<f64> = m.symmetric_eigenvalues().iter().copied().collect();
@@ -165,7 +183,7 @@ pub fn laplacian_spectrum(g: &Graph, method: Method, all: bool) -> Result<Spectr
     }
     g.check_connected()?;
     if method.dense_for(g.n()) {
-        let e = sorted_eigenvalues(laplacian(g));
+        let e = dense(g.n(), || laplacian(g))?;
         return Ok(Spectrum {
             lo: e[1],
             hi: e[e.len() - 1],
@@ -173,6 +191,8 @@ pub fn laplacian_spectrum(g: &Graph, method: Method, all: bool) -> Result<Spectr
             method: Method::Dense,
         });
     }
+    // The list first: a request too large for it is refused before any work.
+    let eigenvalues = all.then(|| dense(g.n(), || laplacian(g))).transpose()?;
     let x = lanczos::extremes(
         &laplacian_operator(g, &GroundSet::default()),
         true,
@@ -181,7 +201,7 @@ pub fn laplacian_spectrum(g: &Graph, method: Method, all: bool) -> Result<Spectr
     Ok(Spectrum {
         lo: x.min,
         hi: x.max,
-        eigenvalues: all.then(|| sorted_eigenvalues(laplacian(g))),
+        eigenvalues,
         method: Method::Sparse,
     })
 }
@@ -196,7 +216,7 @@ pub fn grounded_spectrum(g: &Graph, s: &GroundSet, method: Method, all: bool) ->
     }
     let m = g.n() - s.len();
     if method.dense_for(m) || m < 3 {
-        let e = sorted_eigenvalues(grounded_laplacian(g, s));
+        let e = dense(m, || grounded_laplacian(g, s))?;
         return Ok(Spectrum {
             lo: e[0],
             hi: e[e.len() - 1],
@@ -204,11 +224,14 @@ pub fn grounded_spectrum(g: &Graph, s: &GroundSet, method: Method, all: bool) ->
             method: Method::Dense,
         });
     }
+    let eigenvalues = all
+        .then(|| dense(m, || grounded_laplacian(g, s)))
+        .transpose()?;
     let x = lanczos::extremes(&laplacian_operator(g, s), false, lanczos::DEFAULT_TOL)?;
     Ok(Spectrum {
         lo: x.min,
         hi: x.max,
-        eigenvalues: all.then(|| sorted_eigenvalues(grounded_laplacian(g, s))),
+        eigenvalues,
         method: Method::Sparse,
     })
 }
@@ -216,6 +239,24 @@ pub fn grounded_spectrum(g: &Graph, s: &GroundSet, method: Method, all: bool) ->
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_dense_request_too_large_is_refused_before_allocating() {
+        let g = crate::generate::cycle(DENSE_LIMIT + 2).expect("cycle");
+        for e in [
+            laplacian_spectrum(&g, Method::Dense, false).expect_err("dense"),
+            laplacian_spectrum(&g, Method::Sparse, true).expect_err("all"),
+            grounded_spectrum(
+                &g,
+                &GroundSet::new(g.n(), &[0]).expect("set"),
+                Method::Sparse,
+                true,
+            )
+            .expect_err("all grounded"),
+        ] {
+            assert!(e.to_string().contains("up to 10000 rows"), "{e}");
+        }
+    }
 
     #[test]
     fn method_names_are_the_json_names() {
