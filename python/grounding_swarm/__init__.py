@@ -193,15 +193,26 @@ def _graph_for_nodes(g, ground):
     return as_graph(g)
 
 
+def _listed(name, v, what):
+    """A sequence (a numpy array's too) as a list; anything else is named."""
+    if hasattr(v, "tolist"):
+        v = v.tolist()
+    if isinstance(v, (str, bytes)) or not hasattr(v, "__iter__"):
+        raise ValueError(f"{name.upper()} is {what}, not {type(v).__name__}")
+    return list(v)
+
+
+def _numbers(v):
+    """The floats of a flat list of numbers, or None when it is not one."""
+    return [float(x) for x in v] if all(isinstance(x, numbers.Real) for x in v) else None
+
+
 def _matrix(name, m):
     """Rows of a matrix for the extension, which checks their lengths and values
     (a ragged or NaN matrix is named there, as on the command line)."""
     if m is None:
         return None
-    if hasattr(m, "tolist"):
-        m = m.tolist()
-    if isinstance(m, (str, bytes)) or not hasattr(m, "__iter__"):
-        raise ValueError(f"{name.upper()} is a matrix (nested lists or a numpy array), not {type(m).__name__}")
+    m = _listed(name, m, "a matrix (nested lists or a numpy array)")
     rows = []
     for r, row in enumerate(m):
         if isinstance(row, (str, bytes)) or not hasattr(row, "__iter__"):
@@ -218,27 +229,18 @@ def _column(name, b):
     """B given as a flat vector [b1, ..., bn] is the column it means."""
     if b is None:
         return None
-    if hasattr(b, "tolist"):
-        b = b.tolist()
-    if hasattr(b, "__iter__") and not isinstance(b, (str, bytes)):
-        b = list(b)
-        if all(isinstance(v, numbers.Real) for v in b):
-            return [[float(v)] for v in b]
-    return _matrix(name, b)
+    b = _listed(name, b, "a matrix (nested lists or a numpy array)")
+    flat = _numbers(b)
+    return [[x] for x in flat] if flat is not None else _matrix(name, b)
 
 
 def _vector(name, v):
     """K as a flat list (a 1 x n matrix is flattened)."""
     if v is None:
         return None
-    if hasattr(v, "tolist"):
-        v = v.tolist()
-    if isinstance(v, (str, bytes)) or not hasattr(v, "__iter__"):
-        raise ValueError(f"{name.upper()} is a vector of numbers, not {type(v).__name__}")
-    v = list(v)
-    if all(isinstance(x, numbers.Real) for x in v):
-        return [float(x) for x in v]
-    return [x for row in _matrix(name, v) for x in row]
+    v = _listed(name, v, "a vector of numbers")
+    flat = _numbers(v)
+    return flat if flat is not None else [x for row in _matrix(name, v) for x in row]
 
 
 def _nodes(v):

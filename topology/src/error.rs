@@ -188,5 +188,21 @@ impl Error {
     }
 }
 
+/// The value called `name` in a table of names (a method, say); an unknown name
+/// is an error naming `what` and listing the names known.
+pub(crate) fn by_name<T: Copy>(what: &str, names: &[(&'static str, T)], name: &str) -> Result<T> {
+    names
+        .iter()
+        .find(|(n, _)| *n == name)
+        .map(|&(_, v)| v)
+        .ok_or_else(|| {
+            let known: Vec<&str> = names.iter().map(|(n, _)| *n).collect();
+            Error::InvalidArgument(format!(
+                "{what} {name:?}: expected one of {}",
+                known.join(", ")
+            ))
+        })
+}
+
 /// Shorthand for results of this crate.
 pub type Result<T> = std::result::Result<T, Error>;

@@ -48,16 +48,7 @@ impl RegularMethod {
 
     /// The method called `name`; an unknown name is an error listing the known.
     pub fn from_name(name: &str) -> Result<RegularMethod> {
-        Self::NAMES
-            .iter()
-            .find(|(n, _)| *n == name)
-            .map(|&(_, m)| m)
-            .ok_or_else(|| {
-                Error::InvalidArgument(format!(
-                    "random regular method {name:?}: expected one of {}",
-                    Self::NAMES.map(|(n, _)| n).join(", ")
-                ))
-            })
+        crate::error::by_name("random regular method", &Self::NAMES, name)
     }
 }
 

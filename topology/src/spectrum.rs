@@ -43,16 +43,7 @@ impl Method {
 
     /// The method called `name`; an unknown name is an error listing the known.
     pub fn from_name(name: &str) -> Result<Method> {
-        Self::NAMES
-            .iter()
-            .find(|(n, _)| *n == name)
-            .map(|&(_, m)| m)
-            .ok_or_else(|| {
-                Error::InvalidArgument(format!(
-                    "spectrum method {name:?}: expected one of {}",
-                    Self::NAMES.map(|(n, _)| n).join(", ")
-                ))
-            })
+        crate::error::by_name("spectrum method", &Self::NAMES, name)
     }
 
     fn dense_for(self, n: usize) -> bool {

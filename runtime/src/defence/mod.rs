@@ -244,21 +244,26 @@ impl Defender {
                 && leaders
                     .iter()
                     .all(|&l| xs[l][..dim] == self.previous[l][..dim]);
-            // Δe_i = Δx_i − mean Δx (the offsets are constant).
-            let n = xs.len() as f64;
-            let mut mean = [0.0; MAX_DIM];
-            for (x, p) in xs.iter().zip(&self.previous) {
-                for c in 0..dim {
-                    mean[c] += (x[c] - p[c]) / n;
+            // Δe_i = Δx_i − mean Δx (the offsets are constant): fitted only in
+            // regimes forced by a disturbance, so computed only while one is.
+            let dev = if self.ident.disturbed().is_empty() {
+                0.0
+            } else {
+                let n = xs.len() as f64;
+                let mut mean = [0.0; MAX_DIM];
+                for (x, p) in xs.iter().zip(&self.previous) {
+                    for c in 0..dim {
+                        mean[c] += (x[c] - p[c]) / n;
+                    }
                 }
-            }
-            let dev2: f64 = xs
-                .iter()
-                .zip(&self.previous)
-                .flat_map(|(x, p)| (0..dim).map(move |c| x[c] - p[c] - mean[c]))
-                .map(|v| v * v)
-                .sum();
-            (inc2.sqrt(), still, dev2.sqrt())
+                xs.iter()
+                    .zip(&self.previous)
+                    .flat_map(|(x, p)| (0..dim).map(move |c| x[c] - p[c] - mean[c]))
+                    .map(|v| v * v)
+                    .sum::<f64>()
+                    .sqrt()
+            };
+            (inc2.sqrt(), still, dev)
         } else {
             (0.0, false, 0.0)
         };

@@ -15,9 +15,9 @@ pub struct Trace {
     pub increment: Vec<f64>,
     /// Whether every leader of the regime in force stood still from k − 1 to k.
     pub leaders_still: Vec<bool>,
-    /// ‖e(k) − e(k − 1)‖ of the deviation from the mean e (0 at k = 0): under a
-    /// constant input it decays at the leaderless rate, as D settles at the
-    /// offset the input holds.
+    /// ‖e(k) − e(k − 1)‖ of the deviation from the mean e, while an agent adds
+    /// a constant input (0 otherwise, and at k = 0): it then decays at the
+    /// leaderless rate, as D settles at the offset the input holds.
     pub deviation_increment: Vec<f64>,
 }
 
