@@ -1,18 +1,28 @@
-//! What a measured rate in `summary.json` is: the exp of the least-squares slope
-//! of the log of a regime's deviation over a window after the regime began
-//! ([`RATE_FIT_SKIP`], [`RATE_FIT_STEPS`]), ending where the next regime begins
-//! and where the deviation reaches the round-off floor ([`ROUND_OFF`] ×
-//! ‖x(k)‖): round-off, not the regime, sets its rate below it. The deviation is
-//! D(k), or — when every leader of the regime stands still, so the followers
-//! settle at a fixed point that need not be consensus — the increments
-//! ‖x(k) − x(k − 1)‖, which then decay at the regime's rate exactly. The
-//! runtime fits with these; the report states them.
+//! What a measured rate in `summary.json` is. The runtime identifies it from
+//! the regime's deviation vectors over a window of up to [`RATE_FIT_STEPS`]
+//! steps from [`MODE_FIT_SKIP`] after the regime began, ending where the next
+//! regime begins or the deviation reaches the round-off floor ([`ROUND_OFF`] ×
+//! ‖x(k)‖): the network is decoupled by the eigenvectors of the Laplacian its
+//! followers see (L, or L̄(S) without the leaders S), each graph mode's map from
+//! one step to the next is identified by least squares, and the rate is the
+//! largest spectral radius among them (series `graph modes`, or `graph modes of
+//! the increments` when the leaders stood still or listening agents added
+//! constant inputs). Where the deviation follows no linear map (leaders driven
+//! from outside), the rate is the exp of the least-squares slope of the log of
+//! a norm of it — D(k), or the increments ‖x(k) − x(k − 1)‖ — from
+//! [`RATE_FIT_SKIP`] after the regime began ([`fit_window`]). The report states
+//! them.
 
 /// Steps after an event over which its growth or decay rate is fitted: transients
 /// inflate short fits.
 pub const RATE_FIT_STEPS: usize = 200;
-/// Steps skipped after an event before the fit starts.
+/// Steps skipped after an event before a fit of a norm starts: its transient
+/// mixes every mode.
 pub const RATE_FIT_SKIP: usize = 50;
+/// Steps skipped after an event before the graph modes are identified: their
+/// maps hold from the regime's first steps (agents grounded by the defender
+/// land on the leader's state in the first), so no transient needs to pass.
+pub const MODE_FIT_SKIP: usize = 3;
 
 /// Relative size of the round-off floor of a deviation: below ROUND_OFF·‖x(k)‖
 /// (about 500 ε) a deviation is noise of the arithmetic, not of the dynamics.

@@ -14,8 +14,9 @@ use topology::analysis::{ser_f64_inf, ser_vec_inf};
 /// names. Readers accept this one and older; files written before the field
 /// existed read as 0 (their layout is version 1's without the field). Version 2
 /// added `attacks.jsonl` and the summary's `applied_attacks`; version 3 the rate
-/// after `disturbed` (agents that listen with an input added).
-pub const FORMAT_VERSION: u32 = 3;
+/// after `disturbed` (agents that listen with an input added); version 4 rates
+/// identified from graph modes, with `excited`.
+pub const FORMAT_VERSION: u32 = 4;
 
 /// How the run was made.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -289,22 +290,51 @@ pub struct Rate {
     /// The spectral radius the topology crate predicts for the disagreement.
     #[serde(deserialize_with = "num::f64")]
     pub predicted: f64,
-    /// exp of the least-squares slope of the log of the regime's deviation over
-    /// its fit window ([`crate::rates`]); None when it cannot be measured.
+    /// The rate identified from the regime's deviation over its fit window
+    /// ([`crate::rates`]); None when it cannot be measured.
     #[serde(default, deserialize_with = "num::opt")]
     pub measured: Option<f64>,
-    /// What was fitted: `disagreement` (D) or `increments` (‖x(k) − x(k − 1)‖,
-    /// when every leader stood still: the followers then settle at a fixed point,
-    /// and their increments decay at the regime's rate).
+    /// What it was identified from: `graph modes` (the followers' deviation,
+    /// decoupled by the Laplacian's eigenvectors), `graph modes of the
+    /// increments` (x(k) − x(k − 1), when every leader stood still or listening
+    /// agents added constant inputs), or — where the deviation followed no
+    /// linear map — the norm fitted: `disagreement` (D), `increments` or
+    /// `deviation increments`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub series: Option<String>,
     /// The fit window, first and last step.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub window: Option<[u64; 2]>,
+    /// When the run's deviation carried none of the predicted slowest mode
+    /// (its eigenvector orthogonal to it, as a symmetry of the graph can make
+    /// it): the radius predicted over the graph modes it did carry, which the
+    /// measured rate is then to be compared with.
+    #[serde(
+        default,
+        skip_serializing_if = "Option::is_none",
+        deserialize_with = "num::opt"
+    )]
+    pub excited: Option<f64>,
     /// Why nothing was measured, or what to keep in mind about the number (a
     /// rate still changing over a window the round-off floor cut short).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub note: Option<String>,
+}
+
+impl Rate {
+    /// A predicted rate, not measured yet.
+    pub fn predicted(after: RateAfter, step: u64, predicted: f64) -> Rate {
+        Rate {
+            after,
+            step,
+            predicted,
+            measured: None,
+            series: None,
+            window: None,
+            excited: None,
+            note: None,
+        }
+    }
 }
 
 /// One thing the defender noticed: a line of `events.jsonl`.

@@ -131,7 +131,7 @@ pub fn simulate(
     };
     let mut def = Defender::for_plan(plan);
     let result = reference::simulate_into(plan, &mut rec, &mut def, signal);
-    def.measure_rates();
+    def.measure_rates(&plan.network);
     let wall = t.elapsed();
     let steps = rec.last_step.unwrap_or(0);
     let mut s = summary(plan, &rec, &def, RunMode::Reference, wall, wall, steps);
@@ -191,7 +191,7 @@ pub fn run(
         Err(e) => Err(e),
     };
     let wall = t.elapsed();
-    def.measure_rates();
+    def.measure_rates(&plan.network);
     let (stats, err) = match result {
         Ok(stats) => (stats, None),
         Err(e) => (RunStats::default(), Some(e)),

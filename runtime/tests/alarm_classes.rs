@@ -5,11 +5,12 @@
 //! when the grounded loop's predicted radius is ≥ 1, at the step the attacked
 //! agent is identified (its first deviating state) — one step later for a
 //! hijack, whose first deviation reads as an added input — and D must then
-//! grow; a disturbance (the law plus an input) never raises it.
+//! grow; a disturbance (the law plus an input) never raises it. And every
+//! measured rate, across the classes, modes and policies, is the predicted one.
 
 use law::Control;
 use rundir::scenario::parse;
-use rundir::summary::Event;
+use rundir::summary::{Event, Rate};
 use runtime::defence::Defender;
 use runtime::defence::policy::loop_radius;
 use runtime::plan::Plan;
@@ -297,5 +298,123 @@ fn attacked_runs_raise_it_exactly_when_consensus_is_lost_and_at_once() {
     eprintln!(
         "{runs} attacked runs: {lost} lost consensus (alarmed at once), {kept} kept it (no alarm), \
          {disturbed} disturbed (no alarm; {would_have} of them where a grounding would lose it)"
+    );
+}
+
+/// `plan` run in-process as [`watch`] runs it; returns the events and the
+/// measured rates.
+fn rates(plan: &Plan) -> (Vec<Event>, Vec<Rate>) {
+    let mut def = Defender::for_plan(plan);
+    let mut events = Vec::new();
+    let mut steppers = plan.steppers();
+    run_steps(plan, &mut steppers, |k, xs| {
+        events.extend(def.observe_and_analyse(plan, k, xs));
+        Ok::<Control, std::io::Error>(def.control())
+    })
+    .expect("run");
+    def.measure_rates(plan);
+    (events, def.rates)
+}
+
+#[test]
+fn every_measured_rate_is_the_predicted_one_in_every_class_mode_and_policy() {
+    /// How close a measured rate must be to the predicted one.
+    const WITHIN: f64 = 1e-3;
+    let mut rng = Rng(12_172_026);
+    let (mut runs, mut measured, mut unmeasured) = (0, 0, Vec::new());
+    let (mut worst, mut absent, mut driven) = (0.0f64, 0, 0);
+    let mut attempts = 0;
+    while runs < 72 {
+        attempts += 1;
+        assert!(attempts < 1000, "too few buildable scenarios");
+        let class = [0, 1, 2, 3, 4, 5, 6][attempts % 7];
+        let (what, text) = scenario(&mut rng, class, false, 500);
+        let Some(base) = build(&text) else { continue };
+        let node = rng.pick(base.n());
+        // A hijacker feeding back its neighbours' states with its own gain.
+        let k1: Vec<String> = base.law.k[..base.dim()]
+            .iter()
+            .map(|v| format!("{:?}", 0.5 * v))
+            .collect();
+        let hijack = format!("mode = \"hijack\"\nk1 = [{}]\nc1 = 1.0", k1.join(", "));
+        let mode = [
+            "mode = \"freeze\"",
+            "mode = \"cut-input\"",
+            "mode = \"disturb\"\ninput = 0.5\nuntil = 250",
+            &hijack,
+        ][runs % 4];
+        let policy = ["none", "ground-more", "redesign"][(runs / 4) % 3];
+        // Attacked at 30, released at 250 (a disturbance ends then by itself):
+        // grounded, countered, disturbed and rejoined regimes.
+        let release = if runs % 4 == 2 {
+            String::new()
+        } else {
+            format!("[[attack]]\nnode = {node}\nat = 250\nmode = \"release\"\n")
+        };
+        let attacked = format!(
+            "{text}[defence]\npolicy = \"{policy}\"\n[[attack]]\nnode = {node}\nat = 30\n{mode}\n{release}"
+        );
+        let Some(plan) = build(&attacked) else {
+            continue;
+        };
+        let (events, rates) = rates(&plan);
+        for r in &rates {
+            match r.measured {
+                Some(m)
+                    if !r
+                        .series
+                        .as_deref()
+                        .is_some_and(|s| s.starts_with("graph modes")) =>
+                {
+                    // A leader driven from outside (a hijacker listening with
+                    // its own gain): the grounded loop is not the model, the
+                    // rate is a norm's, and the note says why.
+                    let why = r.note.as_deref().unwrap_or_default();
+                    assert!(why.contains("drive"), "{what}, {mode}: {r:?}");
+                    assert!(m.is_finite(), "{r:?}");
+                    driven += 1;
+                }
+                Some(m) => {
+                    measured += 1;
+                    // The theory's rate for the modes the run carried: the
+                    // slowest unless the deviation had none of it.
+                    let expected = r.excited.unwrap_or(r.predicted);
+                    if r.excited.is_some() {
+                        assert!(
+                            r.note
+                                .as_deref()
+                                .is_some_and(|n| n.contains("carried no deviation")),
+                            "{what}: {r:?}"
+                        );
+                        absent += 1;
+                    }
+                    worst = worst.max((m - expected).abs());
+                    assert!(
+                        (m - expected).abs() <= WITHIN,
+                        "{what}, {mode}, {policy} on {node}: {r:?}\n{events:?}\n{attacked}"
+                    );
+                }
+                None => {
+                    let why = r.note.clone().unwrap_or_default();
+                    assert!(
+                        !why.is_empty(),
+                        "{what}: unmeasured without a reason: {r:?}"
+                    );
+                    unmeasured.push(why);
+                }
+            }
+        }
+        runs += 1;
+    }
+    unmeasured.sort();
+    eprintln!(
+        "{runs} runs: {measured} rates measured (worst |measured − predicted| = {worst:.1e}; {absent} \
+         where the slowest mode was absent), {driven} driven from outside (a norm's rate), {} not: \
+         {unmeasured:#?}",
+        unmeasured.len()
+    );
+    assert!(
+        measured >= 60 && driven >= 5,
+        "{measured} rates measured, {driven} driven"
     );
 }

@@ -8,7 +8,7 @@ use crate::plot::PlotError;
 use crate::rundata::{MarkerKind, RunData};
 use nalgebra::DMatrix;
 use rundir::files;
-use rundir::rates::{RATE_FIT_SKIP, RATE_FIT_STEPS};
+use rundir::rates::{MODE_FIT_SKIP, RATE_FIT_SKIP, RATE_FIT_STEPS};
 use rundir::summary::{Event, Rate, Summary};
 use serde_json::Value;
 use std::fmt::Write as _;
@@ -554,24 +554,38 @@ pub fn render(run: &RunData, a: &Analysis) -> String {
     }
 
     if !s.rates.is_empty() {
-        let _ = writeln!(t, "\n## Rates of D(k)\n");
+        let _ = writeln!(t, "\n## Rates of the disagreement\n");
         let _ = writeln!(
             t,
-            "Measured: exp of the least-squares slope of ln D over {} steps starting {} after the event.\n",
-            RATE_FIT_STEPS, RATE_FIT_SKIP
+            "Measured: identified from the run over a window of up to {RATE_FIT_STEPS} steps from \
+             {MODE_FIT_SKIP} after the event — the followers' deviation decoupled by the \
+             Laplacian's eigenvectors, each graph mode's one-step map fitted by least squares, \
+             the largest spectral radius among them; where the deviation follows no linear map, \
+             the exp of the least-squares slope of the log of its norm from {RATE_FIT_SKIP} steps \
+             after the event.\n"
         );
         let _ = writeln!(
             t,
-            "| after | step | predicted ρ | measured |\n|---|---|---|---|"
+            "| after | step | predicted ρ | measured | from | window | note |\n|---|---|---|---|---|---|---|"
         );
         for r in &s.rates {
+            let predicted = match r.excited {
+                Some(e) => format!(
+                    "{} ({} over the modes carried)",
+                    f6_or(r.predicted, "–"),
+                    f6(e)
+                ),
+                None => f6_or(r.predicted, "–"),
+            };
             let _ = writeln!(
                 t,
-                "| {} | {} | {} | {} |",
+                "| {} | {} | {predicted} | {} | {} | {} | {} |",
                 r.after.name(),
                 r.step,
-                f6_or(r.predicted, "–"),
-                r.measured.map_or("– (window cut short)".into(), f6)
+                r.measured.map_or("–".into(), f6),
+                r.series.as_deref().unwrap_or("–"),
+                r.window.map_or("–".into(), |[a, b]| format!("{a}–{b}")),
+                r.note.as_deref().unwrap_or("").replace('|', "/")
             );
         }
     }
@@ -780,8 +794,11 @@ pub fn summary_text(s: &Summary) -> String {
     }
     for r in &s.rates {
         if let Some(m) = r.measured {
+            let carried = r.excited.map_or(String::new(), |e| {
+                format!(", {e:.5} over the modes the run carried")
+            });
             t += &format!(
-                "  rate        after {} at step {}: D × {m:.5} per step (predicted {:.5})\n",
+                "  rate        after {} at step {}: {m:.5} per step (predicted {:.5}{carried})\n",
                 r.after.name(),
                 r.step,
                 r.predicted

@@ -45,6 +45,8 @@ enum Pending {
         law: Box<Law>,
         deviant: Vec<usize>,
     },
+    /// Identify the modes of a full fit window (boxed: it holds the states).
+    Fit(Box<rates::Window>),
 }
 
 /// The defender's state over a run.
@@ -70,6 +72,10 @@ pub struct Defender {
     rate_kinds: Vec<rates::RegimeKind>,
     /// What the fits of the rates are made from, step by step.
     trace: rates::Trace,
+    /// The fit window being collected, if any (only the newest rate's).
+    window: Option<rates::Window>,
+    /// Each rate's modal fit once its window closed (index-aligned with `rates`).
+    modal: Vec<Option<rates::ModalFit>>,
     /// x(k − 1), for the increments.
     previous: Vec<State>,
     /// The step the regime in force began.
@@ -94,6 +100,8 @@ impl Defender {
             rates: Vec::new(),
             rate_kinds: Vec::new(),
             trace: rates::Trace::default(),
+            window: None,
+            modal: Vec::new(),
             previous: Vec::new(),
             regime_start: 0,
             decisions: Vec::new(),
@@ -203,6 +211,7 @@ impl Defender {
         }
         let (d, _) = disagreement(xs, &net.offsets, net.dim());
         self.record(net.dim(), xs, d);
+        self.collect(k as usize, xs, &net.offsets, net.dim());
         // Track the first identified agent: the leader a defensive grounding
         // follows; the control carries it once there is a grounding to follow it.
         if let Some(relay) = self.ident.predict_leader(&law, xs) {
@@ -276,6 +285,67 @@ impl Defender {
         self.previous.extend_from_slice(xs);
     }
 
+    /// Collects step `k`'s deviation into the newest rate's fit window: opens
+    /// it the step before the window's first, and hands it to the analysis once
+    /// it holds every step it fits.
+    fn collect(&mut self, k: usize, xs: &[State], offsets: &[State], dim: usize) {
+        if self.window.is_none()
+            && let Some(i) = self.rates.len().checked_sub(1)
+            && self.modal[i].is_none()
+            && k + 1 == self.rates[i].step as usize + rundir::rates::MODE_FIT_SKIP
+        {
+            self.window = Some(rates::Window::open(i, self.rates[i].step, xs.len() * dim));
+        }
+        let Some(w) = &mut self.window else {
+            return;
+        };
+        let n = xs.len() as f64;
+        let mut mean = [0.0; MAX_DIM];
+        for (x, h) in xs.iter().zip(offsets) {
+            for c in 0..dim {
+                mean[c] += (x[c] - h[c]) / n;
+            }
+        }
+        w.push(
+            xs.iter()
+                .zip(offsets)
+                .flat_map(|(x, h)| (0..dim).map(move |c| x[c] - h[c] - mean[c])),
+        );
+        if w.full()
+            && let Some(w) = self.window.take()
+        {
+            self.pending.push(Pending::Fit(Box::new(w)));
+        }
+    }
+
+    /// Fits the modes of a closed window, cut where its regime ended (the step
+    /// before the next rate's, or `end`).
+    fn finish_window(&mut self, net: &Network, w: &rates::Window, end: usize) {
+        let (graph, model) = (&net.graph, policy::dynamics(net));
+        let model = model.as_ref();
+        let next = self
+            .rates
+            .get(w.rate + 1)
+            .map_or(usize::MAX, |r| (r.step as usize).saturating_sub(1));
+        let kind = self.rate_kinds.get(w.rate).cloned().unwrap_or_default();
+        let fit = rates::fit_modes(w, end.min(next), &self.trace, &kind, graph, model);
+        if let Some(slot) = self.modal.get_mut(w.rate) {
+            *slot = Some(fit);
+        }
+    }
+
+    /// A new rate's regime begins at `step`: the window being collected ends
+    /// the step before.
+    fn push_rate(&mut self, net: &Network, rate: Rate, kind: rates::RegimeKind) {
+        let step = rate.step as usize;
+        self.rates.push(rate);
+        self.rate_kinds.push(kind);
+        self.modal.push(None);
+        if let Some(w) = self.window.take() {
+            self.finish_window(net, &w, step.saturating_sub(1));
+        }
+    }
+
     /// Undoes the countermeasure in force, from the next step: the grounded
     /// agents are released and the plan's gain restored. None when there is
     /// nothing to undo.
@@ -341,19 +411,15 @@ impl Defender {
                     };
                     self.regime_start = step;
                     if let Some(after) = after {
-                        self.rates.push(Rate {
-                            after,
-                            step,
-                            predicted: radius,
-                            measured: None,
-                            series: None,
-                            window: None,
-                            note: None,
-                        });
-                        self.rate_kinds.push(rates::RegimeKind {
-                            leaders: !leaders.is_empty(),
-                            forced: after == RateAfter::Disturbed,
-                        });
+                        self.push_rate(
+                            net,
+                            Rate::predicted(after, step, radius),
+                            rates::RegimeKind {
+                                leaders: leaders.clone(),
+                                k: k.clone(),
+                                forced: after == RateAfter::Disturbed,
+                            },
+                        );
                     }
                     let Some(alarm) =
                         self.alarm
@@ -392,22 +458,18 @@ impl Defender {
                     let mut after = None;
                     if let Some(predicted) = d.predicted {
                         self.countermeasure_steps.push(step);
-                        self.rates.push(Rate {
-                            after: RateAfter::Countermeasure,
-                            step,
-                            predicted,
-                            measured: None,
-                            series: None,
-                            window: None,
-                            note: None,
-                        });
                         // The countered regime: a loss if the defence leaves ρ ≥ 1.
                         let leaders = self.leaders(&deviant);
                         self.regime_start = step;
-                        self.rate_kinds.push(rates::RegimeKind {
-                            leaders: !leaders.is_empty(),
-                            forced: !self.ident.disturbed().is_empty(),
-                        });
+                        self.push_rate(
+                            net,
+                            Rate::predicted(RateAfter::Countermeasure, step, predicted),
+                            rates::RegimeKind {
+                                leaders: leaders.clone(),
+                                k: self.law_in_force(net).k[..net.dim()].to_vec(),
+                                forced: !self.ident.disturbed().is_empty(),
+                            },
+                        );
                         after =
                             self.alarm
                                 .regime(step, predicted, &leaders, &self.trace.disagreement);
@@ -416,6 +478,7 @@ impl Defender {
                     events.push(d.event);
                     events.extend(after);
                 }
+                Pending::Fit(w) => self.finish_window(net, &w, w.to),
             }
         }
         events
@@ -503,8 +566,13 @@ impl Defender {
 
     /// Fits the measured rate of every predicted one from what was observed
     /// ([`rates::measure`]).
-    pub fn measure_rates(&mut self) {
-        rates::measure(&mut self.rates, &self.trace, &self.rate_kinds);
+    pub fn measure_rates(&mut self, net: &Network) {
+        // A window the run ended in ends with it.
+        if let Some(w) = self.window.take() {
+            let end = self.trace.norm.len().saturating_sub(1);
+            self.finish_window(net, &w, end);
+        }
+        rates::measure(&mut self.rates, &self.trace, &self.rate_kinds, &self.modal);
     }
 }
 
@@ -531,6 +599,7 @@ mod tests {
             Ok(())
         })
         .unwrap();
+        def.measure_rates(&plan);
         (def, events)
     }
 
@@ -567,8 +636,8 @@ mod tests {
         let text = platoon(20, 1).replace("steps = 1500", "steps = 700")
             + "\n[defence]\npolicy = \"redesign\"\nat = 60\n\
                [[attack]]\nnode = 6\nat = 40\nmode = \"hijack\"\nk1 = [0.0157, 0.1826]\nc1 = 1.0\n";
-        let (_, mut def, events) = defended(&text);
-        def.measure_rates();
+        let (plan, mut def, events) = defended(&text);
+        def.measure_rates(&plan);
         assert_eq!(def.identified(), vec![(6, 41)], "{events:?}");
         assert!(
             events
@@ -583,6 +652,16 @@ mod tests {
             .expect("countermeasure rate");
         let measured = cm.measured.expect("measured");
         assert!(cm.predicted < 1.0 && measured < 1.0, "{cm:?}");
+        // The hijacker closes its own loop with k1: a leader on dynamics of its
+        // own (A − B·k1, not A) drives the followers, so no graph mode follows
+        // the grounded loop's map alone. The rate is D's, said so, and close.
+        assert_eq!(cm.series.as_deref(), Some("disagreement"), "{cm:?}");
+        assert!(
+            cm.note
+                .as_deref()
+                .is_some_and(|n| n.contains("drives them")),
+            "{cm:?}"
+        );
         assert!((measured - cm.predicted).abs() < 5e-3, "{cm:?}");
     }
 
@@ -593,21 +672,17 @@ mod tests {
         // at the leaderless ρ, not at a grounded one.
         let text = include_str!("../../../scenarios/section-6-1-leaderless-20.toml")
             .replace("steps = 1500", "steps = 400");
-        let (mut def, events) = watch(&text);
+        let (def, events) = watch(&text);
         assert_eq!(def.identified(), vec![(5, 11)]);
         assert_eq!(def.rejoined(), vec![(5, 22)]);
         assert!(
             events.contains(&Event::Rejoined { step: 22, node: 5 }),
             "{events:?}"
         );
-        def.measure_rates();
         let last = def.rates.last().expect("a rate");
         assert_eq!((last.after, last.step), (RateAfter::Rejoined, 22));
         let measured = last.measured.expect("measured");
-        assert!(
-            (measured - last.predicted).abs() < 5e-3 * last.predicted,
-            "{last:?}"
-        );
+        assert!((measured - last.predicted).abs() < 1e-6, "{last:?}");
         // The consensus mode (λ1 = 0, where A has eigenvalue 1) is not in it.
         assert!(last.predicted < 0.95, "{last:?}");
     }
@@ -623,8 +698,8 @@ mod tests {
         let text = NETWORK_SCENARIO.replace("steps = 300", "steps = 600")
             + "\n[defence]\npolicy = \"ground-more\"\n[[attack]]\nnode = 6\nat = 40\n\
                mode = \"disturb\"\ninput = 0.5\nuntil = 400\n";
-        let (_, mut def, events) = defended(&text);
-        def.measure_rates();
+        let (plan, mut def, events) = defended(&text);
+        def.measure_rates(&plan);
         assert_eq!(def.identified(), vec![(6, 41)], "{events:?}");
         assert_eq!(def.detection_step(), None, "{events:?}");
         assert!(def.decisions.is_empty(), "{events:?}");
@@ -642,23 +717,19 @@ mod tests {
         assert_eq!(forced.predicted, leaderless, "{forced:?}");
         assert!(nominal.is_none() || forced.predicted < 1.0);
         // Under unstable A the states grow, so the deviation meets the
-        // round-off floor (relative to ‖x‖) early: a short window, said.
+        // round-off floor (relative to ‖x‖) early: a short window, cut there
+        // (at step 130, 86 steps in), on which the graph modes still show ρ.
         let m = forced
             .measured
             .unwrap_or_else(|| panic!("not measured: {forced:?}"));
         assert_eq!(
             forced.series.as_deref(),
-            Some("deviation increments"),
+            Some("graph modes of the increments"),
             "{forced:?}"
         );
-        assert!((m - forced.predicted).abs() < 1e-2, "{forced:?}");
-        assert!(
-            forced
-                .note
-                .as_deref()
-                .is_some_and(|n| n.contains("round-off floor")),
-            "{forced:?}"
-        );
+        assert!((m - forced.predicted).abs() < 1e-6, "{forced:?}");
+        let [from, to] = forced.window.expect("a window");
+        assert!(from == 44 && to < 200, "{forced:?}");
         assert_eq!(def.rejoined(), vec![(6, 402)], "{events:?}");
     }
 
@@ -669,27 +740,26 @@ mod tests {
         let text = include_str!("../../../scenarios/section-6-1-leaderless-20.toml")
             .replace("until = 20", "until = 900")
             .replace("steps = 1500", "steps = 1000");
-        let (_, mut def, events) = defended(&text);
-        def.measure_rates();
+        let (plan, mut def, events) = defended(&text);
+        def.measure_rates(&plan);
         assert_eq!(def.detection_step(), None, "{events:?}");
         let forced = def
             .rates
             .iter()
             .find(|r| r.after == RateAfter::Disturbed)
             .unwrap_or_else(|| panic!("no disturbed regime: {:?}", def.rates));
-        // The leaderless ρ, not the 0.977 of vehicle 5 grounded; within 5e-3,
-        // not 1e-3: the window ends at the round-off floor before the slowest
-        // mode has fully taken over, which the note says.
+        // The leaderless ρ, not the 0.977 of vehicle 5 grounded. A norm's fit
+        // missed it by 3e-3 (the window reaches the round-off floor before
+        // the slowest of many close modes takes over); the graph modes
+        // separate them.
         let m = forced
             .measured
             .unwrap_or_else(|| panic!("not measured: {forced:?}"));
-        assert!((m - forced.predicted).abs() < 5e-3, "{forced:?}");
+        assert!((m - forced.predicted).abs() < 1e-6, "{forced:?}");
         assert!((0.9..0.92).contains(&forced.predicted), "{forced:?}");
         assert!(
-            forced
-                .note
-                .as_deref()
-                .is_some_and(|n| n.contains("still changing")),
+            forced.note.is_none()
+                && forced.series.as_deref() == Some("graph modes of the increments"),
             "{forced:?}"
         );
     }
@@ -731,8 +801,8 @@ mod tests {
 
     /// The rates of `text` run in-process with its defence, measured.
     fn measured_rates(text: &str) -> Vec<Rate> {
-        let (_, mut def, _) = defended(text);
-        def.measure_rates();
+        let (plan, mut def, _) = defended(text);
+        def.measure_rates(&plan);
         def.rates
     }
 
@@ -751,8 +821,8 @@ mod tests {
             .find(|r| r.after == RateAfter::Countermeasure)
             .expect("a countermeasure");
         let m = cm.measured.expect("measured");
-        assert!((m - cm.predicted).abs() < 1e-3, "{cm:?}");
-        assert_eq!(cm.series.as_deref(), Some("increments"));
+        assert!((m - cm.predicted).abs() < 1e-6, "{cm:?}");
+        assert_eq!(cm.series.as_deref(), Some("graph modes of the increments"));
         // The grounded regime it replaced at once lasted no step: not measured.
         let g = &rates[0];
         assert_eq!(
@@ -780,18 +850,14 @@ mod tests {
             .find(|r| r.after == RateAfter::Rejoined)
             .expect("a rejoin");
         // D falls to round-off within 120 steps while close modes still share
-        // it (its local rate creeps from 0.80 towards ρ = 0.8307): the window
-        // stops at the floor (a window running into round-off gave 0.948), and
-        // the rate says it was still changing.
+        // it (a norm's local rate creeps from 0.80 towards ρ = 0.8307): the
+        // window stops at the floor (a window running into round-off gave
+        // 0.948), and the graph modes give ρ on what is left.
         let m = back.measured.unwrap_or_else(|| panic!("{back:?}"));
-        assert!(m < back.predicted && back.predicted - m < 0.01, "{back:?}");
+        assert!((m - back.predicted).abs() < 1e-6, "{back:?}");
         let [from, to] = back.window.expect("window");
-        assert!(to - from < 100, "cut at the floor: {back:?}");
-        let why = back.note.as_deref().unwrap_or_default();
-        assert!(
-            why.contains("round-off floor") && why.contains("still changing"),
-            "{back:?}"
-        );
+        assert!(from == 104 && to < 250, "cut at the floor: {back:?}");
+        assert_eq!(back.series.as_deref(), Some("graph modes"), "{back:?}");
     }
 
     #[test]
@@ -804,8 +870,8 @@ mod tests {
         let text = NETWORK_SCENARIO.replace("steps = 300", "steps = 500")
             + "\n[defence]\npolicy = \"ground-more\"\n[[attack]]\nnode = 6\nat = 40\n\
                mode = \"cut-input\"\n[[attack]]\nnode = 6\nat = 100\nmode = \"release\"\n";
-        let (_, mut def, events) = defended(&text);
-        def.measure_rates();
+        let (plan, mut def, events) = defended(&text);
+        def.measure_rates(&plan);
         let added = events.iter().find_map(|e| match e {
             Event::Countermeasure { added, step, .. } => Some((*step, added.clone())),
             _ => None,

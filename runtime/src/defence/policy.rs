@@ -23,7 +23,8 @@ pub struct Decision {
     pub predicted: Option<f64>,
 }
 
-fn dynamics(net: &Network) -> Option<Dynamics> {
+/// The network's (A, B) as `topology` takes them.
+pub fn dynamics(net: &Network) -> Option<Dynamics> {
     let n = net.dim();
     let a = nalgebra::DMatrix::from_fn(n, n, |i, j| net.law.a[i * MAX_DIM + j]);
     let b = nalgebra::DMatrix::from_column_slice(n, 1, &net.law.b[..n]);
