@@ -57,8 +57,8 @@ for r in one-more two-more auto; do
   check "$r: node 0 identified at step 51" "\"$(m identified)\" == \"0\" && $(m identified_step) == 51"
   check "$r: consensus lost after the grounding (alarm after k = 50)" "$(m detection_step) > 50 && $(m rate_grounded_predicted) > 1"
   check "$r: consensusable again, M(A) < δ̄ after" "$(m unstable_product) < $(m delta_bar_after)"
-  check "$r: recovered, decaying at the predicted rate (within 0.5 %)" \
-    "\"$(m recovered)\" == \"true\" && ($(m rate_countermeasure_measured) - $(m rate_countermeasure_predicted))^2 < (0.005 * $(m rate_countermeasure_predicted))^2"
+  check "$r: recovered, decaying at the predicted rate (within 1e-3)" \
+    "\"$(m recovered)\" == \"true\" && ($(m rate_countermeasure_measured) - $(m rate_countermeasure_predicted))^2 < (0.001)^2"
   check "$r: the whole network agrees again (verdict consensus)" "\"$(m verdict)\" == \"consensus\""
 done
 check "one-more grounds one node at k = 150, two-more two" \

@@ -33,7 +33,7 @@ check "δ̄ < M(A) < δ: consensusable before, not after (the paper's ordering)"
 check "node 0 identified at step 41" "\"$(m identified)\" == \"0\" && $(m identified_step) == 41"
 check "consensus before the grounding: D(40) < 1e-2" "$(m d_attack) < 1e-2"
 check "diverging after it: D grows, predicted ρ̄ > 1 and measured > 1" "$predicted > 1 && $measured > 1 && $(m final_disagreement) > 100 * $(m d_attack)"
-check "measured growth within 0.2 % of the predicted ρ̄" "($measured - $predicted)^2 < (0.002 * $predicted)^2"
+check "measured growth within 1e-3 of the predicted ρ̄" "($measured - $predicted)^2 < (0.001)^2"
 echo
 echo "files: $run/ (report.md, states.png, disagreement.png, network.png, .svg, trajectories.csv, summary.json)"
 finish

@@ -48,7 +48,7 @@ check "lead vehicle identified (node 0) in both grounded runs" \
 for r in "${runs[@]}"; do
   rate_key=rate_last
   p=$(metric "$out/$r" "${rate_key}_predicted"); m=$(metric "$out/$r" "${rate_key}_measured")
-  check "$r: D decays no slower than the predicted ρ, within 0.5 %" "$m < 1 && $m < $p * 1.005"
+  check "$r: D decays at the predicted ρ, within 1e-3" "$m < 1 && ($m - $p)^2 < (0.001)^2"
 done
 
 "$bin/coordinator" plot "$out/leaderless-20" "$out/grounded-20" "$out/leaderless-100" "$out/grounded-100" \
