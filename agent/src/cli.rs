@@ -5,6 +5,11 @@ use std::time::Duration;
 
 /// Logs to stderr through `tracing`, filtered by `RUST_LOG` (default: warnings).
 pub fn init_stderr_logging() {
+    init_stderr_logging_with("warn");
+}
+
+/// [`init_stderr_logging`] with another filter when `RUST_LOG` is unset.
+pub fn init_stderr_logging_with(default: &str) {
     use std::io::IsTerminal;
     // Colour only for a person at a terminal: not into a file or a pipe.
     tracing_subscriber::fmt()
@@ -12,7 +17,7 @@ pub fn init_stderr_logging() {
         .with_writer(std::io::stderr)
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn")),
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(default)),
         )
         .init();
 }

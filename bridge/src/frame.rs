@@ -1,34 +1,64 @@
-//! The frames hosts exchange at each step: one per host and direction — the
+//! The frames hosts exchange: at each step one per host and direction — the
 //! states of a host's agents up to the coordinator's host, and down the tick
-//! (as the bytes the coordinator built) with the states of other hosts' agents
-//! that the host's agents read. Each frame names its format version, the
-//! layout hash ([`crate::hosts::Layout::hash`]), the swarm, the sending host
-//! and the step; [`decode`] checks every one against what the receiver
-//! expects, and every state for being finite, so that a frame of another
-//! swarm, step or layout is an error with its reason, never a number used.
+//! and the orders delivered since the last (as the bytes the coordinator
+//! wrote, [`agent::protocol::wire`]) with the states of other hosts' agents
+//! that the host's agents read — and, once, the plan down to a host that said
+//! hello. Each frame names its format version, the layout hash
+//! ([`rundir::hosts::Layout::hash`]), the swarm, the sending host and the
+//! step; [`decode`] checks every one against what the receiver expects, and
+//! every state for being finite, so that a frame of another swarm, step or
+//! layout is an error with its reason, never a number used.
 //!
 //! Layout (little-endian): `"GSWF"`, version u16, kind u8, 0u8, layout u64,
-//! step u64, host u16, name length u8 and the name, dim u8, count u32, (kind
-//! tick: tick length u32 and the tick), then count × (agent u32, dim × f64).
+//! step u64, host u16, name length u8 and the name, dim u8, count u32, (kinds
+//! with records: their length u32 and the records), then count × (agent u32,
+//! dim × f64).
 
 use agent::protocol::MAX_NAME_LEN;
+use agent::protocol::wire::Wire;
 use law::{MAX_AGENTS, MAX_DIM, State};
 use thiserror::Error;
 
 /// The frame layout's version; a frame of another is refused by name.
-pub const FRAME_VERSION: u16 = 1;
+pub const FRAME_VERSION: u16 = 2;
 /// The first bytes of every frame.
 pub const MAGIC: [u8; 4] = *b"GSWF";
-/// The longest tick a frame carries (a `Tick` with its control is far smaller).
-pub const MAX_TICK: usize = 1 << 16;
+/// The most record bytes a frame carries: a plan of [`MAX_AGENTS`] agents.
+pub const MAX_RECORDS: usize = 16 + MAX_AGENTS * <agent::protocol::AgentPlan as Wire>::SIZE;
 
-/// Which way a frame goes.
+/// What a frame is.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Kind {
     /// A host's agents' states, up to the coordinator's host.
     States = 1,
-    /// The tick and the boundary states, down to a host.
+    /// The tick and the orders delivered since the last (records), and the
+    /// boundary states, down to a host.
     Tick = 2,
+    /// The swarm's facts and every agent's plan (records), down to a host
+    /// that said hello.
+    Plan = 3,
+    /// "This host is here" (up, until the plan comes, then while it idles).
+    Hello = 4,
+    /// Why a host gives up (records: the message), up.
+    Fault = 5,
+}
+
+impl Kind {
+    fn of(byte: u8) -> Option<Kind> {
+        Some(match byte {
+            1 => Kind::States,
+            2 => Kind::Tick,
+            3 => Kind::Plan,
+            4 => Kind::Hello,
+            5 => Kind::Fault,
+            _ => return None,
+        })
+    }
+
+    /// Whether its frames carry records.
+    pub fn has_records(self) -> bool {
+        matches!(self, Kind::Tick | Kind::Plan | Kind::Fault)
+    }
 }
 
 /// One frame, decoded.
@@ -46,8 +76,8 @@ pub struct Frame {
     pub host: u16,
     /// State dimension.
     pub dim: usize,
-    /// The tick's bytes (down only; empty up).
-    pub tick: Vec<u8>,
+    /// The records' bytes (kinds [`Kind::has_records`]; empty otherwise).
+    pub records: Vec<u8>,
     /// (agent, state), agents ascending.
     pub states: Vec<(u32, State)>,
 }
@@ -55,16 +85,16 @@ pub struct Frame {
 /// What a receiver expects of the next frame.
 #[derive(Debug, Clone, Copy)]
 pub struct Expect<'a> {
-    /// Which way.
-    pub kind: Kind,
+    /// The kinds it takes.
+    pub kinds: &'a [Kind],
     /// The swarm.
     pub swarm: &'a str,
     /// The layout hash.
     pub layout: u64,
-    /// The step.
-    pub step: u64,
-    /// The sending host.
-    pub host: u16,
+    /// The step (None: any).
+    pub step: Option<u64>,
+    /// The sending host (None: any).
+    pub host: Option<u16>,
     /// State dimension.
     pub dim: usize,
     /// N (agent ids are below it).
@@ -94,12 +124,12 @@ pub enum FrameError {
         got: u16,
     },
     /// Occurs when the kind byte is unknown or not the one expected.
-    #[error("frame kind {got}, expected {want:?}")]
+    #[error("frame kind {got}, expected {}", want.iter().map(|k| format!("{k:?}")).collect::<Vec<_>>().join(" or "))]
     Kind {
         /// The frame's.
         got: u8,
         /// Expected.
-        want: Kind,
+        want: Vec<Kind>,
     },
     /// Occurs when the sender's hosts file or plan differs from the receiver's.
     #[error(
@@ -202,9 +232,9 @@ pub fn encode(f: &Frame, out: &mut Vec<u8>) {
     out.extend_from_slice(f.swarm.as_bytes());
     out.push(f.dim as u8);
     out.extend_from_slice(&(f.states.len() as u32).to_le_bytes());
-    if f.kind == Kind::Tick {
-        out.extend_from_slice(&(f.tick.len() as u32).to_le_bytes());
-        out.extend_from_slice(&f.tick);
+    if f.kind.has_records() {
+        out.extend_from_slice(&(f.records.len() as u32).to_le_bytes());
+        out.extend_from_slice(&f.records);
     }
     for (agent, x) in &f.states {
         out.extend_from_slice(&agent.to_le_bytes());
@@ -239,6 +269,15 @@ impl<'a> Reader<'a> {
     }
 }
 
+/// The sending host and the kind byte of what looks like a frame, read
+/// without any check: to name the sender of a frame [`decode`] refused.
+pub fn peek(bytes: &[u8]) -> Option<(u8, u16)> {
+    if bytes.len() < 32 || bytes[..4] != MAGIC {
+        return None;
+    }
+    Some((bytes[6], u16::from_le_bytes([bytes[24], bytes[25]])))
+}
+
 /// Decodes a frame and checks it against `expect`: version, kind, layout,
 /// swarm, step, sending host, dimension, agent ids, finite states, no bytes
 /// left over. The first fault found is the error.
@@ -253,22 +292,15 @@ pub fn decode(bytes: &[u8], expect: &Expect<'_>) -> Result<Frame, FrameError> {
         return Err(FrameError::Version { got: version });
     }
     let [kind, _] = r.array::<2>("the kind")?;
-    let kind = match kind {
-        1 => Kind::States,
-        2 => Kind::Tick,
-        got => {
+    let kind = match Kind::of(kind) {
+        Some(k) if expect.kinds.contains(&k) => k,
+        _ => {
             return Err(FrameError::Kind {
-                got,
-                want: expect.kind,
+                got: kind,
+                want: expect.kinds.to_vec(),
             });
         }
     };
-    if kind != expect.kind {
-        return Err(FrameError::Kind {
-            got: kind as u8,
-            want: expect.kind,
-        });
-    }
     let layout = u64::from_le_bytes(r.array("the layout hash")?);
     if layout != expect.layout {
         return Err(FrameError::Layout {
@@ -294,17 +326,15 @@ pub fn decode(bytes: &[u8], expect: &Expect<'_>) -> Result<Frame, FrameError> {
             want: expect.swarm.to_string(),
         });
     }
-    if step != expect.step {
-        return Err(FrameError::Step {
-            got: step,
-            want: expect.step,
-        });
+    if let Some(want) = expect.step
+        && step != want
+    {
+        return Err(FrameError::Step { got: step, want });
     }
-    if host != expect.host {
-        return Err(FrameError::Host {
-            got: host,
-            want: expect.host,
-        });
+    if let Some(want) = expect.host
+        && host != want
+    {
+        return Err(FrameError::Host { got: host, want });
     }
     let [dim] = r.array::<1>("the dimension")?;
     let dim = usize::from(dim);
@@ -322,16 +352,16 @@ pub fn decode(bytes: &[u8], expect: &Expect<'_>) -> Result<Frame, FrameError> {
             max: MAX_AGENTS.min(expect.n),
         });
     }
-    let tick = if kind == Kind::Tick {
-        let len = u32::from_le_bytes(r.array("the tick's length")?) as usize;
-        if len > MAX_TICK {
+    let records = if kind.has_records() {
+        let len = u32::from_le_bytes(r.array("the records' length")?) as usize;
+        if len > MAX_RECORDS {
             return Err(FrameError::TooLarge {
-                what: "a tick of bytes",
+                what: "record bytes",
                 got: len,
-                max: MAX_TICK,
+                max: MAX_RECORDS,
             });
         }
-        r.take("the tick", len)?.to_vec()
+        r.take("the records", len)?.to_vec()
     } else {
         Vec::new()
     };
@@ -371,7 +401,7 @@ pub fn decode(bytes: &[u8], expect: &Expect<'_>) -> Result<Frame, FrameError> {
         step,
         host,
         dim,
-        tick,
+        records,
         states,
     })
 }
@@ -394,7 +424,7 @@ mod tests {
             step: 41,
             host: 1,
             dim: 2,
-            tick: if kind == Kind::Tick {
+            records: if kind.has_records() {
                 vec![7, 0, 0, 0, 1, 2]
             } else {
                 Vec::new()
@@ -408,12 +438,19 @@ mod tests {
     }
 
     fn expect(kind: Kind) -> Expect<'static> {
+        let kinds: &'static [Kind] = match kind {
+            Kind::States => &[Kind::States],
+            Kind::Tick => &[Kind::Tick],
+            Kind::Plan => &[Kind::Plan],
+            Kind::Hello => &[Kind::Hello],
+            Kind::Fault => &[Kind::Fault],
+        };
         Expect {
-            kind,
+            kinds,
             swarm: "demo",
             layout: 0x1234_5678_9abc_def0,
-            step: 41,
-            host: 1,
+            step: Some(41),
+            host: Some(1),
             dim: 2,
             n: 20,
         }
@@ -427,7 +464,13 @@ mod tests {
 
     #[test]
     fn frames_round_trip_to_the_bit() {
-        for kind in [Kind::States, Kind::Tick] {
+        for kind in [
+            Kind::States,
+            Kind::Tick,
+            Kind::Plan,
+            Kind::Hello,
+            Kind::Fault,
+        ] {
             let f = frame(kind);
             let b = bytes(&f);
             let back = decode(&b, &expect(kind)).expect("decodes");
@@ -466,8 +509,16 @@ mod tests {
                 "frame too short: a state needs 8 bytes, 7 left",
             ),
             (patched(0, b'X'), e, "not a grounding-swarm frame"),
-            (patched(4, 9), e, "frame version 9, this build reads 1"),
+            (patched(4, 9), e, "frame version 9, this build reads 2"),
             (patched(6, 7), e, "frame kind 7, expected States"),
+            (
+                good.clone(),
+                Expect {
+                    kinds: &[Kind::Hello, Kind::Fault],
+                    ..e
+                },
+                "frame kind 1, expected Hello or Fault",
+            ),
             (
                 good.clone(),
                 expect(Kind::Tick),
@@ -488,12 +539,15 @@ mod tests {
             ),
             (
                 good.clone(),
-                Expect { step: 42, ..e },
+                Expect {
+                    step: Some(42),
+                    ..e
+                },
                 "frame of step 41, expected step 42",
             ),
             (
                 good.clone(),
-                Expect { host: 0, ..e },
+                Expect { host: Some(0), ..e },
                 "frame from host 1, expected host 0",
             ),
             (
@@ -548,16 +602,26 @@ mod tests {
     }
 
     #[test]
-    fn a_tick_frame_checks_its_tick_length() {
+    fn a_frame_checks_its_records_length() {
         let mut b = bytes(&frame(Kind::Tick));
         let at = 36;
-        b[at..at + 4].copy_from_slice(&(MAX_TICK as u32 + 1).to_le_bytes());
+        b[at..at + 4].copy_from_slice(&(MAX_RECORDS as u32 + 1).to_le_bytes());
         let err = decode(&b, &expect(Kind::Tick))
-            .expect_err("tick")
+            .expect_err("records")
             .to_string();
         assert!(
-            err.contains("a tick of bytes 65537, at most 65536"),
+            err.contains(&format!(
+                "record bytes {}, at most {MAX_RECORDS}",
+                MAX_RECORDS + 1
+            )),
             "{err}"
         );
+        // Longer than what is left: short, not read past the end.
+        let mut b = bytes(&frame(Kind::Plan));
+        b[at..at + 4].copy_from_slice(&1000u32.to_le_bytes());
+        let err = decode(&b, &expect(Kind::Plan))
+            .expect_err("short")
+            .to_string();
+        assert!(err.contains("the records needs 1000 bytes"), "{err}");
     }
 }

@@ -1,17 +1,216 @@
 //! # bridge
 //!
-//! One swarm across several hosts (work in progress): iceoryx2 inside each
-//! host, one bridge process per host between them. This crate owns what the
-//! hosts must agree on, independent of the network engine:
+//! One swarm across several hosts: iceoryx2 inside each host, one bridge
+//! process per host between them, over zenoh — the only code of the project
+//! that links it (it brings tokio: the agents and the coordinator stay free of
+//! an async runtime). The coordinator's host is the hub of a star ([`hub`]);
+//! every other host's bridge owns that host's boards ([`remote`]). What the
+//! hosts must agree on:
 //!
-//! - [`hosts`]: the hosts file — which agents run where, how hosts reach each
-//!   other, which host holds the coordinator — checked as a whole, and the
-//!   layout hash every frame carries;
-//! - [`frame`]: the bytes one host sends another at a step (states up; the
-//!   tick and the boundary states down), versioned and self-checking, so that
-//!   a frame of another swarm, step or layout is an error, never a number used.
-//!
-//! The zenoh transport and the `bridge` binary build on these.
+//! - the hosts file ([`rundir::hosts`], which the coordinator reads too) —
+//!   which agents run where, how hosts reach each other, which host holds the
+//!   coordinator — checked as a whole, and the layout hash every frame carries;
+//! - [`frame`]: the bytes one host sends another (states up; the tick, the
+//!   orders and the boundary states down; the plan once), versioned and
+//!   self-checking, so that a frame of another swarm, step or layout is an
+//!   error, never a number used;
+//! - [`link`]: the zenoh session, with the hosts file's endpoints only.
 
 pub mod frame;
-pub mod hosts;
+pub mod hub;
+pub mod link;
+pub mod remote;
+
+use frame::{Expect, FrameError, Kind};
+use rundir::hosts::Layout;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::time::Duration;
+use thiserror::Error;
+
+/// Silence after which a bridge gives up on the other side (the hub on a
+/// host, a host on the hub): the agents' own patience with a silent
+/// coordinator, so that a host's agents and its bridge stop together.
+pub const SILENCE: Duration = Duration::from_millis(agent::protocol::COORDINATOR_SILENCE_MS);
+/// Shortest and longest nap of a bridge with nothing to do: a step's frames
+/// are seen at most this late, and an idle bridge wakes a thousand times a
+/// second at most.
+pub const NAP_MIN: Duration = Duration::from_micros(10);
+/// See [`NAP_MIN`].
+pub const NAP_MAX: Duration = Duration::from_millis(1);
+
+/// What a bridge knows of the run it serves.
+#[derive(Debug, Clone, Copy)]
+pub struct Context<'a> {
+    /// The hosts.
+    pub layout: &'a Layout,
+    /// This host's index.
+    pub me: usize,
+    /// The swarm.
+    pub swarm: &'a str,
+    /// The layout hash (hosts file and scenario) every frame carries.
+    pub hash: u64,
+    /// State dimension.
+    pub dim: usize,
+}
+
+impl Context<'_> {
+    /// What a frame from host `from` must be.
+    pub fn expect<'k>(&self, kinds: &'k [Kind], from: usize) -> Expect<'k>
+    where
+        Self: 'k,
+    {
+        Expect {
+            host: Some(from as u16),
+            ..self.any(kinds)
+        }
+    }
+
+    /// What a frame from any host must be.
+    pub fn any<'k>(&self, kinds: &'k [Kind]) -> Expect<'k>
+    where
+        Self: 'k,
+    {
+        Expect {
+            kinds,
+            swarm: self.swarm,
+            layout: self.hash,
+            step: None,
+            host: None,
+            dim: self.dim,
+            n: self.layout.n,
+        }
+    }
+}
+
+/// The signal that asked this process to stop, if one did.
+pub fn ended(signal: &AtomicUsize) -> Option<i32> {
+    match signal.load(Ordering::Relaxed) {
+        0 => None,
+        s => Some(s as i32),
+    }
+}
+
+/// Why a bridge stopped before the run's end.
+#[derive(Debug, Error)]
+#[non_exhaustive]
+pub enum BridgeError {
+    /// Occurs when SIGINT, SIGTERM or SIGHUP asked it to stop.
+    #[error("stopped by signal {0}")]
+    Signal(i32),
+    /// Occurs when the coordinator's host never answered the hello.
+    #[error(
+        "the coordinator's host {hub:?} ({endpoint}) did not answer within {waited:.1} s (is its \
+         coordinator running with this hosts file, and the port open?)"
+    )]
+    HubNeverAnswered {
+        /// The hub's name.
+        hub: String,
+        /// Its endpoint.
+        endpoint: String,
+        /// Seconds waited.
+        waited: f64,
+    },
+    /// Occurs when a frame is refused.
+    #[error("a frame from host {from}: {err}")]
+    Frame {
+        /// The sender.
+        from: String,
+        /// Why it was refused.
+        err: FrameError,
+    },
+    /// Occurs when the other side refused this host.
+    #[error("refused by host {by:?}: {why}")]
+    Refused {
+        /// Who refused.
+        by: String,
+        /// Why.
+        why: String,
+    },
+    /// Occurs when what the hub sent or holds does not fit the run.
+    #[error("{0}")]
+    Plan(String),
+    /// Occurs when a host reports a fault.
+    #[error("host {host:?} gave up at step {step}: {why}")]
+    HostFault {
+        /// The host.
+        host: String,
+        /// Its last step.
+        step: u64,
+        /// What it said.
+        why: String,
+    },
+    /// Occurs when a host stops sending.
+    #[error("host {host:?} is silent since step {step} ({silent:.1} s)")]
+    HostSilent {
+        /// The host.
+        host: String,
+        /// The last step issued.
+        step: u64,
+        /// Seconds of silence.
+        silent: f64,
+    },
+    /// Occurs when the hub stops sending.
+    #[error("the coordinator's host {hub:?} is silent since step {step} ({silent:.1} s)")]
+    HubSilent {
+        /// The hub.
+        hub: String,
+        /// The last step seen.
+        step: u64,
+        /// Seconds of silence.
+        silent: f64,
+    },
+    /// Occurs when the coordinator's heartbeat stops.
+    #[error("the coordinator is silent since step {step} ({silent:.1} s)")]
+    CoordinatorSilent {
+        /// The last step.
+        step: u64,
+        /// Seconds of silence.
+        silent: f64,
+    },
+    /// Occurs when the coordinator ended the run without completing it.
+    #[error("the coordinator ended the run before its end (at step {step})")]
+    Aborted {
+        /// The step.
+        step: u64,
+    },
+    /// Occurs when this host's agents did not all publish x(0).
+    #[error("agents {missing} of this host did not join within {waited:.1} s")]
+    AgentsNeverJoined {
+        /// The missing ids.
+        missing: String,
+        /// Seconds waited.
+        waited: f64,
+    },
+    /// Occurs when an agent of this host exited.
+    #[error("agent {id} exited at step {step} ({status})")]
+    AgentDied {
+        /// The agent.
+        id: usize,
+        /// The step.
+        step: u64,
+        /// How it ended.
+        status: String,
+    },
+    /// Occurs when an agent cannot be started.
+    #[error("starting agent {id} from {bin}: {err}")]
+    Spawn {
+        /// The agent.
+        id: usize,
+        /// The binary.
+        bin: String,
+        /// Why.
+        err: String,
+    },
+    /// Occurs when the network fails.
+    #[error(transparent)]
+    Link(#[from] link::LinkError),
+    /// Occurs when this host's boards cannot be made or used.
+    #[error(transparent)]
+    Run(#[from] runtime::swarm::RunError),
+    /// Occurs when a board cannot be opened.
+    #[error(transparent)]
+    Ipc(#[from] agent::protocol::IpcError),
+    /// Occurs when the swarm's name or root is not usable.
+    #[error(transparent)]
+    Protocol(#[from] agent::protocol::ProtocolError),
+}

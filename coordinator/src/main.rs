@@ -6,7 +6,7 @@ use clap::{Args, Parser, Subcommand};
 use rundir::scenario::{LoadedScenario, Policy};
 use runtime::commands::{self, CommandError};
 use runtime::plan::Plan;
-use runtime::swarm::{RunError, RunOptions, SPIN_US_PER_AGENT, SPIN_US_RANGE};
+use runtime::swarm::{Hosts, RunError, RunOptions, SPIN_US_PER_AGENT, SPIN_US_RANGE};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -169,6 +169,14 @@ struct RunArgs {
     /// Seconds to hold between "all joined" and step 0.
     #[arg(long, default_value_t = 0.0)]
     hold: f64,
+    /// A hosts file: the swarm spans several hosts. This host runs its agents
+    /// and a bridge to the others; on each other host run `bridge SCENARIO
+    /// --hosts FILE --host NAME`.
+    #[arg(long)]
+    hosts: Option<PathBuf>,
+    /// The bridge binary (default: `bridge` beside this binary).
+    #[arg(long, env = "GROUNDING_SWARM_BRIDGE")]
+    bridge_bin: Option<PathBuf>,
 }
 
 #[derive(Args)]
@@ -230,7 +238,41 @@ fn options(rt: &Runtime, join: bool, rate: Option<f64>, hold: f64) -> Result<Run
         step_timeout: agent::cli::seconds("--step-timeout", rt.step_timeout)?,
         hold: agent::cli::seconds("--hold", hold)?,
         keep_latencies: false,
+        hosts: None,
     })
+}
+
+/// `--hosts`: the layout of a swarm across hosts, checked against the plan.
+fn hosts(a: &RunArgs, plan: &Plan) -> Result<Option<Hosts>, String> {
+    let Some(file) = &a.hosts else {
+        return Ok(None);
+    };
+    let Some(scenario) = a.common.scenario.clone() else {
+        return Err(
+            "--hosts needs a scenario file (every host's bridge is given the same file)".into(),
+        );
+    };
+    let text = std::fs::read_to_string(file).map_err(|e| format!("{}: {e}", file.display()))?;
+    let layout = rundir::hosts::Layout::parse(&text, plan.n())
+        .map_err(|e| format!("{}: {e}", file.display()))?;
+    let bridge_bin = match &a.bridge_bin {
+        Some(p) => p.clone(),
+        None => std::env::current_exe()
+            .map_err(|e| format!("cannot locate this binary: {e}"))?
+            .with_file_name(format!("bridge{}", std::env::consts::EXE_SUFFIX)),
+    };
+    if !bridge_bin.is_file() {
+        return Err(format!(
+            "bridge binary {} not found (build it, or give --bridge-bin)",
+            bridge_bin.display()
+        ));
+    }
+    Ok(Some(Hosts {
+        layout,
+        file: file.clone(),
+        scenario,
+        bridge_bin,
+    }))
 }
 
 /// Writes to stdout; a closed pipe (`| head`) is not an error.
@@ -433,6 +475,13 @@ fn main() -> ExitCode {
             let (ls, plan, dir) = match prepare(&a.common, true) {
                 Ok(x) => x,
                 Err(code) => return code,
+            };
+            let opts = match hosts(&a, &plan) {
+                Ok(hosts) => RunOptions { hosts, ..opts },
+                Err(e) => {
+                    eprintln!("coordinator: error: {e}");
+                    return ExitCode::from(2);
+                }
             };
             match commands::run(&ls, &plan, &dir, opts, &signal) {
                 Ok((s, _)) => {

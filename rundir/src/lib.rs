@@ -4,7 +4,9 @@
 //! both ways (`Serialize + Deserialize`) in this one crate: the scenario format
 //! ([`scenario`]) and the run directory ([`files`] names and reads every file,
 //! [`summary`] holds the types of `summary.json`, `events.jsonl`,
-//! `attacks.jsonl` and `plan.json`; [`rates`] defines how a measured rate is fitted). The runtime
+//! `attacks.jsonl` and `plan.json`; [`rates`] defines how a measured rate is
+//! identified), and the hosts file ([`hosts`]: which agents run where when a
+//! swarm spans several hosts). The runtime
 //! writes with these types, the viewer and the scripts read with them: renaming
 //! a field is a compile error on both sides, and a round-trip test holds them.
 //!
@@ -13,6 +15,7 @@
 //! No IPC, no plotting here: both the runtime and the viewer depend on it.
 
 pub mod files;
+pub mod hosts;
 mod num;
 pub mod rates;
 pub mod scenario;

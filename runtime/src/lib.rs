@@ -14,6 +14,7 @@
 
 pub mod commands;
 pub mod defence;
+pub mod host;
 pub mod plan;
 pub mod record;
 pub mod reference;

@@ -25,13 +25,11 @@
 //! swarm's root directory and its prefixed shared-memory files.
 
 use crate::defence::Defender;
+use crate::host::Host;
 use crate::plan::Plan;
 use crate::record::{Recorder, observe_step};
 use crate::relay::Relay;
-use agent::protocol::{
-    self, AttackBoard, ClockBoard, Command, IpcError, OrderBoard, PlanBoard, StateBoard, Tick,
-};
-use agent::wake::WakeNotifier;
+use agent::protocol::{self, Command, IpcError, Tick};
 use iceoryx2::node::NodeView;
 use iceoryx2::prelude::*;
 use law::State;
@@ -70,6 +68,51 @@ pub struct RunOptions {
     pub hold: Duration,
     /// Keep per-step latencies (benchmarks).
     pub keep_latencies: bool,
+    /// The swarm spans several hosts: this host runs its share of the agents
+    /// and a bridge to the others.
+    pub hosts: Option<Hosts>,
+}
+
+/// A swarm across several hosts, as the coordinator's host runs it.
+#[derive(Debug, Clone)]
+pub struct Hosts {
+    /// The hosts file's layout.
+    pub layout: rundir::hosts::Layout,
+    /// The hosts file (the bridge reads it too).
+    pub file: PathBuf,
+    /// The scenario file (its text is in the layout hash).
+    pub scenario: PathBuf,
+    /// The bridge binary.
+    pub bridge_bin: PathBuf,
+}
+
+impl Hosts {
+    /// Whether agent `i` runs on the coordinator's host.
+    pub fn is_local(&self, i: usize) -> bool {
+        self.layout.host_of(i) == Some(self.layout.coordinator)
+    }
+
+    /// `ids` (ascending) as an error names them, each group with its host.
+    pub fn name(&self, ids: &[usize]) -> String {
+        let mut parts = Vec::new();
+        for (h, host) in self.layout.hosts.iter().enumerate() {
+            let on: Vec<usize> = ids
+                .iter()
+                .copied()
+                .filter(|&i| self.layout.host_of(i) == Some(h))
+                .collect();
+            if !on.is_empty() {
+                parts.push(format!("{} (host {:?})", abbreviate(&on), host.name));
+            }
+        }
+        parts.join(", ")
+    }
+}
+
+/// The bridge process the coordinator runs on its host, and what it said last.
+struct BridgeChild {
+    child: Child,
+    said: std::sync::Arc<std::sync::Mutex<String>>,
 }
 
 /// What one agent-step of a paced swarm costs at most, all processes counted, for
@@ -177,11 +220,13 @@ pub enum RunError {
         detail: String,
     },
     /// Occurs when a coordinator of the same swarm is alive.
-    #[error("swarm {swarm:?} is already running (coordinator pid {pid})")]
+    #[error("swarm {swarm:?} is already running on this host ({owner} pid {pid})")]
     AlreadyRunning {
         /// Swarm.
         swarm: String,
-        /// Its coordinator's pid.
+        /// What owns its boards here: its coordinator, or a bridge.
+        owner: &'static str,
+        /// Its pid.
         pid: u32,
     },
     /// Occurs when an agent process cannot be started.
@@ -271,6 +316,16 @@ pub enum RunError {
         /// The agents, abbreviated.
         agents: String,
     },
+    /// Occurs when the bridge to the other hosts exits during the run.
+    #[error("the bridge to the other hosts exited at step {step} ({status}): {said}")]
+    Bridge {
+        /// The step being computed.
+        step: u64,
+        /// How it ended.
+        status: String,
+        /// Its last words (the host and what went wrong).
+        said: String,
+    },
     /// Occurs when the defender's analysis failed (a bug: it panicked).
     #[error("the defender's analysis of step {step} failed")]
     Analysis {
@@ -296,7 +351,7 @@ fn kill_group(pgid: u32) {
 }
 
 /// Ids as an error names them: the first eight, and how many in all.
-pub(crate) fn abbreviate(ids: &[usize]) -> String {
+pub fn abbreviate(ids: &[usize]) -> String {
     let shown: Vec<String> = ids.iter().take(8).map(usize::to_string).collect();
     if ids.len() > 8 {
         format!("{} … ({} in all)", shown.join(", "), ids.len())
@@ -322,26 +377,14 @@ pub struct RunStats {
     pub agents_cpu: Option<f64>,
 }
 
-/// The swarm's boards, as the coordinator created them, and the leaders' wake
-/// sockets.
-struct Services {
-    plan: PlanBoard,
-    states: Vec<StateBoard>,
-    clock: ClockBoard,
-    /// The group leaders' wake sockets, in the order of `leaders`.
-    go: WakeNotifier,
-    leaders: Vec<usize>,
-    attack: AttackBoard,
-    orders: OrderBoard,
-}
-
 /// One running swarm, owned by the coordinator.
 pub struct Swarm<'a> {
     plan: &'a Plan,
     opts: RunOptions,
-    cfg: iceoryx2::config::Config,
-    services: Option<Services>,
-    node: Option<Node<Ipc>>,
+    /// The boards on this host.
+    host: Host,
+    /// The bridge to the other hosts, when the swarm spans several.
+    bridge: Option<BridgeChild>,
     children: Vec<Option<Child>>,
     signal: &'a AtomicUsize,
     heartbeat: u64,
@@ -359,46 +402,6 @@ pub struct Swarm<'a> {
     received: Vec<AppliedAttack>,
 }
 
-fn create_services(
-    node: &Node<Ipc>,
-    plan: &Plan,
-    spin_us: u64,
-    pin: u64,
-) -> Result<Services, RunError> {
-    let swarm = &plan.name;
-    let n = plan.n();
-    let plans: Vec<protocol::AgentPlan> =
-        (0..n).map(|i| plan.agent_plan(i, spin_us, pin)).collect();
-    let plan_board = PlanBoard::create(node, swarm, &plans)?;
-    let states = (0..n)
-        .map(|i| StateBoard::create(node, swarm, i, plan.graph.degree(i)))
-        .collect::<Result<Vec<_>, _>>()?;
-    let clock = ClockBoard::create(node, swarm, n)?;
-    // The agents bind their wake sockets in here when they join.
-    let wake_dir = protocol::wake_dir(swarm);
-    {
-        use std::os::unix::fs::DirBuilderExt;
-        // Its sockets are reachable by this user alone.
-        std::fs::DirBuilder::new()
-            .mode(0o700)
-            .create(&wake_dir)
-            .map_err(protocol::ipc(format!("creating {wake_dir}")))?;
-    }
-    let leaders = protocol::group_leaders(n);
-    let go = WakeNotifier::new(leaders.iter().map(|&i| protocol::wake_socket(swarm, i)));
-    let attack = AttackBoard::create(node, swarm, n)?;
-    let orders = OrderBoard::create(node, swarm, n)?;
-    Ok(Services {
-        plan: plan_board,
-        states,
-        clock,
-        go,
-        leaders,
-        attack,
-        orders,
-    })
-}
-
 /// Refuses when a coordinator of swarm `swarm` is alive, touching nothing: what
 /// a run checks before it creates a single file, so that a second coordinator
 /// of a running swarm cannot harm the live run's directory.
@@ -406,30 +409,42 @@ pub fn ensure_not_running(swarm: &str) -> Result<(), RunError> {
     let Some(cfg) = existing_config(swarm)? else {
         return Ok(());
     };
-    let mut coordinator = None;
+    let mut owner = None;
     let _ = Node::<Ipc>::list(&cfg, |state| {
         if let NodeState::Alive(view) = &state
-            && view
+            && let Some(what) = view
                 .details()
                 .as_ref()
-                .is_some_and(|d| d.name().as_str() == protocol::COORDINATOR_NODE)
+                .and_then(|d| owner_of(d.name().as_str()))
         {
-            coordinator = Some(
+            owner = Some((
+                what,
                 view.id()
                     .pid::<Ipc>()
                     .map(|p| p.value() as u32)
                     .unwrap_or(0),
-            );
+            ));
             return CallbackProgression::Stop;
         }
         CallbackProgression::Continue
     });
-    match coordinator {
-        Some(pid) => Err(RunError::AlreadyRunning {
+    match owner {
+        Some((owner, pid)) => Err(RunError::AlreadyRunning {
             swarm: swarm.to_string(),
+            owner,
             pid,
         }),
         None => Ok(()),
+    }
+}
+
+/// Whether a node of this name owns a host's boards (the coordinator, or the
+/// bridge of a host without it), and what to call it.
+fn owner_of(node: &str) -> Option<&'static str> {
+    match node {
+        protocol::COORDINATOR_NODE => Some("coordinator"),
+        protocol::BRIDGE_NODE => Some("bridge"),
+        _ => None,
     }
 }
 
@@ -458,7 +473,7 @@ pub fn clean_stale(swarm: &str) -> Result<(), RunError> {
     let deadline = Instant::now() + Duration::from_millis(protocol::COORDINATOR_SILENCE_MS + 1_500);
     loop {
         let mut alive_agents = 0usize;
-        let mut coordinator: Option<u32> = None;
+        let mut coordinator: Option<(&'static str, u32)> = None;
         let mut dead = Vec::new();
         let listed = Node::<Ipc>::list(&cfg, |state| {
             match state {
@@ -468,13 +483,14 @@ pub fn clean_stale(swarm: &str) -> Result<(), RunError> {
                         .as_ref()
                         .map(|d| d.name().to_string())
                         .unwrap_or_default();
-                    if name == protocol::COORDINATOR_NODE {
-                        coordinator = Some(
+                    if let Some(owner) = owner_of(&name) {
+                        coordinator = Some((
+                            owner,
                             view.id()
                                 .pid::<Ipc>()
                                 .map(|p| p.value() as u32)
                                 .unwrap_or(0),
-                        );
+                        ));
                     } else {
                         alive_agents += 1;
                     }
@@ -490,9 +506,10 @@ pub fn clean_stale(swarm: &str) -> Result<(), RunError> {
         for view in dead {
             let _ = view.try_remove_stale_resources();
         }
-        if let Some(pid) = coordinator {
+        if let Some((owner, pid)) = coordinator {
             return Err(RunError::AlreadyRunning {
                 swarm: swarm.to_string(),
+                owner,
                 pid,
             });
         }
@@ -511,7 +528,7 @@ pub fn clean_stale(swarm: &str) -> Result<(), RunError> {
 /// from `/dev/shm` itself (iceoryx2 puts its shared memory there whatever the
 /// root, so with `GROUNDING_SWARM_SHM` set both hold files of the swarm): those
 /// whose names start with the swarm's prefix, and only if this user owns them.
-fn remove_prefixed_shm(swarm: &str) {
+pub(crate) fn remove_prefixed_shm(swarm: &str) {
     use std::os::unix::fs::MetadataExt;
     let prefix = protocol::swarm_prefix(swarm);
     let me = protocol::current_uid();
@@ -534,7 +551,7 @@ fn remove_prefixed_shm(swarm: &str) {
 
 /// Makes every file of this run in the shm base and in /dev/shm that this user
 /// owns readable and writable by this user alone (0600).
-fn restrict_shm(cfg: &iceoryx2::config::Config) {
+pub(crate) fn restrict_shm(cfg: &iceoryx2::config::Config) {
     use std::os::unix::fs::{MetadataExt, PermissionsExt};
     let prefix = String::from_utf8_lossy(cfg.global.prefix.as_bytes()).into_owned();
     let me = protocol::current_uid();
@@ -561,6 +578,51 @@ fn cpu_seconds(pid: u32) -> Option<f64> {
     Some(ns * 1e-9)
 }
 
+/// Waits up to [`STOP_GRACE`] for every child (told to stop) to exit, kills
+/// those that have not, and reaps them all.
+pub fn reap(children: &mut Vec<(usize, Child)>) {
+    let deadline = Instant::now() + STOP_GRACE;
+    for (_, child) in children.iter_mut() {
+        loop {
+            match child.try_wait() {
+                Ok(Some(_)) | Err(_) => break,
+                Ok(None) if Instant::now() >= deadline => {
+                    let _ = child.kill();
+                    let _ = child.wait();
+                    break;
+                }
+                Ok(None) => std::thread::sleep(Duration::from_millis(5)),
+            }
+        }
+    }
+    children.clear();
+}
+
+/// Starts agent `id` of swarm `swarm` from `bin`, in its own process group (a
+/// terminal's Ctrl-C reaches the owner of the host's boards, which stops the
+/// agents in order), with stdout closed and stderr shared.
+pub fn spawn_agent(
+    bin: &std::path::Path,
+    swarm: &str,
+    id: usize,
+    join_timeout: Duration,
+) -> std::io::Result<Child> {
+    std::process::Command::new(bin)
+        .args([
+            "--swarm",
+            swarm,
+            "--id",
+            &id.to_string(),
+            "--join-timeout",
+            &join_timeout.as_secs_f64().to_string(),
+        ])
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::inherit())
+        .process_group(0)
+        .spawn()
+}
+
 impl<'a> Swarm<'a> {
     /// Cleans stale resources of the same swarm, creates every service (sized from N
     /// and d) and publishes the plan. Nothing is spawned yet.
@@ -569,26 +631,34 @@ impl<'a> Swarm<'a> {
         opts: RunOptions,
         signal: &'a AtomicUsize,
     ) -> Result<Swarm<'a>, RunError> {
-        protocol::check_swarm_name(&plan.name)?;
-        // Before anything exists: the longest wake-socket path must fit a Unix
-        // socket address, or every agent would fail to join.
-        let longest = protocol::wake_socket(&plan.name, plan.n().saturating_sub(1));
-        std::os::unix::net::SocketAddr::from_pathname(&longest).map_err(|e| RunError::Setup {
-            what: format!("the wake socket path {}", longest.display()),
-            detail: format!("{e}; set {} to a shorter directory", protocol::SHM_BASE_ENV),
-        })?;
-        clean_stale(&plan.name)?;
-        let cfg = protocol::create_swarm_config(&plan.name)?;
-        let node = protocol::swarm_node(&cfg, protocol::COORDINATOR_NODE)?;
-        // iceoryx2 makes its global management segment (in /dev/shm itself)
-        // writable by everyone; the swarm's processes are all this user's.
-        restrict_shm(&cfg);
-        let mut swarm = Swarm {
+        let mut opts = opts;
+        // Spinning pays only when the next event follows within the budget; a paced
+        // clock's period is far longer, so a paced swarm never spins.
+        if opts.rate_hz.is_some() {
+            opts.spin_us = Some(0);
+        }
+        let spin_us = *opts
+            .spin_us
+            .get_or_insert_with(|| default_spin_us(plan.n()));
+        let pin = placement(opts.pin, opts.rate_hz, plan.n());
+        if pin == protocol::PIN_PACKED {
+            // The coordinator wakes the leaders: on their CPU, locally.
+            if let Some(cpu) = agent::process::pin_self(pin, 0) {
+                tracing::debug!(cpu, "paced swarm packed onto one CPU");
+            }
+        }
+        let plans: Vec<protocol::AgentPlan> = (0..plan.n())
+            .map(|i| plan.agent_plan(i, spin_us, pin))
+            .collect();
+        let local: Vec<bool> = (0..plan.n())
+            .map(|i| opts.hosts.as_ref().is_none_or(|h| h.is_local(i)))
+            .collect();
+        let host = Host::create(&plan.name, &plans, &local, protocol::COORDINATOR_NODE)?;
+        Ok(Swarm {
             plan,
             opts,
-            cfg,
-            services: None,
-            node: None,
+            host,
+            bridge: None,
             children: (0..plan.n()).map(|_| None).collect(),
             signal,
             heartbeat: 0,
@@ -600,36 +670,7 @@ impl<'a> Swarm<'a> {
             xs: vec![[0.0; protocol::MAX_DIM]; plan.n()],
             relay: Relay::default(),
             received: Vec::new(),
-        };
-        // Spinning pays only when the next event follows within the budget; a paced
-        // clock's period is far longer, so a paced swarm never spins.
-        if swarm.opts.rate_hz.is_some() {
-            swarm.opts.spin_us = Some(0);
-        }
-        let spin_us = *swarm
-            .opts
-            .spin_us
-            .get_or_insert_with(|| default_spin_us(plan.n()));
-        let pin = placement(swarm.opts.pin, swarm.opts.rate_hz, plan.n());
-        if pin == protocol::PIN_PACKED {
-            // The coordinator wakes the leaders: on their CPU, locally.
-            if let Some(cpu) = agent::process::pin_self(pin, 0) {
-                tracing::debug!(cpu, "paced swarm packed onto one CPU");
-            }
-        }
-        let services = create_services(&node, plan, spin_us, pin);
-        swarm.node = Some(node);
-        let services = services?;
-        services.plan.mark_ready();
-        swarm.services = Some(services);
-        Ok(swarm)
-    }
-
-    fn svc(&self) -> &Services {
-        // Present from `create` until `shutdown`, which consumes the swarm.
-        self.services
-            .as_ref()
-            .expect("services exist while the swarm runs")
+        })
     }
 
     fn publish_tick(&mut self, tick: Tick) {
@@ -651,21 +692,25 @@ impl<'a> Swarm<'a> {
             relay: self.current.relay,
             ..tick
         };
-        self.svc().clock.publish(self.current);
+        self.host.publish(self.current);
     }
 
     /// Takes the orders attackers appended, as many as the agents have room for,
     /// and delivers each stamped with the step its targets apply it at (`next`:
     /// the first step not yet issued). The next tick written counts them.
     fn relay_orders(&mut self, next: u64) {
-        let Some(svc) = self.services.as_ref() else {
+        if !self.host.is_open() {
             return;
-        };
-        let waiting = svc.attack.count().saturating_sub(self.relay.delivered());
+        }
+        let waiting = self
+            .host
+            .attack()
+            .count()
+            .saturating_sub(self.relay.delivered());
         for _ in 0..waiting.min(self.relay.room()) {
-            let wire = svc.attack.order(self.relay.delivered());
+            let wire = self.host.attack().order(self.relay.delivered());
             let (delivered, record) = self.relay.admit(&wire, next, self.plan);
-            svc.orders.deliver(delivered);
+            self.host.deliver(delivered);
             match &record.refused {
                 Some(why) => {
                     tracing::warn!(sequence = record.sequence, why, "attack order refused")
@@ -693,23 +738,17 @@ impl<'a> Swarm<'a> {
     /// Wakes the group leaders that sleep for the tick just written (all of them
     /// for STOP); they wake their followers.
     fn fire_go(&mut self) {
-        let tick = self.current;
-        if let Some(Services {
-            go,
-            leaders,
-            states,
-            ..
-        }) = self.services.as_mut()
-        {
-            go.notify(|l| tick.command.ends() || states[leaders[l]].reader().armed() == tick.step);
-        }
+        self.host.wake(self.current);
     }
 
     /// Spawns the N agent processes (spawn mode).
     pub fn spawn_agents(&mut self) -> Result<(), RunError> {
-        let join_timeout = self.opts.join_timeout.as_secs_f64().to_string();
+        let join_timeout = self.opts.join_timeout;
         let mut beat = Instant::now();
         for id in 0..self.plan.n() {
+            if self.opts.hosts.as_ref().is_some_and(|h| !h.is_local(id)) {
+                continue;
+            }
             // Spawning N processes takes seconds at large N: the first agents
             // must keep hearing the coordinator meanwhile.
             if beat.elapsed() >= HEALTH_PERIOD {
@@ -717,22 +756,7 @@ impl<'a> Swarm<'a> {
                 let t = self.current;
                 self.publish_tick(t);
             }
-            let child = std::process::Command::new(&self.opts.agent_bin)
-                .args([
-                    "--swarm",
-                    &self.plan.name,
-                    "--id",
-                    &id.to_string(),
-                    "--join-timeout",
-                    &join_timeout,
-                ])
-                .stdin(Stdio::null())
-                .stdout(Stdio::null())
-                .stderr(Stdio::inherit())
-                // Own process group: a terminal's Ctrl-C reaches the coordinator,
-                // which stops the agents in order.
-                .process_group(0)
-                .spawn()
+            let child = spawn_agent(&self.opts.agent_bin, &self.plan.name, id, join_timeout)
                 .map_err(|err| RunError::Spawn {
                     id,
                     bin: self.opts.agent_bin.display().to_string(),
@@ -741,6 +765,65 @@ impl<'a> Swarm<'a> {
             self.children[id] = Some(child);
         }
         Ok(())
+    }
+
+    /// Starts the bridge to the other hosts (a swarm across several): it
+    /// answers their hellos with the plan on this host's board, and fills
+    /// the state entries of the agents that run there.
+    fn spawn_bridge(&mut self) -> Result<(), RunError> {
+        let Some(h) = &self.opts.hosts else {
+            return Ok(());
+        };
+        let me = &h.layout.hosts[h.layout.coordinator].name;
+        let mut child = std::process::Command::new(&h.bridge_bin)
+            .arg(&h.scenario)
+            .arg("--hosts")
+            .arg(&h.file)
+            .args(["--host", me, "--swarm", &self.plan.name])
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .process_group(0)
+            .spawn()
+            .map_err(|err| RunError::Setup {
+                what: format!("starting the bridge {}", h.bridge_bin.display()),
+                detail: err.to_string(),
+            })?;
+        // Its stderr goes on to ours; its last line names what went wrong.
+        let said = std::sync::Arc::new(std::sync::Mutex::new(String::new()));
+        if let Some(err) = child.stderr.take() {
+            let said = std::sync::Arc::clone(&said);
+            std::thread::spawn(move || {
+                use std::io::BufRead;
+                for line in std::io::BufReader::new(err).lines().map_while(Result::ok) {
+                    eprintln!("{line}");
+                    if let Ok(mut s) = said.lock() {
+                        *s = line;
+                    }
+                }
+            });
+        }
+        self.bridge = Some(BridgeChild { child, said });
+        Ok(())
+    }
+
+    /// Whether the bridge exited: the run cannot go on without the other hosts.
+    fn check_bridge(&mut self, step: u64) -> Result<(), RunError> {
+        let Some(b) = &mut self.bridge else {
+            return Ok(());
+        };
+        let Ok(Some(status)) = b.child.try_wait() else {
+            return Ok(());
+        };
+        // Its stderr may hold its last line a moment longer than it lives.
+        std::thread::sleep(Duration::from_millis(20));
+        let said = b.said.lock().map(|s| s.clone()).unwrap_or_default();
+        self.bridge = None;
+        Err(RunError::Bridge {
+            step,
+            status: status.to_string(),
+            said,
+        })
     }
 
     fn check_signal(&self, step: u64) -> Result<(), RunError> {
@@ -773,6 +856,7 @@ impl<'a> Swarm<'a> {
         let t = self.current;
         self.publish_tick(t);
         self.check_signal(step)?;
+        self.check_bridge(step)?;
         if self.last_scan.elapsed() < SCAN_PERIOD {
             return Ok(());
         }
@@ -791,7 +875,7 @@ impl<'a> Swarm<'a> {
         }
         if self.opts.join {
             let mut dead = None;
-            let _ = Node::<Ipc>::list(&self.cfg, |state| {
+            let _ = Node::<Ipc>::list(self.host.config(), |state| {
                 if let NodeState::Dead(view) = &state
                     && let Some(id) = view
                         .details()
@@ -829,21 +913,13 @@ impl<'a> Swarm<'a> {
         let t0 = Instant::now();
         let mut last_health = t0;
         loop {
-            {
-                // Field-wise borrows: the state handles are read, `xs` is written.
-                let states = &self
-                    .services
-                    .as_ref()
-                    .expect("services exist while the swarm runs")
-                    .states;
-                while let Some(&i) = pending.last() {
-                    let sample = states[i].reader().sample(target);
-                    if sample.step != target {
-                        break;
-                    }
-                    self.xs[i] = sample.x;
-                    pending.pop();
+            while let Some(&i) = pending.last() {
+                let sample = self.host.sample(i, target);
+                if sample.step != target {
+                    break;
                 }
+                self.xs[i] = sample.x;
+                pending.pop();
             }
             if pending.is_empty() {
                 if !joining {
@@ -871,18 +947,21 @@ impl<'a> Swarm<'a> {
                 let waited = t0.elapsed().as_secs_f64();
                 // Exactly the entries that lack the step (the stack stops at the
                 // first one that does; those above it may have delivered).
-                let states = &self.svc().states;
                 let lacking: Vec<usize> = (0..self.plan.n())
-                    .filter(|&i| states[i].reader().sample(target).step != target)
+                    .filter(|&i| self.host.sample(i, target).step != target)
                     .collect();
+                let named = match &self.opts.hosts {
+                    Some(h) => h.name(&lacking),
+                    None => abbreviate(&lacking),
+                };
                 return Err(if joining {
                     RunError::JoinTimeout {
-                        missing: abbreviate(&lacking),
+                        missing: named,
                         waited,
                     }
                 } else {
                     RunError::StepTimeout {
-                        ids: abbreviate(&lacking),
+                        ids: named,
                         step: target,
                         waited,
                     }
@@ -1088,6 +1167,7 @@ impl<'a> Swarm<'a> {
         if !self.opts.join {
             self.spawn_agents()?;
         }
+        self.spawn_bridge()?;
         self.publish_tick(Tick::INITIAL);
         self.collect(0, self.opts.join_timeout, true)?;
         stats.join_time = t_join.elapsed();
@@ -1161,7 +1241,7 @@ impl<'a> Swarm<'a> {
     /// `completed`: whether every step was run (STOP), or not (ABORT: agents
     /// started by hand then exit non-zero).
     pub fn shutdown(mut self, completed: bool) {
-        if self.services.is_some() {
+        if self.host.is_open() {
             self.publish_tick(Tick {
                 step: self.current.step,
                 command: if completed {
@@ -1174,6 +1254,20 @@ impl<'a> Swarm<'a> {
             self.fire_go();
         }
         let deadline = Instant::now() + STOP_GRACE;
+        if let Some(mut b) = self.bridge.take() {
+            // It forwards the last tick to the other hosts, then exits.
+            loop {
+                match b.child.try_wait() {
+                    Ok(Some(_)) | Err(_) => break,
+                    Ok(None) if Instant::now() >= deadline => {
+                        let _ = b.child.kill();
+                        let _ = b.child.wait();
+                        break;
+                    }
+                    Ok(None) => std::thread::sleep(Duration::from_millis(5)),
+                }
+            }
+        }
         for c in self.children.iter_mut() {
             if let Some(child) = c {
                 loop {
@@ -1195,11 +1289,7 @@ impl<'a> Swarm<'a> {
         while Instant::now() < deadline && self.alive_nodes() != (0, 0) {
             std::thread::sleep(Duration::from_millis(20));
         }
-        if let Some(node) = &self.node {
-            let _ = node.try_cleanup_dead_nodes();
-        }
-        self.services = None;
-        self.node = None;
+        self.host.release();
         let (agents, others) = self.alive_nodes();
         if agents > 0 {
             tracing::warn!(
@@ -1215,10 +1305,7 @@ impl<'a> Swarm<'a> {
                     "processes other than agents were still attached (attackers?); removing the swarm anyway"
                 );
             }
-            let _ = std::fs::remove_dir_all(protocol::swarm_root(&self.plan.name));
-            remove_prefixed_shm(&self.plan.name);
-            // The user's root goes too once none of their swarms uses it.
-            let _ = std::fs::remove_dir(protocol::user_root());
+            self.host.remove_files();
         }
     }
 
@@ -1226,7 +1313,7 @@ impl<'a> Swarm<'a> {
     /// coordinator (attackers, observers).
     fn alive_nodes(&self) -> (usize, usize) {
         let (mut agents, mut others) = (0, 0);
-        let _ = Node::<Ipc>::list(&self.cfg, |state| {
+        let _ = Node::<Ipc>::list(self.host.config(), |state| {
             if let NodeState::Alive(view) = &state
                 && let Some(d) = view.details().as_ref()
             {

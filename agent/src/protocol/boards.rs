@@ -486,11 +486,17 @@ impl OrderInbox {
     /// [`super::Tick::orders`]) to `take`, oldest first; returns how many slots held
     /// another order than expected (none, while the relay keeps its bound).
     pub fn drain(&mut self, upto: u64, take: &mut dyn FnMut(AttackOrder)) -> u64 {
+        self.drain_delivered(upto, &mut |d| take(d.order))
+    }
+
+    /// [`OrderInbox::drain`], handing each order as delivered (with its
+    /// sequence number): what a bridge forwards to another host's board.
+    pub fn drain_delivered(&mut self, upto: u64, take: &mut dyn FnMut(Delivered)) -> u64 {
         let mut lost = 0;
         while self.seen < upto {
             let d = *self.slots[(self.seen % ATTACK_SLOTS as u64) as usize].get();
             if d.sequence == self.seen {
-                take(d.order);
+                take(d);
             } else {
                 lost += 1;
             }

@@ -36,6 +36,7 @@
 //! anybody else's.
 
 mod boards;
+pub mod wire;
 
 pub use boards::{
     AttackBoard, AttackSender, ClockBoard, ClockReader, OrderBoard, OrderInbox, PlanBoard,
@@ -826,6 +827,9 @@ impl Delivered {
 
 /// Node name of the coordinator.
 pub const COORDINATOR_NODE: &str = "coordinator";
+/// Node name of a bridge: on a host without the coordinator it owns that
+/// host's boards as the coordinator owns its own.
+pub const BRIDGE_NODE: &str = "bridge";
 
 /// Node name of agent `id`.
 pub fn agent_node_name(id: usize) -> String {

@@ -262,10 +262,11 @@ impl Layout {
 
     /// A 64-bit FNV-1a hash of everything the hosts must agree on — N, every
     /// host's name, agents and endpoint in order, the coordinator's host —
-    /// combined with `plan`, the plan's bytes as the coordinator built them:
-    /// frames carry it, so a host started with another file or scenario is
-    /// refused by name.
-    pub fn hash(&self, plan: &[u8]) -> u64 {
+    /// combined with `scenario`, the text of the scenario file every host was
+    /// given: frames carry it, so a host started with another hosts file or
+    /// scenario is refused by name. (The plan itself travels as the bytes the
+    /// coordinator built, never re-derived.)
+    pub fn hash(&self, scenario: &[u8]) -> u64 {
         let mut h = Fnv::new();
         h.write(&(self.n as u64).to_le_bytes());
         h.write(&(self.coordinator as u64).to_le_bytes());
@@ -279,8 +280,8 @@ impl Layout {
             h.write(host.endpoint.to_string().as_bytes());
             h.write(&[0]);
         }
-        h.write(&(plan.len() as u64).to_le_bytes());
-        h.write(plan);
+        h.write(&(scenario.len() as u64).to_le_bytes());
+        h.write(scenario);
         h.0
     }
 }

@@ -1,0 +1,310 @@
+//! The bridge on the coordinator's host: the hub of the star. The coordinator
+//! starts it once its boards exist. It answers each host's hello with the plan
+//! (the bytes on the coordinator's plan board), writes the states each host
+//! sends up into the coordinator's boards — it is the one writer of the
+//! remote agents' state entries there — and forwards every tick the
+//! coordinator writes, with the orders delivered since and, for a new step,
+//! the states of the agents elsewhere that the host's agents read. The
+//! coordinator's loop does not change: it sees every state entry filled, by an
+//! agent or by the hub. A host silent for [`SILENCE`], a frame refused, a
+//! fault a host reports: the hub exits non-zero naming the host and the step,
+//! and the coordinator, which watches it, ends the run.
+
+use crate::frame::{self, Frame, Kind};
+use crate::link::Link;
+use crate::{BridgeError, Context, NAP_MAX, NAP_MIN, SILENCE, ended};
+use agent::protocol::wire::{Out, Wire};
+use agent::protocol::{
+    self, ClockReader, Delivered, OrderInbox, PlanReader, StateReader, StateWriter, Tick,
+};
+use std::collections::BTreeSet;
+use std::sync::atomic::AtomicUsize;
+use std::time::{Duration, Instant};
+
+/// One other host, as the hub sees it.
+struct Remote {
+    /// Its agents, ascending.
+    agents: Vec<usize>,
+    /// The agents elsewhere its agents read, ascending: their states go down
+    /// with each step's tick.
+    boundary: Vec<usize>,
+    /// When it was last heard; None before its first hello.
+    heard: Option<Instant>,
+    /// The step whose states it owes (0 once it has the plan).
+    owes: Option<u64>,
+    /// The last tick sent to it, and how many orders it has.
+    sent: Option<Tick>,
+    orders: usize,
+}
+
+/// Serves the swarm's other hosts until the coordinator ends the run.
+pub fn run(cx: &Context<'_>, link: &impl Link, signal: &AtomicUsize) -> Result<(), BridgeError> {
+    let layout = cx.layout;
+    let cfg = protocol::swarm_config(cx.swarm)?;
+    let node = protocol::swarm_node(&cfg, protocol::BRIDGE_NODE)?;
+    let plan = PlanReader::open(&node, cx.swarm)?;
+    let info = plan.info();
+    if info.ready == 0 || info.n_agents as usize != layout.n {
+        return Err(BridgeError::Plan(format!(
+            "the coordinator's plan board holds {} agents (ready: {}); the hosts file has {}",
+            info.n_agents, info.ready, layout.n
+        )));
+    }
+    let plans = (0..layout.n)
+        .map(|i| plan.agent(i))
+        .collect::<Result<Vec<_>, _>>()?;
+    let mut plan_bytes = Out::default();
+    info.put(&mut plan_bytes);
+    for p in &plans {
+        p.put(&mut plan_bytes);
+    }
+    let plan_bytes = plan_bytes.0;
+    let clock = ClockReader::open(&node, cx.swarm)?;
+    let mut inbox = OrderInbox::open(&node, cx.swarm)?;
+    let mut remotes: Vec<Option<Remote>> = layout
+        .hosts
+        .iter()
+        .enumerate()
+        .map(|(h, host)| {
+            (h != cx.me).then(|| {
+                let mine: BTreeSet<usize> = host.agents.iter().copied().collect();
+                let boundary: BTreeSet<usize> = host
+                    .agents
+                    .iter()
+                    .flat_map(|&i| {
+                        let p = &plans[i];
+                        p.neighbors[..p.degree as usize].iter().map(|&j| j as usize)
+                    })
+                    .filter(|j| !mine.contains(j))
+                    .collect();
+                Remote {
+                    agents: host.agents.clone(),
+                    boundary: boundary.into_iter().collect(),
+                    heard: None,
+                    owes: None,
+                    sent: None,
+                    orders: 0,
+                }
+            })
+        })
+        .collect();
+    // Readers of every state some host reads, writers of every remote agent's.
+    let read: BTreeSet<usize> = remotes
+        .iter()
+        .flatten()
+        .flat_map(|r| r.boundary.iter().copied())
+        .collect();
+    let mut readers: Vec<Option<StateReader>> = (0..layout.n).map(|_| None).collect();
+    for &j in &read {
+        readers[j] = Some(StateReader::open(&node, cx.swarm, j)?);
+    }
+    let mut writers: Vec<Option<StateWriter>> = (0..layout.n).map(|_| None).collect();
+    for r in remotes.iter().flatten() {
+        for &i in &r.agents {
+            writers[i] =
+                Some(StateWriter::open(&node, cx.swarm, i).map_err(|e| {
+                    BridgeError::Plan(format!("taking agent {i}'s state writer: {e}"))
+                })?);
+        }
+    }
+    let mut orders: Vec<Delivered> = Vec::new();
+    let mut last = clock.tick();
+    let mut beat = (last.heartbeat, Instant::now());
+    let mut nap = NAP_MIN;
+    let name = |h: usize| layout.hosts[h].name.clone();
+    loop {
+        if let Some(s) = ended(signal) {
+            return Err(BridgeError::Signal(s));
+        }
+        let mut busy = false;
+        // What the other hosts sent.
+        while let Some(bytes) = link.recv(Duration::ZERO)? {
+            busy = true;
+            let expect = cx.any(&[Kind::Hello, Kind::States, Kind::Fault]);
+            let f = match frame::decode(&bytes, &expect) {
+                Ok(f) => f,
+                Err(err) => {
+                    let from = frame::peek(&bytes)
+                        .map(|(_, h)| usize::from(h))
+                        .filter(|&h| h < layout.hosts.len() && h != cx.me);
+                    if let Some(h) = from {
+                        let _ = send(
+                            cx,
+                            link,
+                            h,
+                            Kind::Fault,
+                            last.step,
+                            err.to_string().into_bytes(),
+                            Vec::new(),
+                        );
+                    }
+                    return Err(BridgeError::Frame {
+                        from: from.map_or_else(|| "an unknown host".into(), name),
+                        err,
+                    });
+                }
+            };
+            let h = usize::from(f.host);
+            let Some(Some(r)) = remotes.get_mut(h) else {
+                return Err(BridgeError::Plan(format!(
+                    "a frame from host #{h}, which is not another host of this swarm"
+                )));
+            };
+            r.heard = Some(Instant::now());
+            match f.kind {
+                Kind::Hello if f.step == protocol::NO_STEP => {
+                    // It has no plan yet (or lost it): send it, and from then
+                    // on it owes the states of step 0.
+                    send(cx, link, h, Kind::Plan, 0, plan_bytes.clone(), Vec::new())?;
+                    r.owes.get_or_insert(0);
+                    tracing::info!(host = %name(h), "host joined: plan sent");
+                }
+                Kind::States => {
+                    let want = r.owes.ok_or_else(|| {
+                        BridgeError::Plan(format!("host {:?} sent states before its plan", name(h)))
+                    })?;
+                    let ids: Vec<usize> = f.states.iter().map(|(a, _)| *a as usize).collect();
+                    if f.step != want || ids != r.agents {
+                        return Err(BridgeError::Plan(format!(
+                            "host {:?} sent states of step {} for agents {}, where step {want} of \
+                             agents {} was due",
+                            name(h),
+                            f.step,
+                            runtime::swarm::abbreviate(&ids),
+                            runtime::swarm::abbreviate(&r.agents)
+                        )));
+                    }
+                    for (a, x) in &f.states {
+                        if let Some(w) = &writers[*a as usize] {
+                            w.publish(agent::protocol::StateSample {
+                                step: f.step,
+                                x: *x,
+                            });
+                        }
+                    }
+                    r.owes = None;
+                }
+                Kind::Fault => {
+                    return Err(BridgeError::HostFault {
+                        host: name(h),
+                        step: f.step,
+                        why: String::from_utf8_lossy(&f.records).into_owned(),
+                    });
+                }
+                _ => {}
+            }
+        }
+        // What the coordinator wrote.
+        let tick = clock.tick();
+        if tick.heartbeat != beat.0 {
+            beat = (tick.heartbeat, Instant::now());
+        } else if beat.1.elapsed() >= SILENCE {
+            return Err(BridgeError::CoordinatorSilent {
+                step: tick.step,
+                silent: beat.1.elapsed().as_secs_f64(),
+            });
+        }
+        if tick != last
+            || remotes
+                .iter()
+                .flatten()
+                .any(|r| r.heard.is_some() && r.sent.is_none())
+        {
+            busy = true;
+            let upto = tick.orders as usize;
+            if orders.len() < upto {
+                inbox.drain_delivered(tick.orders, &mut |d| orders.push(d));
+            }
+            for (h, r) in remotes.iter_mut().enumerate() {
+                // Only hosts that said hello, and each tick once.
+                let Some(r) = r else { continue };
+                if r.heard.is_none() || r.sent == Some(tick) {
+                    continue;
+                }
+                // A host that has not sent its x(0) yet gets the ticks before
+                // step 0 (the heartbeat), never a step.
+                let new_step = tick.command == protocol::Command::RUN
+                    && r.sent
+                        .is_none_or(|s| s.command != protocol::Command::RUN || s.step != tick.step);
+                let mut records = Out(tick.to_bytes());
+                for d in orders.iter().take(upto).skip(r.orders) {
+                    d.put(&mut records);
+                }
+                let states = if new_step {
+                    let mut states = Vec::with_capacity(r.boundary.len());
+                    for &j in &r.boundary {
+                        let s = readers[j].as_ref().map(|x| x.sample(tick.step));
+                        match s {
+                            Some(s) if s.step == tick.step => states.push((j as u32, s.x)),
+                            _ => {
+                                return Err(BridgeError::Plan(format!(
+                                    "agent {j}'s state of step {} is not on the coordinator's board \
+                                     at its tick",
+                                    tick.step
+                                )));
+                            }
+                        }
+                    }
+                    states
+                } else {
+                    Vec::new()
+                };
+                send(cx, link, h, Kind::Tick, tick.step, records.0, states)?;
+                if new_step {
+                    r.owes = Some(tick.step + 1);
+                }
+                r.sent = Some(tick);
+                r.orders = upto.max(r.orders);
+            }
+            last = tick;
+            if tick.command.ends() {
+                // Every host has it; frames are queued in order behind it.
+                std::thread::sleep(Duration::from_millis(50));
+                return Ok(());
+            }
+        }
+        for (h, r) in remotes.iter().enumerate() {
+            if let Some(Remote { heard: Some(t), .. }) = r
+                && t.elapsed() >= SILENCE
+            {
+                return Err(BridgeError::HostSilent {
+                    host: name(h),
+                    step: last.step,
+                    silent: t.elapsed().as_secs_f64(),
+                });
+            }
+        }
+        if !busy {
+            std::thread::sleep(nap);
+        }
+        nap = if busy {
+            NAP_MIN
+        } else {
+            (nap * 2).min(NAP_MAX)
+        };
+    }
+}
+
+fn send(
+    cx: &Context<'_>,
+    link: &impl Link,
+    to: usize,
+    kind: Kind,
+    step: u64,
+    records: Vec<u8>,
+    states: Vec<(u32, law::State)>,
+) -> Result<(), BridgeError> {
+    let f = Frame {
+        kind,
+        swarm: cx.swarm.to_string(),
+        layout: cx.hash,
+        step,
+        host: cx.me as u16,
+        dim: cx.dim,
+        records,
+        states,
+    };
+    let mut bytes = Vec::new();
+    frame::encode(&f, &mut bytes);
+    Ok(link.send(to, &bytes)?)
+}

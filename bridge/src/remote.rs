@@ -1,0 +1,385 @@
+//! The bridge of a host without the coordinator: it says hello to the hub
+//! until the plan comes, creates this host's boards from the plan's bytes,
+//! starts its agents (or waits for agents started here), and then, per step,
+//! writes what the hub sent — the orders, the other hosts' states its agents
+//! read, the tick — wakes its sleepers, waits for its agents' next states and
+//! sends them up. It refreshes this host's heartbeat only with the hub's
+//! ticks: when the hub falls silent, this host's agents stop by themselves,
+//! and so does the bridge, leaving nothing behind.
+
+use crate::frame::{self, Frame, Kind};
+use crate::link::Link;
+use crate::{BridgeError, Context, NAP_MAX, NAP_MIN, SILENCE, ended};
+use agent::protocol::wire::Wire;
+use agent::protocol::{self, AgentPlan, Command, Delivered, StateSample, SwarmInfo, Tick};
+use runtime::host::Host;
+use std::process::Child;
+use std::sync::atomic::AtomicUsize;
+use std::time::{Duration, Instant};
+
+/// How often a host says hello before the plan comes, and at least how often
+/// it sends anything at all while it idles (the hub's proof that it lives).
+pub const HELLO_PERIOD: Duration = Duration::from_millis(100);
+
+/// How this host's agents are started.
+#[derive(Debug, Clone)]
+pub struct Agents {
+    /// The agent binary; None: agents are started by someone else (`--join`).
+    pub bin: Option<std::path::PathBuf>,
+    /// How long to wait for the hub, and then for the agents.
+    pub join_timeout: Duration,
+}
+
+/// Runs this host's share of the swarm until the hub ends the run.
+pub fn run(
+    cx: &Context<'_>,
+    link: &impl Link,
+    agents: &Agents,
+    signal: &AtomicUsize,
+) -> Result<(), BridgeError> {
+    let plans = wait_for_plan(cx, link, agents.join_timeout, signal)?;
+    let layout = cx.layout;
+    let local: Vec<bool> = (0..layout.n)
+        .map(|i| layout.host_of(i) == Some(cx.me))
+        .collect();
+    let mut host = Host::create(cx.swarm, &plans, &local, protocol::BRIDGE_NODE)?;
+    let mut side = Side {
+        cx,
+        children: Vec::new(),
+        local: layout.hosts[cx.me].agents.clone(),
+        tick: Tick::INITIAL,
+    };
+    let result = side.serve(&mut host, link, agents, signal);
+    if let Err(e) = &result {
+        // Tell the hub why, if it still listens.
+        let _ = send(
+            cx,
+            link,
+            Kind::Fault,
+            side.tick.step,
+            e.to_string().into_bytes(),
+            Vec::new(),
+        );
+    }
+    side.stop(&mut host, result.is_ok());
+    result
+}
+
+/// Says hello until the hub answers with the plan (or refuses).
+fn wait_for_plan(
+    cx: &Context<'_>,
+    link: &impl Link,
+    timeout: Duration,
+    signal: &AtomicUsize,
+) -> Result<Vec<AgentPlan>, BridgeError> {
+    let start = Instant::now();
+    let hub = cx.layout.coordinator;
+    loop {
+        if let Some(s) = ended(signal) {
+            return Err(BridgeError::Signal(s));
+        }
+        if start.elapsed() >= timeout {
+            return Err(BridgeError::HubNeverAnswered {
+                hub: cx.layout.hosts[hub].name.clone(),
+                endpoint: cx.layout.hosts[hub].endpoint.to_string(),
+                waited: timeout.as_secs_f64(),
+            });
+        }
+        send(
+            cx,
+            link,
+            Kind::Hello,
+            protocol::NO_STEP,
+            Vec::new(),
+            Vec::new(),
+        )?;
+        if let Some(bytes) = link.recv(HELLO_PERIOD)? {
+            let f = frame::decode(&bytes, &cx.expect(&[Kind::Plan, Kind::Fault], hub)).map_err(
+                |e| BridgeError::Frame {
+                    from: cx.layout.hosts[hub].name.clone(),
+                    err: e,
+                },
+            )?;
+            if f.kind == Kind::Fault {
+                return Err(BridgeError::Refused {
+                    by: cx.layout.hosts[hub].name.clone(),
+                    why: String::from_utf8_lossy(&f.records).into_owned(),
+                });
+            }
+            return plans_of(cx, &f.records);
+        }
+    }
+}
+
+/// The swarm's facts and N plans, as the coordinator wrote them.
+fn plans_of(cx: &Context<'_>, records: &[u8]) -> Result<Vec<AgentPlan>, BridgeError> {
+    let bad = |why: String| BridgeError::Plan(why);
+    let (info, rest) = records.split_at_checked(SwarmInfo::SIZE).ok_or_else(|| {
+        bad(format!(
+            "{} bytes, not even the swarm's facts",
+            records.len()
+        ))
+    })?;
+    let info = SwarmInfo::from_bytes(info).map_err(|e| bad(e.to_string()))?;
+    if info.n_agents as usize != cx.layout.n || rest.len() != cx.layout.n * AgentPlan::SIZE {
+        return Err(bad(format!(
+            "the hub's plan is for {} agents in {} bytes; the hosts file has {}",
+            info.n_agents,
+            rest.len(),
+            cx.layout.n
+        )));
+    }
+    let plans: Vec<AgentPlan> = rest
+        .chunks_exact(AgentPlan::SIZE)
+        .map(AgentPlan::from_bytes)
+        .collect::<Result<_, _>>()
+        .map_err(|e| bad(e.to_string()))?;
+    for (i, p) in plans.iter().enumerate() {
+        if p.id as usize != i || p.dim as usize != cx.dim {
+            return Err(bad(format!(
+                "plan {i} is agent {}'s of dimension {} (expected agent {i}, dimension {})",
+                p.id, p.dim, cx.dim
+            )));
+        }
+    }
+    Ok(plans)
+}
+
+fn send(
+    cx: &Context<'_>,
+    link: &impl Link,
+    kind: Kind,
+    step: u64,
+    records: Vec<u8>,
+    states: Vec<(u32, law::State)>,
+) -> Result<(), BridgeError> {
+    let f = Frame {
+        kind,
+        swarm: cx.swarm.to_string(),
+        layout: cx.hash,
+        step,
+        host: cx.me as u16,
+        dim: cx.dim,
+        records,
+        states,
+    };
+    let mut bytes = Vec::new();
+    frame::encode(&f, &mut bytes);
+    Ok(link.send(cx.layout.coordinator, &bytes)?)
+}
+
+/// This host's side of the run.
+struct Side<'a> {
+    cx: &'a Context<'a>,
+    children: Vec<(usize, Child)>,
+    local: Vec<usize>,
+    tick: Tick,
+}
+
+impl Side<'_> {
+    fn serve(
+        &mut self,
+        host: &mut Host,
+        link: &impl Link,
+        agents: &Agents,
+        signal: &AtomicUsize,
+    ) -> Result<(), BridgeError> {
+        let cx = self.cx;
+        let hub = cx.layout.coordinator;
+        let hub_name = cx.layout.hosts[hub].name.clone();
+        // The writers of the agents that run elsewhere: this host's copy of
+        // their states is the bridge's to write.
+        let mut remote = Vec::new();
+        for i in (0..cx.layout.n).filter(|i| self.local.binary_search(i).is_err()) {
+            remote.push((i, host.writer(i)?));
+        }
+        if let Some(bin) = &agents.bin {
+            for &id in &self.local {
+                let child = runtime::swarm::spawn_agent(bin, cx.swarm, id, agents.join_timeout)
+                    .map_err(|err| BridgeError::Spawn {
+                        id,
+                        bin: bin.display().to_string(),
+                        err: err.to_string(),
+                    })?;
+                self.children.push((id, child));
+            }
+        }
+        // The tick before step 0 (the hub's heartbeats refresh it).
+        host.publish(self.tick);
+        let mut awaiting = Some(0u64);
+        let joined_by = Instant::now() + agents.join_timeout;
+        let (mut heard, mut sent, mut scanned) = (Instant::now(), Instant::now(), Instant::now());
+        let mut nap = NAP_MIN;
+        let mut delivered = 0u64;
+        let mut ran: Option<u64> = None;
+        loop {
+            if let Some(s) = ended(signal) {
+                return Err(BridgeError::Signal(s));
+            }
+            let mut busy = false;
+            if let Some(step) = awaiting {
+                let states: Option<Vec<(u32, law::State)>> = self
+                    .local
+                    .iter()
+                    .map(|&i| {
+                        let s = host.sample(i, step);
+                        (s.step == step).then_some((i as u32, s.x))
+                    })
+                    .collect();
+                if let Some(states) = states {
+                    send(cx, link, Kind::States, step, Vec::new(), states)?;
+                    sent = Instant::now();
+                    awaiting = None;
+                    busy = true;
+                } else if step == 0 && Instant::now() >= joined_by {
+                    let missing: Vec<usize> = self
+                        .local
+                        .iter()
+                        .copied()
+                        .filter(|&i| host.sample(i, 0).step != 0)
+                        .collect();
+                    return Err(BridgeError::AgentsNeverJoined {
+                        missing: runtime::swarm::abbreviate(&missing),
+                        waited: agents.join_timeout.as_secs_f64(),
+                    });
+                }
+            }
+            let wait = if busy { Duration::ZERO } else { nap };
+            if let Some(bytes) = link.recv(wait)? {
+                let f = frame::decode(
+                    &bytes,
+                    &cx.expect(&[Kind::Tick, Kind::Fault, Kind::Plan], hub),
+                )
+                .map_err(|err| BridgeError::Frame {
+                    from: hub_name.clone(),
+                    err,
+                })?;
+                heard = Instant::now();
+                busy = true;
+                if f.kind == Kind::Plan {
+                    // The answer to a hello sent while the first was on its way.
+                    continue;
+                }
+                if f.kind == Kind::Fault {
+                    return Err(BridgeError::Refused {
+                        by: hub_name.clone(),
+                        why: String::from_utf8_lossy(&f.records).into_owned(),
+                    });
+                }
+                let (tick, orders) = tick_of(&f.records).map_err(BridgeError::Plan)?;
+                if tick.step != f.step || tick.step < self.tick.step {
+                    return Err(BridgeError::Plan(format!(
+                        "a tick of step {} in a frame of step {} after step {}",
+                        tick.step, f.step, self.tick.step
+                    )));
+                }
+                for d in orders {
+                    if d.sequence == delivered {
+                        host.deliver(d);
+                        delivered += 1;
+                    }
+                }
+                for (agent, x) in &f.states {
+                    let at = remote.binary_search_by_key(&(*agent as usize), |(i, _)| *i);
+                    let Ok(at) = at else {
+                        return Err(BridgeError::Plan(format!(
+                            "the hub sent agent {agent}'s state, which runs on this host"
+                        )));
+                    };
+                    remote[at].1.publish(StateSample {
+                        step: f.step,
+                        x: *x,
+                    });
+                }
+                self.tick = tick;
+                host.publish(tick);
+                host.wake(tick);
+                if tick.command == Command::RUN && ran != Some(tick.step) {
+                    ran = Some(tick.step);
+                    awaiting = Some(tick.step + 1);
+                }
+                if tick.command.ends() {
+                    return if tick.command == Command::STOP {
+                        Ok(())
+                    } else {
+                        Err(BridgeError::Aborted { step: tick.step })
+                    };
+                }
+            }
+            if heard.elapsed() >= SILENCE {
+                return Err(BridgeError::HubSilent {
+                    hub: hub_name.clone(),
+                    step: self.tick.step,
+                    silent: heard.elapsed().as_secs_f64(),
+                });
+            }
+            if awaiting.is_none() && sent.elapsed() >= HELLO_PERIOD {
+                send(
+                    cx,
+                    link,
+                    Kind::Hello,
+                    self.tick.step,
+                    Vec::new(),
+                    Vec::new(),
+                )?;
+                sent = Instant::now();
+            }
+            if scanned.elapsed() >= HELLO_PERIOD {
+                scanned = Instant::now();
+                for (id, child) in &mut self.children {
+                    if let Ok(Some(status)) = child.try_wait() {
+                        return Err(BridgeError::AgentDied {
+                            id: *id,
+                            step: self.tick.step,
+                            status: status.to_string(),
+                        });
+                    }
+                }
+            }
+            nap = if busy {
+                NAP_MIN
+            } else {
+                (nap * 2).min(NAP_MAX)
+            };
+        }
+    }
+
+    /// Ends this host's agents (STOP when the run completed, ABORT otherwise),
+    /// reaps them, and removes this host's share of the swarm.
+    fn stop(&mut self, host: &mut Host, completed: bool) {
+        let last = Tick {
+            step: self.tick.step,
+            command: if completed {
+                Command::STOP
+            } else {
+                Command::ABORT
+            },
+            heartbeat: self.tick.heartbeat + 1,
+            ..self.tick
+        };
+        if host.is_open() && !self.tick.command.ends() {
+            host.publish(last);
+            host.wake(last);
+        }
+        runtime::swarm::reap(&mut self.children);
+        host.release();
+        host.remove_files();
+    }
+}
+
+/// The tick and the orders a tick frame's records hold.
+pub fn tick_of(records: &[u8]) -> Result<(Tick, Vec<Delivered>), String> {
+    let (tick, rest) = records
+        .split_at_checked(Tick::SIZE)
+        .ok_or_else(|| format!("a tick frame of {} record bytes", records.len()))?;
+    let tick = Tick::from_bytes(tick).map_err(|e| e.to_string())?;
+    if rest.len() % Delivered::SIZE != 0 {
+        return Err(format!("{} bytes of orders after the tick", rest.len()));
+    }
+    let orders = rest
+        .chunks_exact(Delivered::SIZE)
+        .map(Delivered::from_bytes)
+        .collect::<Result<_, _>>()
+        .map_err(|e| e.to_string())?;
+    Ok((tick, orders))
+}
