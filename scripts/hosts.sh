@@ -129,7 +129,8 @@ host() {
     exit $rc' sh "$@"
 }
 
-echo "== $hosts hosts: $(tr '\n' ' ' < "$hostsfile" | sed 's/\[\[host\]\]/;/g; s/  */ /g')"
+echo "== $hosts hosts (namespaces $(for i in $(seq 0 $((hosts - 1))); do printf '%s ' "$tag${letters[$i]}"; done| sed 's/ $//')):"
+for i in $(seq 0 $((hosts - 1))); do echo "   host ${letters[$i]}: agents ${ranges[$i]}"; done
 for i in $(seq 1 $((hosts - 1))); do
   host "$i" "$bin/bridge" "$scenario" --hosts "$hostsfile" --host "${letters[$i]}" \
     --agent-bin "$bin/agent" > "$work/bridge-$i.log" 2>&1 &

@@ -1,0 +1,109 @@
+//! One swarm across emulated hosts: `scripts/hosts.sh` runs the real binaries
+//! in network namespaces with private `/dev/shm` (so the only path between
+//! hosts is the network), and the run must equal the in-process reference bit
+//! for bit — the section 6.2 network over two hosts, and the section 6.3 story
+//! over three with the attacked agent on one host and the agents the defender
+//! grounds on another. Needs root for the namespaces: elsewhere it says why it
+//! did not run, and under CI (`CI=true`) it fails instead. Every namespace is
+//! gone afterwards.
+
+use grounding_swarm::workspace_bin;
+use std::process::Command;
+
+/// Whether namespaces can be made here; under CI they must be.
+fn emulation_possible() -> bool {
+    let root = Command::new("id")
+        .arg("-u")
+        .output()
+        .is_ok_and(|o| String::from_utf8_lossy(&o.stdout).trim() == "0");
+    if !root {
+        let why = "the emulated hosts need root (network namespaces, private /dev/shm)";
+        assert!(
+            std::env::var("CI").as_deref() != Ok("true"),
+            "{why}: CI runs as root"
+        );
+        eprintln!("hosts: not run: {why}");
+    }
+    root
+}
+
+/// Runs `scripts/hosts.sh` with `args` on the test build's binaries; returns
+/// its output after checking it passed, bit-equal, and left no namespace.
+fn emulate(scenario: &str, args: &[&str]) -> String {
+    let bin = workspace_bin("coordinator");
+    for other in ["agent", "attacker", "bridge"] {
+        workspace_bin(other);
+    }
+    let bin_dir = bin.parent().expect("the binaries' directory");
+    let out = std::env::temp_dir().join(format!("gs-hosts-{}-{scenario}", std::process::id()));
+    let run = Command::new("bash")
+        .arg(concat!(env!("CARGO_MANIFEST_DIR"), "/scripts/hosts.sh"))
+        .arg(format!(
+            "{}/scenarios/{scenario}.toml",
+            env!("CARGO_MANIFEST_DIR")
+        ))
+        .args(args)
+        .arg("--out")
+        .arg(out.join("run"))
+        .env("GROUNDING_SWARM_BIN_DIR", bin_dir)
+        .env("RUST_LOG", "warn")
+        .output()
+        .expect("running scripts/hosts.sh");
+    let text = format!(
+        "{}{}",
+        String::from_utf8_lossy(&run.stdout),
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let _ = std::fs::remove_dir_all(&out);
+    assert!(run.status.success(), "{scenario} {args:?}:\n{text}");
+    assert!(
+        text.contains("equal the in-process reference bit for bit"),
+        "{text}"
+    );
+    // The namespaces the script made, named on its first line, are gone.
+    let made: Vec<&str> = text
+        .lines()
+        .find_map(|l| l.split("(namespaces ").nth(1))
+        .and_then(|rest| rest.split(')').next())
+        .map(|names| names.split_whitespace().collect())
+        .unwrap_or_default();
+    assert!(!made.is_empty(), "the script names its namespaces: {text}");
+    let left = Command::new("ip")
+        .args(["netns", "list"])
+        .output()
+        .expect("ip netns list");
+    let left = String::from_utf8_lossy(&left.stdout);
+    for ns in made {
+        assert!(
+            !left.split_whitespace().any(|w| w == ns),
+            "namespace {ns} left behind"
+        );
+    }
+    text
+}
+
+#[test]
+fn the_section_6_2_network_across_two_hosts_equals_the_reference() {
+    if !emulation_possible() {
+        return;
+    }
+    let text = emulate("section-6-2", &["--hosts", "2"]);
+    // The grounding on host a is seen, and consensus is lost as on one host.
+    assert!(text.contains("identified  node 0"), "{text}");
+    assert!(text.contains("diverging"), "{text}");
+}
+
+#[test]
+fn the_section_6_3_story_across_three_hosts_equals_the_reference() {
+    if !emulation_possible() {
+        return;
+    }
+    // Node 0 (attacked) on host b, nodes 6 and 7 (grounded by the defender) on
+    // host c, the coordinator's host a between them.
+    let text = emulate(
+        "section-6-3-two-more",
+        &["--hosts", "3", "--split", "1-5,8-13;0,14-19;6-7"],
+    );
+    assert!(text.contains("grounded [7, 6]"), "{text}");
+    assert!(text.contains("recovered   yes"), "{text}");
+}
