@@ -7,12 +7,18 @@
 # in-process reference bit for bit, and every namespace, link and file is
 # removed afterwards, also when something fails.
 #
-#   scripts/hosts.sh SCENARIO [--hosts 2|3] [--split "0-9;10-19"] [--out DIR]
+#   scripts/hosts.sh SCENARIO [--hosts 2|3] [--split "0-9;10-19"] [--out DIR] [--fault F]
 #
 #   --hosts N    hosts to emulate (default 2); agents split evenly, in order
 #   --split S    which agents run where, one range list per host, ';' between
 #   --out DIR    the run directory (default runs/hosts/<scenario>); the
 #                reference goes to DIR.reference, the hosts file to DIR.hosts.toml
+#   --fault F    first a run with a fault on host b — kill-bridge (SIGKILL its
+#                bridge mid-run), link-down (its veth down mid-run), no-join
+#                (its bridge never starts), other-scenario (its bridge is given
+#                another scenario) — which must end within 5 s with exit 1
+#                naming host b (and the step), host b's agents gone within 5 s;
+#                then the normal run on the same hosts, which must start clean
 #
 # Set GROUNDING_SWARM_BIN_DIR to use already built binaries instead of building.
 set -euo pipefail
@@ -22,11 +28,13 @@ scenario=""
 hosts=2
 split=""
 out=""
+fault=none
 while [ $# -gt 0 ]; do
   case "$1" in
     --hosts) hosts="${2:?--hosts needs a number}"; shift 2 ;;
     --split) split="${2:?--split needs ranges}"; shift 2 ;;
     --out) out="${2:?--out needs a directory}"; shift 2 ;;
+    --fault) fault="${2:?--fault needs a kind}"; shift 2 ;;
     -h|--help) sed -n '2,/^set -/p' "$0" | sed '$d' | sed 's/^# \{0,1\}//'; exit 0 ;;
     -*) echo "$script: unknown option $1" >&2; exit 2 ;;
     *) [ -z "$scenario" ] || { echo "$script: one scenario only" >&2; exit 2; }; scenario="$1"; shift ;;
@@ -35,6 +43,8 @@ done
 [ -n "$scenario" ] || { echo "$script: give a scenario file" >&2; exit 2; }
 [ -f "$scenario" ] || { echo "$script: $scenario: no such file" >&2; exit 2; }
 case "$hosts" in 2|3) ;; *) echo "$script: --hosts is 2 or 3" >&2; exit 2 ;; esac
+case "$fault" in none|kill-bridge|link-down|no-join|other-scenario) ;;
+  *) echo "$script: --fault is kill-bridge, link-down, no-join or other-scenario" >&2; exit 2 ;; esac
 if [ "$(id -u)" != 0 ]; then
   echo "$script: needs root (network namespaces and private /dev/shm mounts)" >&2
   exit 2
@@ -62,6 +72,7 @@ tag="gs$$"
 letters=(a b c)
 work="$(mktemp -d)"
 declare -a pids=()
+declare -a mounted=()
 cleanup() {
   local rc=$?
   for p in "${pids[@]:-}"; do [ -n "$p" ] && kill "$p" 2>/dev/null || true; done
@@ -73,6 +84,7 @@ cleanup() {
       ip netns del "$ns" 2>/dev/null || true
     fi
   done
+  for m in "${mounted[@]:-}"; do [ -n "$m" ] && umount "$m" 2>/dev/null || true; done
   rm -rf "$work"
   exit $rc
 }
@@ -118,42 +130,137 @@ for i in $(seq 1 $((hosts - 1))); do
   ip -n "$ns" link set "w$tag$i" up
 done
 
-# host I CMD...: runs CMD on host I (its namespace, its own /dev/shm), then
-# writes what that /dev/shm still holds to $work/left-I.
+# Each host's /dev/shm: a tmpfs of its own that lives as long as the host, so
+# what a faulted run leaves there is still there for the next run to clean.
+for i in $(seq 0 $((hosts - 1))); do
+  mkdir -p "$work/shm-$i"
+  mount -t tmpfs -o size=512m,mode=1777 tmpfs "$work/shm-$i"
+  mounted+=("$work/shm-$i")
+done
+
+# host I CMD...: runs CMD on host I: in its namespace, with its /dev/shm.
 host() {
   local i="$1"; shift
   ip netns exec "$tag${letters[$i]}" unshare -m --propagation private sh -c '
-    mount -t tmpfs -o size=512m,mode=1777 tmpfs /dev/shm || exit 97
-    "$@"; rc=$?
-    ls -A /dev/shm > "'"$work"'/left-'"$i"'"
-    exit $rc' sh "$@"
+    mount --bind "$0" /dev/shm || exit 97
+    exec "$@"' "$work/shm-$i" "$@"
+}
+
+now() { date +%s.%N; }
+# procs I NAME: how many processes called NAME run on host I.
+procs() {
+  local c=0 p
+  for p in $(ip netns pids "$tag${letters[$1]}" 2>/dev/null); do
+    [ "$(cat "/proc/$p/comm" 2>/dev/null)" = "$2" ] && c=$((c + 1))
+  done
+  echo "$c"
+}
+
+# run FAULT: one run across the hosts (FAULT none, kill-bridge, link-down,
+# no-join or other-scenario); sets $rc (the coordinator's exit) and, for a
+# fault, $took (seconds from the fault to the coordinator's exit) and $gone
+# (seconds from the fault until host b ran no agent).
+run() {
+  local fault="$1" i bscenario="$scenario" extra=()
+  pids=()
+  if [ "$fault" = other-scenario ]; then
+    bscenario="$work/other.toml"
+    { cat "$scenario"; echo "# another scenario: its text differs"; } > "$bscenario"
+  fi
+  [ "$fault" = none ] || extra=(--rate 100 --join-timeout 3)
+  for i in $(seq 1 $((hosts - 1))); do
+    local s="$scenario"; [ "$i" = 1 ] && s="$bscenario"
+    if [ "$fault" = no-join ] && [ "$i" = 1 ]; then pids+=(""); continue; fi
+    host "$i" "$bin/bridge" "$s" --hosts "$hostsfile" --host "${letters[$i]}" \
+      --agent-bin "$bin/agent" > "$work/bridge-$i.log" 2>&1 &
+    pids+=($!)
+  done
+  local t0; t0=$(now)
+  host 0 env GROUNDING_SWARM_BRIDGE="$bin/bridge" \
+    "$bin/coordinator" run "$scenario" --hosts "$hostsfile" --out "$out" --force \
+    --agent-bin "$bin/agent" --attacker-bin "$bin/attacker" "${extra[@]}" \
+    > "$work/coordinator.out" 2> "$work/coordinator.err" &
+  local coordinator=$!
+  local at="$t0"
+  case "$fault" in
+    kill-bridge|link-down)
+      # Into the run: x(0) joined and stepping at 100 steps per second.
+      sleep 1.5
+      at=$(now)
+      if [ "$fault" = kill-bridge ]; then
+        for p in $(ip netns pids "${tag}b"); do
+          [ "$(cat "/proc/$p/comm" 2>/dev/null)" = bridge ] && kill -KILL "$p"
+        done
+      else
+        ip -n "${tag}b" link set "w${tag}1" down
+      fi
+      # Host b's agents stop by themselves once nobody refreshes their heartbeat.
+      gone=""
+      while [ -z "$gone" ]; do
+        if [ "$(procs 1 agent)" = 0 ]; then gone=$(awk -v a="$at" -v b="$(now)" 'BEGIN { printf "%.1f", b - a }'); fi
+        awk -v a="$at" -v b="$(now)" 'BEGIN { exit !(b - a > 10) }' && gone=never
+        sleep 0.05
+      done
+      ;;
+  esac
+  rc=0; wait "$coordinator" || rc=$?
+  took=$(awk -v a="$at" -v b="$(now)" 'BEGIN { printf "%.1f", b - a }')
+  sed 's/^/  /' "$work/coordinator.out"
+  for i in $(seq 1 $((hosts - 1))); do
+    local p="${pids[$((i - 1))]}" brc=0
+    [ -n "$p" ] || continue
+    wait "$p" || brc=$?
+    pids[$((i - 1))]=""
+    if [ "$brc" != 0 ] && [ "$fault" = none ]; then
+      echo "  bridge of host ${letters[$i]} exited $brc:"; sed 's/^/    /' "$work/bridge-$i.log"
+      rc=1
+    fi
+  done
+  [ "$fault" = link-down ] && ip -n "${tag}b" link set "w${tag}1" up
+  return 0
+}
+
+# shm_clean WHEN: every host's /dev/shm is empty.
+shm_clean() {
+  for i in $(seq 0 $((hosts - 1))); do
+    local left; left=$(ls -A "$work/shm-$i")
+    [ -z "$left" ] || fail "$1: host ${letters[$i]}'s /dev/shm still holds: $(echo $left)"
+  done
 }
 
 echo "== $hosts hosts (namespaces $(for i in $(seq 0 $((hosts - 1))); do printf '%s ' "$tag${letters[$i]}"; done| sed 's/ $//')):"
 for i in $(seq 0 $((hosts - 1))); do echo "   host ${letters[$i]}: agents ${ranges[$i]}"; done
-for i in $(seq 1 $((hosts - 1))); do
-  host "$i" "$bin/bridge" "$scenario" --hosts "$hostsfile" --host "${letters[$i]}" \
-    --agent-bin "$bin/agent" > "$work/bridge-$i.log" 2>&1 &
-  pids+=($!)
-done
-rc=0
-host 0 env GROUNDING_SWARM_BRIDGE="$bin/bridge" \
-  "$bin/coordinator" run "$scenario" --hosts "$hostsfile" --out "$out" --force \
-  --agent-bin "$bin/agent" --attacker-bin "$bin/attacker" | sed 's/^/  /' || rc=$?
-for i in $(seq 1 $((hosts - 1))); do
-  brc=0; wait "${pids[$((i - 1))]}" || brc=$?
-  pids[$((i - 1))]=""
-  if [ "$brc" != 0 ]; then
-    echo "  bridge of host ${letters[$i]} exited $brc:"; sed 's/^/    /' "$work/bridge-$i.log"
-    rc=1
-  fi
-done
-[ "$rc" = 0 ] || fail "the swarm across $hosts hosts failed (exit $rc)"
-for i in $(seq 0 $((hosts - 1))); do
-  if [ -s "$work/left-$i" ]; then
-    fail "host ${letters[$i]}'s /dev/shm still holds: $(tr '\n' ' ' < "$work/left-$i")"
-  fi
-done
+if [ "$fault" != none ]; then
+  run "$fault"
+  said=$(grep -v '^\s*$' "$work/coordinator.err" | tail -n 1)
+  echo "  fault $fault: the coordinator exited $rc after ${took} s: $said"
+  [ -z "${GS_HOSTS_DEBUG:-}" ] || cat "$work/coordinator.err" "$work"/bridge-*.log >&2
+  [ "$rc" = 1 ] || fail "fault $fault: the coordinator exited $rc, not 1"
+  awk -v t="$took" 'BEGIN { exit !(t <= 5) }' || fail "fault $fault: the coordinator took $took s to exit (5 s allowed)"
+  case "$fault" in
+    kill-bridge|link-down)
+      echo "  fault $fault: host b's agents gone after $gone s"
+      [ "$gone" != never ] && awk -v t="$gone" 'BEGIN { exit !(t <= 5) }' ||
+        fail "fault $fault: host b's agents still ran $gone s after the fault (5 s allowed)"
+      grep -q 'host "b"' <<< "$said" || fail "fault $fault: the coordinator's error does not name host b: $said"
+      grep -qE 'step [0-9]+' <<< "$said" || fail "fault $fault: the coordinator's error names no step: $said"
+      ;;
+    no-join) grep -q 'host "b"' <<< "$said" || fail "fault no-join: the error does not name host b: $said" ;;
+    other-scenario)
+      grep -q 'another hosts file or scenario' <<< "$said" || fail "fault other-scenario: not refused by name: $said"
+      grep -q 'host b' <<< "$said" || fail "fault other-scenario: the error does not name host b: $said"
+      ;;
+  esac
+  for i in $(seq 0 $((hosts - 1))); do
+    for p in agent bridge coordinator; do
+      [ "$(procs "$i" "$p")" = 0 ] || fail "fault $fault: a $p still runs on host ${letters[$i]}"
+    done
+  done
+  echo "  the next run of the same name, on the same hosts:"
+fi
+run none
+[ "$rc" = 0 ] || { cat "$work/coordinator.err" >&2; fail "the swarm across $hosts hosts failed (exit $rc)"; }
+shm_clean "after the run"
 "$bin/coordinator" simulate "$scenario" --out "$out.reference" --force >/dev/null
 if cmp -s "$out/trajectories.csv" "$out.reference/trajectories.csv"; then
   echo "  trajectories across $hosts hosts equal the in-process reference bit for bit"

@@ -3,9 +3,14 @@
 //! hosts is the network), and the run must equal the in-process reference bit
 //! for bit — the section 6.2 network over two hosts, and the section 6.3 story
 //! over three with the attacked agent on one host and the agents the defender
-//! grounds on another. Needs root for the namespaces: elsewhere it says why it
-//! did not run, and under CI (`CI=true`) it fails instead. Every namespace is
-//! gone afterwards.
+//! grounds on another. And the faults, each on host b of two: its bridge
+//! SIGKILLed mid-run, its link cut, a host that never joins, a host started
+//! with another scenario — the coordinator exits 1 within 5 s naming the host
+//! (and the step), host b's agents are gone within 5 s, and the next run of
+//! the same name on the same hosts (their /dev/shm kept) starts clean and
+//! ends bit-equal with nothing left. Needs root for the namespaces: elsewhere
+//! it says why it did not run, and under CI (`CI=true`) it fails instead.
+//! Every namespace is gone afterwards.
 
 use grounding_swarm::workspace_bin;
 use std::process::Command;
@@ -35,7 +40,11 @@ fn emulate(scenario: &str, args: &[&str]) -> String {
         workspace_bin(other);
     }
     let bin_dir = bin.parent().expect("the binaries' directory");
-    let out = std::env::temp_dir().join(format!("gs-hosts-{}-{scenario}", std::process::id()));
+    let tag = args
+        .join("")
+        .replace(|c: char| !c.is_ascii_alphanumeric(), "");
+    let out =
+        std::env::temp_dir().join(format!("gs-hosts-{}-{scenario}-{tag}", std::process::id()));
     let run = Command::new("bash")
         .arg(concat!(env!("CARGO_MANIFEST_DIR"), "/scripts/hosts.sh"))
         .arg(format!(
@@ -106,4 +115,58 @@ fn the_section_6_3_story_across_three_hosts_equals_the_reference() {
     );
     assert!(text.contains("grounded [7, 6]"), "{text}");
     assert!(text.contains("recovered   yes"), "{text}");
+}
+
+/// A fault on host b of the section 6.2 network over two hosts; the script
+/// checks the exit, its time, the names and the clean next run; returns the
+/// line that reports the coordinator's exit.
+fn fault(kind: &str) -> String {
+    let text = emulate("section-6-2", &["--hosts", "2", "--fault", kind]);
+    let line = text
+        .lines()
+        .find(|l| l.contains(&format!("fault {kind}: the coordinator exited 1")))
+        .unwrap_or_else(|| panic!("no report of the fault: {text}"))
+        .to_string();
+    assert!(text.contains("the next run of the same name"), "{text}");
+    line
+}
+
+#[test]
+fn a_bridge_killed_mid_run_ends_the_run_naming_its_host_and_step() {
+    if !emulation_possible() {
+        return;
+    }
+    let line = fault("kill-bridge");
+    assert!(line.contains("host \"b\" is silent since step"), "{line}");
+}
+
+#[test]
+fn a_link_cut_mid_run_ends_the_run_naming_the_host_and_step() {
+    if !emulation_possible() {
+        return;
+    }
+    let line = fault("link-down");
+    assert!(line.contains("host \"b\" is silent since step"), "{line}");
+}
+
+#[test]
+fn a_host_that_never_joins_is_named_by_the_join_timeout() {
+    if !emulation_possible() {
+        return;
+    }
+    let line = fault("no-join");
+    assert!(line.contains("(host \"b\") did not join within"), "{line}");
+}
+
+#[test]
+fn a_host_started_with_another_scenario_is_refused_by_name() {
+    if !emulation_possible() {
+        return;
+    }
+    let line = fault("other-scenario");
+    assert!(
+        line.contains("a frame from host b: layout hash")
+            && line.contains("another hosts file or scenario"),
+        "{line}"
+    );
 }

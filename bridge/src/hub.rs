@@ -112,6 +112,7 @@ pub fn run(cx: &Context<'_>, link: &impl Link, signal: &AtomicUsize) -> Result<(
     let mut beat = (last.heartbeat, Instant::now());
     let mut nap = NAP_MIN;
     let name = |h: usize| layout.hosts[h].name.clone();
+    let watchdog = crate::Watchdog::start(layout, cx.me);
     loop {
         if let Some(s) = ended(signal) {
             return Err(BridgeError::Signal(s));
@@ -151,6 +152,7 @@ pub fn run(cx: &Context<'_>, link: &impl Link, signal: &AtomicUsize) -> Result<(
                 )));
             };
             r.heard = Some(Instant::now());
+            watchdog.heard(h);
             match f.kind {
                 Kind::Hello if f.step == protocol::NO_STEP => {
                     // It has no plan yet (or lost it): send it, and from then
@@ -257,6 +259,7 @@ pub fn run(cx: &Context<'_>, link: &impl Link, signal: &AtomicUsize) -> Result<(
                 r.orders = upto.max(r.orders);
             }
             last = tick;
+            watchdog.at(tick.step);
             if tick.command.ends() {
                 // Every host has it; frames are queued in order behind it.
                 std::thread::sleep(Duration::from_millis(50));
@@ -306,5 +309,14 @@ fn send(
     };
     let mut bytes = Vec::new();
     frame::encode(&f, &mut bytes);
-    Ok(link.send(to, &bytes)?)
+    let t = Instant::now();
+    link.send(to, &bytes)?;
+    if t.elapsed() >= Duration::from_millis(100) {
+        tracing::warn!(
+            host = %cx.layout.hosts[to].name,
+            ms = t.elapsed().as_millis() as u64,
+            "a send to the host blocked"
+        );
+    }
+    Ok(())
 }

@@ -82,6 +82,66 @@ impl Context<'_> {
     }
 }
 
+/// Watches, from a thread of its own, when each host was last heard: a send
+/// that blocks on a dead link (zenoh's blocking congestion control waits for
+/// the link) must not keep the silence from being seen. When a host it
+/// watches is silent for [`SILENCE`], it says so on stderr as the bridge's
+/// error and ends the process with exit 1.
+pub struct Watchdog {
+    start: std::time::Instant,
+    /// Milliseconds since `start` when each host was last heard; 0: not watched.
+    heard: Vec<std::sync::atomic::AtomicU64>,
+    step: std::sync::atomic::AtomicU64,
+}
+
+impl Watchdog {
+    /// A watchdog of `hosts` hosts (none watched yet), running on a thread
+    /// that speaks for host `me` of `layout`.
+    pub fn start(layout: &Layout, me: usize) -> std::sync::Arc<Watchdog> {
+        let w = std::sync::Arc::new(Watchdog {
+            start: std::time::Instant::now(),
+            heard: (0..layout.hosts.len())
+                .map(|_| std::sync::atomic::AtomicU64::new(0))
+                .collect(),
+            step: std::sync::atomic::AtomicU64::new(0),
+        });
+        let names: Vec<String> = layout.hosts.iter().map(|h| h.name.clone()).collect();
+        let watch = std::sync::Arc::clone(&w);
+        std::thread::spawn(move || {
+            loop {
+                std::thread::sleep(Duration::from_millis(50));
+                let now = watch.start.elapsed().as_millis() as u64;
+                for (h, at) in watch.heard.iter().enumerate() {
+                    let at = at.load(Ordering::Relaxed);
+                    if at != 0 && now.saturating_sub(at) >= SILENCE.as_millis() as u64 {
+                        let e = BridgeError::HostSilent {
+                            host: names[h].clone(),
+                            step: watch.step.load(Ordering::Relaxed),
+                            silent: (now - at) as f64 / 1000.0,
+                        };
+                        eprintln!("bridge: host {}: error: {e}", names[me]);
+                        std::process::exit(1);
+                    }
+                }
+            }
+        });
+        w
+    }
+
+    /// Host `h` was heard now (and is watched from now on).
+    pub fn heard(&self, h: usize) {
+        let now = (self.start.elapsed().as_millis() as u64).max(1);
+        if let Some(a) = self.heard.get(h) {
+            a.store(now, Ordering::Relaxed);
+        }
+    }
+
+    /// The step the run is at, for the error.
+    pub fn at(&self, step: u64) {
+        self.step.store(step, Ordering::Relaxed);
+    }
+}
+
 /// The signal that asked this process to stop, if one did.
 pub fn ended(signal: &AtomicUsize) -> Option<i32> {
     match signal.load(Ordering::Relaxed) {
