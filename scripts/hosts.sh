@@ -13,6 +13,10 @@
 #   --split S    which agents run where, one range list per host, ';' between
 #   --out DIR    the run directory (default runs/hosts/<scenario>); the
 #                reference goes to DIR.reference, the hosts file to DIR.hosts.toml
+#   --tls        TLS with mutual certificates between the hosts
+#                (scripts/tls-credentials.sh makes a throw-away CA and a pair
+#                per host); --intruder also runs a zenoh peer without a
+#                certificate that tries to inject states and ticks
 #   --fault F    first a run with a fault on host b — kill-bridge (SIGKILL its
 #                bridge mid-run), link-down (its veth down mid-run), no-join
 #                (its bridge never starts), other-scenario (its bridge is given
@@ -29,12 +33,16 @@ hosts=2
 split=""
 out=""
 fault=none
+tls=0
+intruder=0
 while [ $# -gt 0 ]; do
   case "$1" in
     --hosts) hosts="${2:?--hosts needs a number}"; shift 2 ;;
     --split) split="${2:?--split needs ranges}"; shift 2 ;;
     --out) out="${2:?--out needs a directory}"; shift 2 ;;
     --fault) fault="${2:?--fault needs a kind}"; shift 2 ;;
+    --tls) tls=1; shift ;;
+    --intruder) intruder=1; shift ;;
     -h|--help) sed -n '2,/^set -/p' "$0" | sed '$d' | sed 's/^# \{0,1\}//'; exit 0 ;;
     -*) echo "$script: unknown option $1" >&2; exit 2 ;;
     *) [ -z "$scenario" ] || { echo "$script: one scenario only" >&2; exit 2; }; scenario="$1"; shift ;;
@@ -57,6 +65,8 @@ build
 cargo_bridge() {
   if [ -z "${GROUNDING_SWARM_BIN_DIR:-}" ]; then
     cargo build --release --quiet -p bridge --manifest-path "$root/Cargo.toml"
+    [ "$intruder" = 0 ] || cargo build --release --quiet -p bridge --example intruder \
+      --manifest-path "$root/Cargo.toml"
   fi
 }
 cargo_bridge
@@ -102,13 +112,25 @@ if [ -z "$split" ]; then
 fi
 IFS=';' read -r -a ranges <<< "$split"
 [ "${#ranges[@]}" = "$hosts" ] || { echo "$script: --split names ${#ranges[@]} hosts, --hosts says $hosts" >&2; exit 2; }
-proto=tcp
+proto=tcp; [ "$tls" = 0 ] || proto=tls
+[ "$intruder" = 0 ] || [ "$tls" = 1 ] || { echo "$script: --intruder needs --tls" >&2; exit 2; }
 hostsfile="$out.hosts.toml"
-: > "$hostsfile"
+# Without --tls the hosts talk unauthenticated: fine between namespaces
+# nobody else reaches, and said so.
+if [ "$tls" = 0 ]; then echo "insecure = true" > "$hostsfile"; else : > "$hostsfile"; fi
 for i in $(seq 0 $((hosts - 1))); do
   printf '[[host]]\nname = "%s"\nagents = "%s"\nendpoint = "%s/10.201.0.%d:7447"\n\n' \
     "${letters[$i]}" "${ranges[$i]}" "$proto" $((i + 1)) >> "$hostsfile"
 done
+
+# TLS: a throw-away CA and a pair per host, in the scratch directory.
+tlsargs=()
+tlsenv=()
+if [ "$tls" = 1 ]; then
+  "$root/scripts/tls-credentials.sh" "$work/tls" "${letters[@]:0:$hosts}" >/dev/null
+  tlsargs=(--tls-dir "$work/tls")
+  tlsenv=(GROUNDING_SWARM_TLS_DIR="$work/tls")
+fi
 
 # The hosts: namespaces, a bridge in the first, a veth from each other to it.
 for i in $(seq 0 $((hosts - 1))); do
@@ -172,16 +194,24 @@ run() {
     local s="$scenario"; [ "$i" = 1 ] && s="$bscenario"
     if [ "$fault" = no-join ] && [ "$i" = 1 ]; then pids+=(""); continue; fi
     host "$i" "$bin/bridge" "$s" --hosts "$hostsfile" --host "${letters[$i]}" \
-      --agent-bin "$bin/agent" > "$work/bridge-$i.log" 2>&1 &
+      --agent-bin "$bin/agent" "${tlsargs[@]}" > "$work/bridge-$i.log" 2>&1 &
     pids+=($!)
   done
   local t0; t0=$(now)
-  host 0 env GROUNDING_SWARM_BRIDGE="$bin/bridge" \
+  host 0 env GROUNDING_SWARM_BRIDGE="$bin/bridge" "${tlsenv[@]}" \
     "$bin/coordinator" run "$scenario" --hosts "$hostsfile" --out "$out" --force \
     --agent-bin "$bin/agent" --attacker-bin "$bin/attacker" "${extra[@]}" \
     > "$work/coordinator.out" 2> "$work/coordinator.err" &
   local coordinator=$!
   local at="$t0"
+  if [ "$fault" = none ] && [ "$intruder" = 1 ]; then
+    # From host b's network, without credentials: forged states for the hub,
+    # forged ticks for host b.
+    local intruder_bin="$bin/intruder"; [ -x "$intruder_bin" ] || intruder_bin="$bin/examples/intruder"
+    ip netns exec "${tag}b" "$intruder_bin" "$name" b "tls/10.201.0.1:7447" 2 "$work/tls/ca.pem" \
+      > "$work/intruder.out" 2> "$work/intruder.err" || true
+    sed 's/^/  /' "$work/intruder.out"
+  fi
   case "$fault" in
     kill-bridge|link-down)
       # Into the run: x(0) joined and stepping at 100 steps per second.
@@ -260,6 +290,14 @@ if [ "$fault" != none ]; then
 fi
 run none
 [ "$rc" = 0 ] || { cat "$work/coordinator.err" >&2; fail "the swarm across $hosts hosts failed (exit $rc)"; }
+[ -z "${GS_HOSTS_DEBUG:-}" ] || cat "$work/coordinator.err" "$work"/bridge-*.log "$work"/intruder.* >&2
+if [ "$intruder" = 1 ]; then
+  grep -q ', 0 peers reached' "$work/intruder.out" || fail "the intruder reached a host: $(cat "$work/intruder.out")"
+  # zenoh logs a refused peer at the hub (its words: "peer sent no certificates").
+  refused=$(grep -c 'zenoh_link_tls.*\(no certificates\|Can not accept\)' "$work/coordinator.err" || true)
+  echo "  the hub refused $refused TLS connection(s) without a certificate (logged)"
+  [ "$refused" -gt 0 ] || fail "the hub's log shows no refused connection"
+fi
 shm_clean "after the run"
 "$bin/coordinator" simulate "$scenario" --out "$out.reference" --force >/dev/null
 if cmp -s "$out/trajectories.csv" "$out.reference/trajectories.csv"; then

@@ -10,7 +10,9 @@
 //! the same name on the same hosts (their /dev/shm kept) starts clean and
 //! ends bit-equal with nothing left. Needs root for the namespaces: elsewhere
 //! it says why it did not run, and under CI (`CI=true`) it fails instead.
-//! Every namespace is gone afterwards.
+//! With TLS and mutual certificates, a zenoh peer without a certificate
+//! reaches no host and injects nothing (the run stays bit-equal), and the
+//! hub's log shows it refused. Every namespace is gone afterwards.
 
 use grounding_swarm::workspace_bin;
 use std::process::Command;
@@ -169,4 +171,17 @@ fn a_host_started_with_another_scenario_is_refused_by_name() {
             && line.contains("another hosts file or scenario"),
         "{line}"
     );
+}
+
+#[test]
+fn with_tls_a_peer_without_a_certificate_injects_nothing_and_is_logged() {
+    if !emulation_possible() {
+        return;
+    }
+    // Mutual certificates between the hosts; from host b's network a zenoh
+    // peer that trusts the swarm's CA but has no certificate publishes forged
+    // states and ticks on the swarm's keys throughout the run.
+    let text = emulate("section-6-2", &["--hosts", "2", "--tls", "--intruder"]);
+    assert!(text.contains(", 0 peers reached"), "{text}");
+    assert!(text.contains("the hub refused"), "{text}");
 }

@@ -41,16 +41,21 @@ struct Cli {
     /// Seconds to wait for the coordinator's host, then for this host's agents.
     #[arg(long, default_value_t = 30.0)]
     join_timeout: f64,
-    /// A directory with `ca.pem`, `<host>.pem` and `<host>.key`: TLS with
-    /// mutual certificates (the hosts file's endpoints then say tls/).
-    #[arg(long)]
+    /// A directory with `ca.pem`, `<host>.pem` and `<host>.key`
+    /// (`scripts/tls-credentials.sh` makes them): TLS with mutual
+    /// certificates (the hosts file's endpoints then say tls/).
+    #[arg(long, env = "GROUNDING_SWARM_TLS_DIR")]
     tls_dir: Option<PathBuf>,
 }
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    // zenoh warns of what this project chose (no gossip: the star needs none).
-    agent::cli::init_stderr_logging_with("warn,zenoh=error");
+    // zenoh warns of what this project chose (no gossip: the star needs none;
+    // no name check: hosts are IP addresses); a TLS peer refused for want of
+    // a certificate is logged.
+    agent::cli::init_stderr_logging_with(
+        "warn,zenoh=error,zenoh_link_tls=error,zenoh_link_tls::unicast=debug",
+    );
     let signal = Arc::new(AtomicUsize::new(0));
     for sig in [
         signal_hook::consts::SIGINT,

@@ -23,7 +23,7 @@ fn bad_input_is_refused_by_name_with_exit_2() {
     let hosts = dir.join("hosts.toml");
     std::fs::write(
         &hosts,
-        "[[host]]\nname = \"a\"\nagents = \"0-9\"\nendpoint = \"tcp/127.0.0.1:17447\"\n\
+        "insecure = true\n[[host]]\nname = \"a\"\nagents = \"0-9\"\nendpoint = \"tcp/127.0.0.1:17447\"\n\
          [[host]]\nname = \"b\"\nagents = \"10-19\"\nendpoint = \"tcp/127.0.0.1:17448\"\n",
     )
     .expect("write");
@@ -37,12 +37,21 @@ fn bad_input_is_refused_by_name_with_exit_2() {
     // Agents 10-19 on no host: the layout is checked against the scenario's N.
     std::fs::write(
         &hosts,
-        "[[host]]\nname = \"a\"\nagents = \"0-9\"\nendpoint = \"tcp/127.0.0.1:17447\"\n",
+        "insecure = true\n[[host]]\nname = \"a\"\nagents = \"0-9\"\nendpoint = \"tcp/127.0.0.1:17447\"\n",
     )
     .expect("write");
     let (code, err) = bridge(&[scenario, "--hosts", h, "--host", "a"]);
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("agent 10 of 20 is on no host"), "{err}");
+    // Unauthenticated unless the file says so.
+    std::fs::write(
+        &hosts,
+        "[[host]]\nname = \"a\"\nagents = \"0-19\"\nendpoint = \"tcp/127.0.0.1:17447\"\n",
+    )
+    .expect("write");
+    let (code, err) = bridge(&[scenario, "--hosts", h, "--host", "a"]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("unauthenticated"), "{err}");
     let (code, err) = bridge(&["/nonexistent-scenario.toml", "--hosts", h, "--host", "a"]);
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("nonexistent-scenario.toml"), "{err}");

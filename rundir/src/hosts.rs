@@ -4,6 +4,7 @@
 //! every frame, so hosts started with different files refuse each other.
 //!
 //! ```toml
+//! insecure = true                  # tcp/ endpoints: only where nobody else reaches the network
 //! [[host]]
 //! name = "a"                       # holds the coordinator (the first, unless one says coordinator = true)
 //! agents = "0-9"
@@ -46,6 +47,10 @@ pub enum HostsError {
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct File {
+    /// tcp/ endpoints: the swarm unauthenticated, for a network nobody else
+    /// reaches (the emulated hosts of one machine).
+    #[serde(default)]
+    insecure: bool,
     host: Vec<HostSpec>,
 }
 
@@ -153,6 +158,8 @@ pub struct Layout {
     pub coordinator: usize,
     /// N.
     pub n: usize,
+    /// Whether the hosts talk unauthenticated (tcp/ endpoints).
+    pub insecure: bool,
 }
 
 impl Layout {
@@ -224,6 +231,29 @@ impl Layout {
                 "agent {a} of {n} is on no host (every agent runs on exactly one)"
             )));
         }
+        // Peers authenticate unless the file says they need not.
+        let tls = hosts
+            .iter()
+            .filter(|h| h.endpoint.protocol == "tls")
+            .count();
+        if tls != 0 && tls != hosts.len() {
+            return Err(HostsError::Layout(
+                "the endpoints mix tcp/ and tls/: every host uses one protocol".into(),
+            ));
+        }
+        if tls == 0 && !file.insecure {
+            return Err(HostsError::Layout(
+                "tcp/ endpoints carry the swarm unauthenticated: use tls/ endpoints with mutual \
+                 certificates (scripts/tls-credentials.sh makes them), or say insecure = true \
+                 above the [[host]] tables for a network nobody else reaches"
+                    .into(),
+            ));
+        }
+        if tls != 0 && file.insecure {
+            return Err(HostsError::Layout(
+                "insecure = true with tls/ endpoints: insecure is for tcp/ ones".into(),
+            ));
+        }
         let named: Vec<usize> = file
             .host
             .iter()
@@ -245,6 +275,7 @@ impl Layout {
             hosts,
             coordinator,
             n,
+            insecure: file.insecure,
         })
     }
 
@@ -270,6 +301,7 @@ impl Layout {
         let mut h = Fnv::new();
         h.write(&(self.n as u64).to_le_bytes());
         h.write(&(self.coordinator as u64).to_le_bytes());
+        h.write(&[u8::from(self.insecure)]);
         for host in &self.hosts {
             h.write(&(host.name.len() as u64).to_le_bytes());
             h.write(host.name.as_bytes());
@@ -306,7 +338,7 @@ impl Fnv {
 mod tests {
     use super::*;
 
-    const TWO: &str = "[[host]]\nname = \"a\"\nagents = \"0-9\"\nendpoint = \"tcp/10.201.0.1:7447\"\n\
+    const TWO: &str = "insecure = true\n[[host]]\nname = \"a\"\nagents = \"0-9\"\nendpoint = \"tcp/10.201.0.1:7447\"\n\
                        [[host]]\nname = \"b\"\nagents = \"10-19\"\nendpoint = \"tcp/10.201.0.2:7447\"\n";
 
     #[test]
@@ -325,7 +357,7 @@ mod tests {
         );
         assert_eq!(
             l.hash(b"plan"),
-            0x78ee_d698_e7d9_cfe2,
+            0x717f_d3fa_5071_0fdf,
             "{:#x}",
             l.hash(b"plan")
         );
@@ -405,6 +437,18 @@ mod tests {
                 "2 hosts say coordinator = true",
             ),
             ("".to_string(), "missing field"),
+            (
+                TWO.replace("insecure = true\n", ""),
+                "tcp/ endpoints carry the swarm unauthenticated",
+            ),
+            (
+                TWO.replace("tcp/10.201.0.2", "tls/10.201.0.2"),
+                "the endpoints mix tcp/ and tls/",
+            ),
+            (
+                TWO.replace("tcp/", "tls/"),
+                "insecure = true with tls/ endpoints",
+            ),
         ];
         for (text, says) in cases {
             let e = Layout::parse(&text, 20).expect_err(says).to_string();
