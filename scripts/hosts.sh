@@ -2,17 +2,19 @@
 # One swarm across several hosts, emulated on this machine (as root): each host
 # is a network namespace with its own /dev/shm (a tmpfs in a private mount
 # namespace), joined to the coordinator's host by a veth pair on a Linux bridge
-# there, so the only path between hosts is the network. The coordinator runs on
-# the first host, a bridge on every other; the run is checked against the
-# in-process reference bit for bit, and every namespace, link and file is
-# removed afterwards, also when something fails.
+# there, so the only path between hosts is the network (scripts/lib-hosts.sh).
+# The coordinator runs on the first host, a bridge on every other; the run is
+# checked against the in-process reference bit for bit, and every namespace,
+# link and file is removed afterwards, also when something fails.
 #
-#   scripts/hosts.sh SCENARIO [--hosts 2|3] [--split "0-9;10-19"] [--out DIR] [--fault F]
+#   scripts/hosts.sh SCENARIO [--hosts 2|3] [--split "0-9;10-19"] [--out DIR] [--join] [--fault F]
 #
 #   --hosts N    hosts to emulate (default 2); agents split evenly, in order
 #   --split S    which agents run where, one range list per host, ';' between
 #   --out DIR    the run directory (default runs/hosts/<scenario>); the
 #                reference goes to DIR.reference, the hosts file to DIR.hosts.toml
+#   --join       the other hosts' agents are started by hand (`agent --swarm
+#                NAME --id I` on their host), their bridges wait for them
 #   --tls        TLS with mutual certificates between the hosts
 #                (scripts/tls-credentials.sh makes a throw-away CA and a pair
 #                per host); --intruder also runs a zenoh peer without a
@@ -27,6 +29,7 @@
 # Set GROUNDING_SWARM_BIN_DIR to use already built binaries instead of building.
 set -euo pipefail
 source "$(dirname "$0")/lib.sh"
+source "$(dirname "$0")/lib-hosts.sh"
 
 scenario=""
 hosts=2
@@ -35,12 +38,14 @@ out=""
 fault=none
 tls=0
 intruder=0
+join=0
 while [ $# -gt 0 ]; do
   case "$1" in
     --hosts) hosts="${2:?--hosts needs a number}"; shift 2 ;;
     --split) split="${2:?--split needs ranges}"; shift 2 ;;
     --out) out="${2:?--out needs a directory}"; shift 2 ;;
     --fault) fault="${2:?--fault needs a kind}"; shift 2 ;;
+    --join) join=1; shift ;;
     --tls) tls=1; shift ;;
     --intruder) intruder=1; shift ;;
     -h|--help) sed -n '2,/^set -/p' "$0" | sed '$d' | sed 's/^# \{0,1\}//'; exit 0 ;;
@@ -53,13 +58,7 @@ done
 case "$hosts" in 2|3) ;; *) echo "$script: --hosts is 2 or 3" >&2; exit 2 ;; esac
 case "$fault" in none|kill-bridge|link-down|no-join|other-scenario) ;;
   *) echo "$script: --fault is kill-bridge, link-down, no-join or other-scenario" >&2; exit 2 ;; esac
-if [ "$(id -u)" != 0 ]; then
-  echo "$script: needs root (network namespaces and private /dev/shm mounts)" >&2
-  exit 2
-fi
-for tool in ip unshare mount; do
-  command -v "$tool" >/dev/null || { echo "$script: needs $tool" >&2; exit 2; }
-done
+need_root
 
 build
 cargo_bridge() {
@@ -76,30 +75,7 @@ out="${out:-runs/hosts/$name}"
 mkdir -p "$(dirname "$out")"
 out="$(cd "$(dirname "$out")" && pwd)/$(basename "$out")"
 
-# Names unique to this run: namespaces are global, addresses are not (each
-# namespace has its own stack).
-tag="gs$$"
-letters=(a b c)
-work="$(mktemp -d)"
-declare -a pids=()
-declare -a mounted=()
-cleanup() {
-  local rc=$?
-  for p in "${pids[@]:-}"; do [ -n "$p" ] && kill "$p" 2>/dev/null || true; done
-  for i in $(seq 0 $((hosts - 1))); do
-    local ns="$tag${letters[$i]}"
-    if ip netns list | grep -qw "$ns"; then
-      # Whatever still runs in it goes with it.
-      for p in $(ip netns pids "$ns" 2>/dev/null); do kill -KILL "$p" 2>/dev/null || true; done
-      ip netns del "$ns" 2>/dev/null || true
-    fi
-  done
-  for m in "${mounted[@]:-}"; do [ -n "$m" ] && umount "$m" 2>/dev/null || true; done
-  rm -rf "$work"
-  exit $rc
-}
-trap cleanup EXIT INT TERM
-
+hosts_up
 # The hosts file: agents split evenly unless --split says otherwise.
 if [ -z "$split" ]; then
   per=$(( (n + hosts - 1) / hosts ))
@@ -115,13 +91,7 @@ IFS=';' read -r -a ranges <<< "$split"
 proto=tcp; [ "$tls" = 0 ] || proto=tls
 [ "$intruder" = 0 ] || [ "$tls" = 1 ] || { echo "$script: --intruder needs --tls" >&2; exit 2; }
 hostsfile="$out.hosts.toml"
-# Without --tls the hosts talk unauthenticated: fine between namespaces
-# nobody else reaches, and said so.
-if [ "$tls" = 0 ]; then echo "insecure = true" > "$hostsfile"; else : > "$hostsfile"; fi
-for i in $(seq 0 $((hosts - 1))); do
-  printf '[[host]]\nname = "%s"\nagents = "%s"\nendpoint = "%s/10.201.0.%d:7447"\n\n' \
-    "${letters[$i]}" "${ranges[$i]}" "$proto" $((i + 1)) >> "$hostsfile"
-done
+hosts_file "$hostsfile" "$proto" "${ranges[@]}"
 
 # TLS: a throw-away CA and a pair per host, in the scratch directory.
 tlsargs=()
@@ -132,50 +102,14 @@ if [ "$tls" = 1 ]; then
   tlsenv=(GROUNDING_SWARM_TLS_DIR="$work/tls")
 fi
 
-# The hosts: namespaces, a bridge in the first, a veth from each other to it.
-for i in $(seq 0 $((hosts - 1))); do
-  ip netns add "$tag${letters[$i]}"
-  ip -n "$tag${letters[$i]}" link set lo up
-done
-hub="${tag}a"
-ip -n "$hub" link add br0 type bridge
-ip -n "$hub" addr add 10.201.0.1/24 dev br0
-ip -n "$hub" link set br0 up
-for i in $(seq 1 $((hosts - 1))); do
-  ns="$tag${letters[$i]}"
-  ip link add "v$tag$i" type veth peer name "w$tag$i"
-  ip link set "v$tag$i" netns "$hub"
-  ip link set "w$tag$i" netns "$ns"
-  ip -n "$hub" link set "v$tag$i" master br0
-  ip -n "$hub" link set "v$tag$i" up
-  ip -n "$ns" addr add "10.201.0.$((i + 1))/24" dev "w$tag$i"
-  ip -n "$ns" link set "w$tag$i" up
-done
-
-# Each host's /dev/shm: a tmpfs of its own that lives as long as the host, so
-# what a faulted run leaves there is still there for the next run to clean.
-for i in $(seq 0 $((hosts - 1))); do
-  mkdir -p "$work/shm-$i"
-  mount -t tmpfs -o size=512m,mode=1777 tmpfs "$work/shm-$i"
-  mounted+=("$work/shm-$i")
-done
-
-# host I CMD...: runs CMD on host I: in its namespace, with its /dev/shm.
-host() {
-  local i="$1"; shift
-  ip netns exec "$tag${letters[$i]}" unshare -m --propagation private sh -c '
-    mount --bind "$0" /dev/shm || exit 97
-    exec "$@"' "$work/shm-$i" "$@"
-}
-
-now() { date +%s.%N; }
-# procs I NAME: how many processes called NAME run on host I.
-procs() {
-  local c=0 p
-  for p in $(ip netns pids "$tag${letters[$1]}" 2>/dev/null); do
-    [ "$(cat "/proc/$p/comm" 2>/dev/null)" = "$2" ] && c=$((c + 1))
+# ids RANGES: the agent ids of a range list ("1-5,8-13"), one per line.
+ids() {
+  local r lo hi
+  IFS=',' read -r -a parts <<< "$1"
+  for r in "${parts[@]}"; do
+    lo="${r%-*}"; hi="${r#*-}"
+    seq "$lo" "$hi"
   done
-  echo "$c"
 }
 
 # run FAULT: one run across the hosts (FAULT none, kill-bridge, link-down,
@@ -185,6 +119,7 @@ procs() {
 run() {
   local fault="$1" i bscenario="$scenario" extra=()
   pids=()
+  joined=()
   if [ "$fault" = other-scenario ]; then
     bscenario="$work/other.toml"
     { cat "$scenario"; echo "# another scenario: its text differs"; } > "$bscenario"
@@ -193,9 +128,19 @@ run() {
   for i in $(seq 1 $((hosts - 1))); do
     local s="$scenario"; [ "$i" = 1 ] && s="$bscenario"
     if [ "$fault" = no-join ] && [ "$i" = 1 ]; then pids+=(""); continue; fi
+    local joinargs=(--agent-bin "$bin/agent")
+    [ "$join" = 0 ] || joinargs=(--join)
     host "$i" "$bin/bridge" "$s" --hosts "$hostsfile" --host "${letters[$i]}" \
-      --agent-bin "$bin/agent" "${tlsargs[@]}" > "$work/bridge-$i.log" 2>&1 &
+      "${joinargs[@]}" "${tlsargs[@]}" > "$work/bridge-$i.log" 2>&1 &
     pids+=($!)
+    if [ "$join" = 1 ]; then
+      # Started by hand, on their host: they wait for its bridge's boards.
+      local id
+      for id in $(ids "${ranges[$i]}"); do
+        host "$i" "$bin/agent" --swarm "$name" --id "$id" >> "$work/agents-$i.log" 2>&1 &
+        joined+=($!)
+      done
+    fi
   done
   local t0; t0=$(now)
   host 0 env GROUNDING_SWARM_BRIDGE="$bin/bridge" "${tlsenv[@]}" \
@@ -246,16 +191,17 @@ run() {
       rc=1
     fi
   done
+  # Agents started by hand end with the run (exit 0 when it completed).
+  for p in "${joined[@]:-}"; do
+    [ -n "$p" ] || continue
+    local arc=0
+    wait "$p" || arc=$?
+    if [ "$arc" != 0 ] && [ "$fault" = none ]; then
+      echo "  an agent started by hand exited $arc:"; sed 's/^/    /' "$work"/agents-*.log; rc=1
+    fi
+  done
   [ "$fault" = link-down ] && ip -n "${tag}b" link set "w${tag}1" up
   return 0
-}
-
-# shm_clean WHEN: every host's /dev/shm is empty.
-shm_clean() {
-  for i in $(seq 0 $((hosts - 1))); do
-    local left; left=$(ls -A "$work/shm-$i")
-    [ -z "$left" ] || fail "$1: host ${letters[$i]}'s /dev/shm still holds: $(echo $left)"
-  done
 }
 
 echo "== $hosts hosts (namespaces $(for i in $(seq 0 $((hosts - 1))); do printf '%s ' "$tag${letters[$i]}"; done| sed 's/ $//')):"

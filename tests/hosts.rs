@@ -12,7 +12,8 @@
 //! it says why it did not run, and under CI (`CI=true`) it fails instead.
 //! With TLS and mutual certificates, a zenoh peer without a certificate
 //! reaches no host and injects nothing (the run stays bit-equal), and the
-//! hub's log shows it refused. Every namespace is gone afterwards.
+//! hub's log shows it refused. Agents started by hand on their hosts join
+//! through their bridges (`--join`). Every namespace is gone afterwards.
 
 use grounding_swarm::workspace_bin;
 use std::process::Command;
@@ -117,6 +118,21 @@ fn the_section_6_3_story_across_three_hosts_equals_the_reference() {
     );
     assert!(text.contains("grounded [7, 6]"), "{text}");
     assert!(text.contains("recovered   yes"), "{text}");
+}
+
+#[test]
+fn agents_started_by_hand_on_the_other_hosts_join_through_their_bridges() {
+    if !emulation_possible() {
+        return;
+    }
+    // `bridge --join`: hosts b and c start no agent; the script starts each
+    // by hand on its host (`agent --swarm NAME --id I`), and each must exit 0.
+    let text = emulate(
+        "section-6-3-two-more",
+        &["--hosts", "3", "--split", "1-5,8-13;0,14-19;6-7", "--join"],
+    );
+    assert!(text.contains("grounded [7, 6]"), "{text}");
+    assert!(!text.contains("started by hand exited"), "{text}");
 }
 
 /// A fault on host b of the section 6.2 network over two hosts; the script

@@ -12,11 +12,13 @@
 
 use crate::frame::{self, Frame, Kind};
 use crate::link::Link;
-use crate::{BridgeError, Context, NAP_MAX, NAP_MIN, SILENCE, ended};
+use crate::meter::Meter;
+use crate::{BridgeError, Context, LINK_WAIT, SILENCE, ended};
 use agent::protocol::wire::{Out, Wire};
 use agent::protocol::{
     self, ClockReader, Delivered, OrderInbox, PlanReader, StateReader, StateWriter, Tick,
 };
+use rundir::hosts::BridgeStats;
 use std::collections::BTreeSet;
 use std::sync::atomic::AtomicUsize;
 use std::time::{Duration, Instant};
@@ -37,8 +39,24 @@ struct Remote {
     orders: usize,
 }
 
-/// Serves the swarm's other hosts until the coordinator ends the run.
-pub fn run(cx: &Context<'_>, link: &impl Link, signal: &AtomicUsize) -> Result<(), BridgeError> {
+/// Serves the swarm's other hosts until the coordinator ends the run; says
+/// what that took.
+///
+/// **Waiting.** While a host owes its states, the hub blocks on the link,
+/// which wakes it when they come; once none does, the coordinator's next tick
+/// follows within microseconds, and the hub yields for it as the coordinator
+/// does for states — for the plan's spin budget, then in naps of 1/8 of the
+/// time waited ([`runtime::swarm::next_nap`]). When the coordinator paces the
+/// clock (`paced`), the first nap is 7/8 of the shortest recent wait
+/// ([`runtime::swarm::StepClock`]) and nothing spins, so the hub sleeps
+/// through a period in a few naps. (Free-running, such a first nap would feed
+/// on itself: a late hub measures longer waits.)
+pub fn run(
+    cx: &Context<'_>,
+    link: &impl Link,
+    paced: bool,
+    signal: &AtomicUsize,
+) -> Result<BridgeStats, BridgeError> {
     let layout = cx.layout;
     let cfg = protocol::swarm_config(cx.swarm)?;
     let node = protocol::swarm_node(&cfg, protocol::BRIDGE_NODE)?;
@@ -110,7 +128,13 @@ pub fn run(cx: &Context<'_>, link: &impl Link, signal: &AtomicUsize) -> Result<(
     let mut orders: Vec<Delivered> = Vec::new();
     let mut last = clock.tick();
     let mut beat = (last.heartbeat, Instant::now());
-    let mut nap = NAP_MIN;
+    let spin = Duration::from_micros(plans.first().map_or(0, |p| p.spin_us));
+    let mut idle = Instant::now();
+    // Since when every host has answered, and how long the next tick took.
+    let mut answered: Option<Instant> = None;
+    let mut tick_waits = runtime::swarm::StepClock::default();
+    let mut wait = Duration::ZERO;
+    let mut meter = Meter::new(&layout.hosts[cx.me].name);
     let name = |h: usize| layout.hosts[h].name.clone();
     let watchdog = crate::Watchdog::start(layout, cx.me);
     loop {
@@ -119,7 +143,8 @@ pub fn run(cx: &Context<'_>, link: &impl Link, signal: &AtomicUsize) -> Result<(
         }
         let mut busy = false;
         // What the other hosts sent.
-        while let Some(bytes) = link.recv(Duration::ZERO)? {
+        while let Some(bytes) = link.recv(wait)? {
+            wait = Duration::ZERO;
             busy = true;
             let expect = cx.any(&[Kind::Hello, Kind::States, Kind::Fault]);
             let f = match frame::decode(&bytes, &expect) {
@@ -185,6 +210,10 @@ pub fn run(cx: &Context<'_>, link: &impl Link, signal: &AtomicUsize) -> Result<(
                         }
                     }
                     r.owes = None;
+                    if remotes.iter().flatten().all(|r| r.owes.is_none()) {
+                        meter.answered();
+                        answered = Some(Instant::now());
+                    }
                 }
                 Kind::Fault => {
                     return Err(BridgeError::HostFault {
@@ -213,6 +242,16 @@ pub fn run(cx: &Context<'_>, link: &impl Link, signal: &AtomicUsize) -> Result<(
                 .any(|r| r.heard.is_some() && r.sent.is_none())
         {
             busy = true;
+            if tick.command == protocol::Command::RUN
+                && (last.command != protocol::Command::RUN || last.step != tick.step)
+            {
+                meter.step(link);
+                if let Some(t) = answered.take()
+                    && paced
+                {
+                    tick_waits.push(t.elapsed());
+                }
+            }
             let upto = tick.orders as usize;
             if orders.len() < upto {
                 inbox.drain_delivered(tick.orders, &mut |d| orders.push(d));
@@ -254,6 +293,7 @@ pub fn run(cx: &Context<'_>, link: &impl Link, signal: &AtomicUsize) -> Result<(
                 send(cx, link, h, Kind::Tick, tick.step, records.0, states)?;
                 if new_step {
                     r.owes = Some(tick.step + 1);
+                    meter.asked();
                 }
                 r.sent = Some(tick);
                 r.orders = upto.max(r.orders);
@@ -263,7 +303,7 @@ pub fn run(cx: &Context<'_>, link: &impl Link, signal: &AtomicUsize) -> Result<(
             if tick.command.ends() {
                 // Every host has it; frames are queued in order behind it.
                 std::thread::sleep(Duration::from_millis(50));
-                return Ok(());
+                return Ok(meter.read(link));
             }
         }
         for (h, r) in remotes.iter().enumerate() {
@@ -277,14 +317,19 @@ pub fn run(cx: &Context<'_>, link: &impl Link, signal: &AtomicUsize) -> Result<(
                 });
             }
         }
-        if !busy {
-            std::thread::sleep(nap);
-        }
-        nap = if busy {
-            NAP_MIN
+        if busy {
+            idle = Instant::now();
+        } else if remotes.iter().flatten().any(|r| r.owes.is_some()) {
+            wait = LINK_WAIT;
+        } else if idle.elapsed() < spin && !paced {
+            std::thread::yield_now();
         } else {
-            (nap * 2).min(NAP_MAX)
-        };
+            // Paced, the first nap sleeps most of the period at once.
+            std::thread::sleep(runtime::swarm::next_nap(
+                idle.elapsed(),
+                tick_waits.first_nap(),
+            ));
+        }
     }
 }
 

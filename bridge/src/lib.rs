@@ -19,6 +19,7 @@
 pub mod frame;
 pub mod hub;
 pub mod link;
+pub mod meter;
 pub mod remote;
 
 use frame::{Expect, FrameError, Kind};
@@ -31,12 +32,13 @@ use thiserror::Error;
 /// host, a host on the hub): the agents' own patience with a silent
 /// coordinator, so that a host's agents and its bridge stop together.
 pub const SILENCE: Duration = Duration::from_millis(agent::protocol::COORDINATOR_SILENCE_MS);
-/// Shortest and longest nap of a bridge with nothing to do: a step's frames
-/// are seen at most this late, and an idle bridge wakes a thousand times a
-/// second at most.
-pub const NAP_MIN: Duration = Duration::from_micros(10);
-/// See [`NAP_MIN`].
-pub const NAP_MAX: Duration = Duration::from_millis(1);
+/// The longest a bridge blocks on the link at a time while a frame is due
+/// (one that comes wakes it at once, so this costs no latency): what it also
+/// watches meanwhile — a signal, its agents' health, the hub's heartbeats, a
+/// run aborted — is seen at most this late, and a paced swarm's bridge wakes
+/// for nothing at most 50 times a second (1 ms here cost 2 % of a core at
+/// `--rate 50`).
+pub const LINK_WAIT: Duration = Duration::from_millis(20);
 
 /// What a bridge knows of the run it serves.
 #[derive(Debug, Clone, Copy)]

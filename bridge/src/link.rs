@@ -7,6 +7,12 @@
 //!
 //! [`Link`] is what the bridge's roles need of it (send to a host, receive the
 //! next frame), so the exchange does not name zenoh.
+//!
+//! zenoh's low-latency transport (no batching: a third of the round trip
+//! under load) carries no message longer than its batch, so a frame goes as
+//! [`pieces`] of at most [`PIECE`] bytes, each headed by its index and count,
+//! and is put together again by [`Reassembly`] (one publisher per key: its
+//! pieces arrive in order).
 
 use rundir::hosts::Layout;
 use std::time::Duration;
@@ -18,7 +24,85 @@ use zenoh::qos::CongestionControl;
 use zenoh::sample::Sample;
 
 /// The version of the key space: a bridge of another never hears this one.
-pub const KEY_VERSION: &str = "v1";
+pub const KEY_VERSION: &str = "v2";
+/// The most bytes of a frame one zenoh message carries: below the 65,535
+/// bytes of a batch of zenoh's low-latency transport, with room for its
+/// headers and the piece's.
+pub const PIECE: usize = 60_000;
+/// Bytes heading each piece: its index and the frame's count of pieces (u16 LE).
+pub const PIECE_HEAD: usize = 4;
+
+/// `frame` as the messages that carry it (one, for most frames).
+pub fn pieces(frame: &[u8]) -> Vec<Vec<u8>> {
+    let chunks: Vec<&[u8]> = if frame.is_empty() {
+        vec![frame]
+    } else {
+        frame.chunks(PIECE).collect()
+    };
+    let count = chunks.len() as u16;
+    chunks
+        .iter()
+        .enumerate()
+        .map(|(i, c)| {
+            let mut m = Vec::with_capacity(PIECE_HEAD + c.len());
+            m.extend_from_slice(&(i as u16).to_le_bytes());
+            m.extend_from_slice(&count.to_le_bytes());
+            m.extend_from_slice(c);
+            m
+        })
+        .collect()
+}
+
+/// Frames being put together, by the key their pieces come on.
+#[derive(Debug, Default)]
+pub struct Reassembly {
+    partial: std::collections::HashMap<String, (u16, u16, Vec<u8>)>,
+}
+
+impl Reassembly {
+    /// Takes one message that came on `key`: the frame, once its last piece is in.
+    pub fn take(&mut self, key: &str, message: &[u8]) -> Result<Option<Vec<u8>>, LinkError> {
+        let bad = |why: String| LinkError::Receive(format!("a message on {key}: {why}"));
+        let (head, body) = message.split_at_checked(PIECE_HEAD).ok_or_else(|| {
+            bad(format!(
+                "{} bytes, shorter than a piece's head",
+                message.len()
+            ))
+        })?;
+        let index = u16::from_le_bytes([head[0], head[1]]);
+        let count = u16::from_le_bytes([head[2], head[3]]);
+        if count == 0 || index >= count || body.len() > PIECE {
+            return Err(bad(format!(
+                "piece {index} of {count} with {} bytes",
+                body.len()
+            )));
+        }
+        if count == 1 {
+            if self.partial.remove(key).is_some() {
+                return Err(bad("a whole frame where a piece was due".into()));
+            }
+            return Ok(Some(body.to_vec()));
+        }
+        let due = self.partial.get(key).map_or(0, |p| p.0);
+        if index != due || self.partial.get(key).is_some_and(|p| p.1 != count) {
+            self.partial.remove(key);
+            return Err(bad(format!(
+                "piece {index} of {count} where piece {due} was due"
+            )));
+        }
+        let entry = self
+            .partial
+            .entry(key.to_string())
+            .or_insert((0, count, Vec::new()));
+        entry.0 += 1;
+        entry.2.extend_from_slice(body);
+        if entry.0 == count {
+            Ok(self.partial.remove(key).map(|p| p.2))
+        } else {
+            Ok(None)
+        }
+    }
+}
 
 /// Why the network failed.
 #[derive(Debug, Error)]
@@ -44,6 +128,19 @@ pub enum LinkError {
     Receive(String),
 }
 
+/// Frames and bytes a link has carried each way.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Counts {
+    /// Frames sent.
+    pub frames_sent: u64,
+    /// Their bytes.
+    pub bytes_sent: u64,
+    /// Frames received.
+    pub frames_received: u64,
+    /// Their bytes.
+    pub bytes_received: u64,
+}
+
 /// What a bridge's role needs of the network.
 pub trait Link {
     /// Sends `bytes` to host `to` (the hub sends to each host; a host sends
@@ -51,6 +148,8 @@ pub trait Link {
     fn send(&self, to: usize, bytes: &[u8]) -> Result<(), LinkError>;
     /// The next frame that arrived, waiting at most `timeout`.
     fn recv(&self, timeout: Duration) -> Result<Option<Vec<u8>>, LinkError>;
+    /// What it has carried so far.
+    fn counts(&self) -> Counts;
 }
 
 /// TLS with mutual certificates: the files of one host's credentials.
@@ -71,6 +170,8 @@ pub struct Zenoh {
     publishers: Vec<Option<Publisher<'static>>>,
     subscriber: Subscriber<FifoChannelHandler<Sample>>,
     names: Vec<String>,
+    counts: std::cell::Cell<Counts>,
+    reassembly: std::cell::RefCell<Reassembly>,
     _session: zenoh::Session,
 }
 
@@ -118,6 +219,10 @@ impl Zenoh {
         set("scouting/gossip/enabled", "false".into())?;
         // No admin space, no timestamps: nothing but our keys on the wire.
         set("adminspace/enabled", "false".into())?;
+        // One frame per host and direction per step, each awaited: zenoh's
+        // low-latency transport (no batching, no priority queues) suits it.
+        set("transport/unicast/lowlatency", "true".into())?;
+        set("transport/unicast/qos/enabled", "false".into())?;
         if let Some(t) = tls {
             let path = |p: &std::path::Path| json(&p.display().to_string());
             set("transport/link/tls/root_ca_certificate", path(&t.ca))?;
@@ -175,6 +280,8 @@ impl Zenoh {
             publishers,
             subscriber,
             names,
+            counts: std::cell::Cell::default(),
+            reassembly: std::cell::RefCell::default(),
             _session: session,
         })
     }
@@ -205,19 +312,103 @@ impl Link for Zenoh {
                 why: "no route to that host from this one (the hub is the star's centre)".into(),
             });
         };
-        p.put(bytes.to_vec()).wait().map_err(|e| LinkError::Send {
-            host: name(),
-            why: e.to_string(),
-        })
+        let mut c = self.counts.get();
+        for piece in pieces(bytes) {
+            c.bytes_sent += piece.len() as u64;
+            p.put(piece).wait().map_err(|e| LinkError::Send {
+                host: name(),
+                why: e.to_string(),
+            })?;
+        }
+        c.frames_sent += 1;
+        self.counts.set(c);
+        Ok(())
     }
 
     fn recv(&self, timeout: Duration) -> Result<Option<Vec<u8>>, LinkError> {
-        let sample = if timeout.is_zero() {
-            self.subscriber.try_recv()
-        } else {
-            self.subscriber.recv_timeout(timeout)
+        let until = std::time::Instant::now() + timeout;
+        loop {
+            let left = until.saturating_duration_since(std::time::Instant::now());
+            let sample = if left.is_zero() {
+                self.subscriber.try_recv()
+            } else {
+                self.subscriber.recv_timeout(left)
+            }
+            .map_err(|e| LinkError::Receive(e.to_string()))?;
+            let Some(sample) = sample else {
+                return Ok(None);
+            };
+            let message = sample.payload().to_bytes();
+            let mut c = self.counts.get();
+            c.bytes_received += message.len() as u64;
+            let frame = self
+                .reassembly
+                .borrow_mut()
+                .take(sample.key_expr().as_str(), &message)?;
+            if frame.is_some() {
+                c.frames_received += 1;
+            }
+            self.counts.set(c);
+            if frame.is_some() {
+                return Ok(frame);
+            }
         }
-        .map_err(|e| LinkError::Receive(e.to_string()))?;
-        Ok(sample.map(|s| s.payload().to_bytes().into_owned()))
+    }
+
+    fn counts(&self) -> Counts {
+        self.counts.get()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn frame(len: usize) -> Vec<u8> {
+        (0..len).map(|i| (i * 7 % 251) as u8).collect()
+    }
+
+    #[test]
+    fn a_frame_goes_in_pieces_no_longer_than_a_piece_and_comes_back_whole() {
+        for len in [0, 1, PIECE - 1, PIECE, PIECE + 1, 3 * PIECE + 17] {
+            let f = frame(len);
+            let ps = pieces(&f);
+            assert_eq!(ps.len(), len.div_ceil(PIECE).max(1), "{len}");
+            assert!(ps.iter().all(|p| p.len() <= PIECE_HEAD + PIECE));
+            let mut r = Reassembly::default();
+            let mut got = None;
+            for (i, p) in ps.iter().enumerate() {
+                let out = r.take("k", p).expect("a piece in order");
+                assert_eq!(out.is_some(), i + 1 == ps.len(), "{len}: piece {i}");
+                got = got.or(out);
+            }
+            assert_eq!(got, Some(f), "{len}");
+        }
+    }
+
+    #[test]
+    fn pieces_of_two_keys_interleave_and_pieces_out_of_order_are_refused() {
+        let (a, b) = (frame(2 * PIECE + 5), frame(PIECE + 9));
+        let (pa, pb) = (pieces(&a), pieces(&b));
+        let mut r = Reassembly::default();
+        assert_eq!(r.take("a", &pa[0]).expect("a0"), None);
+        assert_eq!(r.take("b", &pb[0]).expect("b0"), None);
+        assert_eq!(r.take("a", &pa[1]).expect("a1"), None);
+        assert_eq!(r.take("b", &pb[1]).expect("b1"), Some(b));
+        assert_eq!(r.take("a", &pa[2]).expect("a2"), Some(a.clone()));
+        // Out of order, short, or a whole frame where a piece was due.
+        let mut r = Reassembly::default();
+        let e = r.take("a", &pa[1]).expect_err("piece 1 first").to_string();
+        assert!(e.contains("piece 1 of 3 where piece 0 was due"), "{e}");
+        let e = r.take("a", &[1, 0]).expect_err("short").to_string();
+        assert!(e.contains("shorter than a piece's head"), "{e}");
+        let e = r.take("a", &[3, 0, 2, 0]).expect_err("index").to_string();
+        assert!(e.contains("piece 3 of 2"), "{e}");
+        r.take("a", &pa[0]).expect("a0");
+        let e = r
+            .take("a", &pieces(&[1, 2])[0])
+            .expect_err("whole")
+            .to_string();
+        assert!(e.contains("a whole frame where a piece was due"), "{e}");
     }
 }

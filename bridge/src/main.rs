@@ -46,6 +46,14 @@ struct Cli {
     /// certificates (the hosts file's endpoints then say tls/).
     #[arg(long, env = "GROUNDING_SWARM_TLS_DIR")]
     tls_dir: Option<PathBuf>,
+    /// Write what this bridge did over the steps (frames, bytes, CPU) to this
+    /// file as JSON when the run completes.
+    #[arg(long)]
+    stats: Option<PathBuf>,
+    /// The coordinator paces its clock (it says so to the bridge it starts):
+    /// the hub sleeps through most of each period instead of spinning.
+    #[arg(long)]
+    paced: bool,
 }
 
 fn main() -> ExitCode {
@@ -153,8 +161,8 @@ fn run(cli: &Cli, signal: &AtomicUsize) -> Result<(), Failure> {
     };
     let link = Zenoh::open(&layout, me, &swarm, tls.as_ref()).map_err(BridgeError::from)?;
     tracing::info!(host = %cli.host, swarm, hub = me == layout.coordinator, "bridge up");
-    if me == layout.coordinator {
-        hub::run(&cx, &link, signal)?;
+    let stats = if me == layout.coordinator {
+        hub::run(&cx, &link, cli.paced, signal)?
     } else {
         let bin = if cli.join {
             None
@@ -166,7 +174,13 @@ fn run(cli: &Cli, signal: &AtomicUsize) -> Result<(), Failure> {
                     .with_file_name(format!("agent{}", std::env::consts::EXE_SUFFIX)),
             })
         };
-        remote::run(&cx, &link, &remote::Agents { bin, join_timeout }, signal)?;
+        remote::run(&cx, &link, &remote::Agents { bin, join_timeout }, signal)?
+    };
+    if let Some(file) = &cli.stats {
+        let text = serde_json::to_string_pretty(&stats)
+            .map_err(|e| Failure::Usage(format!("--stats: {e}")))?;
+        std::fs::write(file, text + "\n")
+            .map_err(|e| Failure::Usage(format!("--stats {}: {e}", file.display())))?;
     }
     Ok(())
 }

@@ -6,12 +6,19 @@
 //! sends them up. It refreshes this host's heartbeat only with the hub's
 //! ticks: when the hub falls silent, this host's agents stop by themselves,
 //! and so does the bridge, leaving nothing behind.
+//!
+//! **Waiting.** For the hub's frames it blocks on the link, which wakes it
+//! when one comes; for its agents' states it yields for the plan's spin
+//! budget, then blocks on the link in naps of 1/8 of the time waited
+//! ([`runtime::swarm::next_nap`]), as the coordinator waits for states.
 
 use crate::frame::{self, Frame, Kind};
 use crate::link::Link;
-use crate::{BridgeError, Context, NAP_MAX, NAP_MIN, SILENCE, ended};
+use crate::meter::Meter;
+use crate::{BridgeError, Context, LINK_WAIT, SILENCE, ended};
 use agent::protocol::wire::Wire;
 use agent::protocol::{self, AgentPlan, Command, Delivered, StateSample, SwarmInfo, Tick};
+use rundir::hosts::BridgeStats;
 use runtime::host::Host;
 use std::process::Child;
 use std::sync::atomic::AtomicUsize;
@@ -30,13 +37,14 @@ pub struct Agents {
     pub join_timeout: Duration,
 }
 
-/// Runs this host's share of the swarm until the hub ends the run.
+/// Runs this host's share of the swarm until the hub ends the run; says what
+/// that took.
 pub fn run(
     cx: &Context<'_>,
     link: &impl Link,
     agents: &Agents,
     signal: &AtomicUsize,
-) -> Result<(), BridgeError> {
+) -> Result<BridgeStats, BridgeError> {
     let plans = wait_for_plan(cx, link, agents.join_timeout, signal)?;
     let layout = cx.layout;
     let local: Vec<bool> = (0..layout.n)
@@ -49,7 +57,8 @@ pub fn run(
         local: layout.hosts[cx.me].agents.clone(),
         tick: Tick::INITIAL,
     };
-    let result = side.serve(&mut host, link, agents, signal);
+    let spin = Duration::from_micros(plans.first().map_or(0, |p| p.spin_us));
+    let result = side.serve(&mut host, link, agents, spin, signal);
     if let Err(e) = &result {
         // Tell the hub why, if it still listens.
         let _ = send(
@@ -182,9 +191,11 @@ impl Side<'_> {
         host: &mut Host,
         link: &impl Link,
         agents: &Agents,
+        spin: Duration,
         signal: &AtomicUsize,
-    ) -> Result<(), BridgeError> {
+    ) -> Result<BridgeStats, BridgeError> {
         let cx = self.cx;
+        let mut meter = Meter::new(&cx.layout.hosts[cx.me].name);
         let hub = cx.layout.coordinator;
         let hub_name = cx.layout.hosts[hub].name.clone();
         // The writers of the agents that run elsewhere: this host's copy of
@@ -209,7 +220,8 @@ impl Side<'_> {
         let mut awaiting = Some(0u64);
         let joined_by = Instant::now() + agents.join_timeout;
         let (mut heard, mut sent, mut scanned) = (Instant::now(), Instant::now(), Instant::now());
-        let mut nap = NAP_MIN;
+        // Since when this host's agents' states are awaited.
+        let mut since = Instant::now();
         let mut delivered = 0u64;
         let mut ran: Option<u64> = None;
         loop {
@@ -228,6 +240,7 @@ impl Side<'_> {
                     .collect();
                 if let Some(states) = states {
                     send(cx, link, Kind::States, step, Vec::new(), states)?;
+                    meter.answered();
                     sent = Instant::now();
                     awaiting = None;
                     busy = true;
@@ -244,7 +257,15 @@ impl Side<'_> {
                     });
                 }
             }
-            let wait = if busy { Duration::ZERO } else { nap };
+            let wait = match awaiting {
+                _ if busy => Duration::ZERO,
+                None => LINK_WAIT,
+                Some(_) if since.elapsed() < spin => {
+                    std::thread::yield_now();
+                    Duration::ZERO
+                }
+                Some(_) => runtime::swarm::next_nap(since.elapsed(), Duration::ZERO),
+            };
             if let Some(bytes) = link.recv(wait)? {
                 let f = frame::decode(
                     &bytes,
@@ -255,7 +276,6 @@ impl Side<'_> {
                     err,
                 })?;
                 heard = Instant::now();
-                busy = true;
                 if f.kind == Kind::Plan {
                     // The answer to a hello sent while the first was on its way.
                     continue;
@@ -297,10 +317,13 @@ impl Side<'_> {
                 if tick.command == Command::RUN && ran != Some(tick.step) {
                     ran = Some(tick.step);
                     awaiting = Some(tick.step + 1);
+                    since = Instant::now();
+                    meter.step(link);
+                    meter.asked();
                 }
                 if tick.command.ends() {
                     return if tick.command == Command::STOP {
-                        Ok(())
+                        Ok(meter.read(link))
                     } else {
                         Err(BridgeError::Aborted { step: tick.step })
                     };
@@ -336,11 +359,6 @@ impl Side<'_> {
                     }
                 }
             }
-            nap = if busy {
-                NAP_MIN
-            } else {
-                (nap * 2).min(NAP_MAX)
-            };
         }
     }
 

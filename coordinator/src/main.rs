@@ -198,6 +198,21 @@ struct BenchArgs {
     steps: u64,
     #[command(flatten)]
     runtime: Runtime,
+    /// Pace the clock to this many steps per second.
+    #[arg(long)]
+    rate: Option<f64>,
+    /// Across hosts: a hosts file for the one size given with --n. This host
+    /// runs the coordinator, its agents and a bridge; start every other
+    /// host's bridge with the scenario --print-scenario prints.
+    #[arg(long)]
+    hosts: Option<PathBuf>,
+    /// The bridge binary (default: `bridge` beside this binary).
+    #[arg(long, env = "GROUNDING_SWARM_BRIDGE")]
+    bridge_bin: Option<PathBuf>,
+    /// Print the benchmark scenario of the one size given with --n (the
+    /// file every other host's bridge is given for --hosts) and exit.
+    #[arg(long)]
+    print_scenario: bool,
     /// Print JSON.
     #[arg(long)]
     json: bool,
@@ -242,21 +257,17 @@ fn options(rt: &Runtime, join: bool, rate: Option<f64>, hold: f64) -> Result<Run
     })
 }
 
-/// `--hosts`: the layout of a swarm across hosts, checked against the plan.
-fn hosts(a: &RunArgs, plan: &Plan) -> Result<Option<Hosts>, String> {
-    let Some(file) = &a.hosts else {
-        return Ok(None);
-    };
-    let Some(scenario) = a.common.scenario.clone() else {
-        return Err(
-            "--hosts needs a scenario file (every host's bridge is given the same file)".into(),
-        );
-    };
+/// A hosts file's layout for `n` agents, and the bridge binary (checked to exist).
+fn layout_and_bridge(
+    file: &Path,
+    bridge_bin: Option<&Path>,
+    n: usize,
+) -> Result<(rundir::hosts::Layout, PathBuf), String> {
     let text = std::fs::read_to_string(file).map_err(|e| format!("{}: {e}", file.display()))?;
-    let layout = rundir::hosts::Layout::parse(&text, plan.n())
-        .map_err(|e| format!("{}: {e}", file.display()))?;
-    let bridge_bin = match &a.bridge_bin {
-        Some(p) => p.clone(),
+    let layout =
+        rundir::hosts::Layout::parse(&text, n).map_err(|e| format!("{}: {e}", file.display()))?;
+    let bridge_bin = match bridge_bin {
+        Some(p) => p.to_path_buf(),
         None => std::env::current_exe()
             .map_err(|e| format!("cannot locate this binary: {e}"))?
             .with_file_name(format!("bridge{}", std::env::consts::EXE_SUFFIX)),
@@ -267,11 +278,40 @@ fn hosts(a: &RunArgs, plan: &Plan) -> Result<Option<Hosts>, String> {
             bridge_bin.display()
         ));
     }
+    Ok((layout, bridge_bin))
+}
+
+/// `bench --hosts`: the hosts file, for the one size benchmarked.
+fn bench_hosts(
+    file: &Path,
+    bridge_bin: Option<&Path>,
+    n: usize,
+) -> Result<commands::BenchHosts, String> {
+    let (layout, bridge_bin) = layout_and_bridge(file, bridge_bin, n)?;
+    Ok(commands::BenchHosts {
+        layout,
+        file: file.to_path_buf(),
+        bridge_bin,
+    })
+}
+
+/// `--hosts`: the layout of a swarm across hosts, checked against the plan.
+fn hosts(a: &RunArgs, plan: &Plan) -> Result<Option<Hosts>, String> {
+    let Some(file) = &a.hosts else {
+        return Ok(None);
+    };
+    let Some(scenario) = a.common.scenario.clone() else {
+        return Err(
+            "--hosts needs a scenario file (every host's bridge is given the same file)".into(),
+        );
+    };
+    let (layout, bridge_bin) = layout_and_bridge(file, a.bridge_bin.as_deref(), plan.n())?;
     Ok(Some(Hosts {
         layout,
         file: file.clone(),
         scenario,
         bridge_bin,
+        stats: None,
     }))
 }
 
@@ -510,16 +550,49 @@ fn main() -> ExitCode {
                 eprintln!("coordinator: error: --n {:?} is not a list of sizes", a.n);
                 return ExitCode::from(2);
             };
-            let opts = match options(&a.runtime, false, None, 0.0) {
+            if (a.print_scenario || a.hosts.is_some()) && ns.len() != 1 {
+                eprintln!(
+                    "coordinator: error: --{} takes one size (--n {:?} gives {})",
+                    if a.print_scenario {
+                        "print-scenario"
+                    } else {
+                        "hosts"
+                    },
+                    a.n,
+                    ns.len()
+                );
+                return ExitCode::from(2);
+            }
+            if a.print_scenario {
+                let n = ns[0];
+                out(&commands::bench_scenario(
+                    &commands::bench_name(n, true),
+                    n,
+                    a.d,
+                    a.steps,
+                ));
+                return ExitCode::SUCCESS;
+            }
+            let opts = match options(&a.runtime, false, a.rate, 0.0) {
                 Ok(o) => o,
                 Err(e) => {
                     eprintln!("coordinator: error: {e}");
                     return ExitCode::from(2);
                 }
             };
+            let hosts = match &a.hosts {
+                Some(file) => match bench_hosts(file, a.bridge_bin.as_deref(), ns[0]) {
+                    Ok(h) => Some(h),
+                    Err(e) => {
+                        eprintln!("coordinator: error: {e}");
+                        return ExitCode::from(2);
+                    }
+                },
+                None => None,
+            };
             init_logging(None);
             let scratch = std::env::temp_dir().join(format!("gs-bench-{}", std::process::id()));
-            let rows = commands::bench(&ns, a.d, a.steps, &opts, &scratch, &signal);
+            let rows = commands::bench(&ns, a.d, a.steps, &opts, hosts.as_ref(), &scratch, &signal);
             let _ = std::fs::remove_dir_all(&scratch);
             match rows {
                 Ok(rows) => {

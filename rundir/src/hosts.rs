@@ -16,7 +16,7 @@
 //! endpoint = "tcp/10.0.0.2:7447"
 //! ```
 
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 use std::net::SocketAddr;
 use thiserror::Error;
 
@@ -24,6 +24,35 @@ use thiserror::Error;
 pub const MAX_HOSTS: usize = 64;
 /// Longest host name.
 pub const MAX_HOST_NAME: usize = 32;
+
+/// What one bridge did over a run's steps, from its first step to the run's
+/// end (`bridge --stats FILE` writes it as JSON; `coordinator bench --hosts`
+/// reads its own bridge's): the frames and bytes it exchanged with the other
+/// hosts and the CPU its process took, every thread counted.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct BridgeStats {
+    /// The host it serves.
+    pub host: String,
+    /// Steps it went through.
+    pub steps: u64,
+    /// Seconds from its first step to the end.
+    pub seconds: f64,
+    /// CPU seconds its process took meanwhile.
+    pub cpu_s: f64,
+    /// Frames it sent.
+    pub frames_sent: u64,
+    /// Their bytes.
+    pub bytes_sent: u64,
+    /// Frames it received.
+    pub frames_received: u64,
+    /// Their bytes.
+    pub bytes_received: u64,
+    /// Mean µs a step waited on the other side: at the hub, from a step's
+    /// tick sent to the last host's states received (the network both ways
+    /// and the other hosts' agents); at another host, from the tick received
+    /// to its agents' states sent (its agents' step and its own waking).
+    pub answer_mean_us: f64,
+}
 
 /// What is wrong with a hosts file, named.
 #[derive(Debug, Error, PartialEq)]

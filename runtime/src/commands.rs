@@ -281,6 +281,33 @@ pub struct BenchRow {
     pub join_s: f64,
     /// The in-process reference's steps per second (recording included).
     pub reference_steps_per_s: f64,
+    /// Across hosts: what this host's bridge did.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub bridge: Option<rundir::hosts::BridgeStats>,
+}
+
+/// A benchmark across hosts (one N, the hosts file's): this host runs the
+/// coordinator, its agents and the hub's bridge; every other host runs
+/// `bridge` with the scenario `coordinator bench --print-scenario` prints.
+#[derive(Debug, Clone)]
+pub struct BenchHosts {
+    /// The hosts file's layout.
+    pub layout: rundir::hosts::Layout,
+    /// The hosts file.
+    pub file: PathBuf,
+    /// The bridge binary.
+    pub bridge_bin: PathBuf,
+}
+
+/// The benchmark swarm's name: one of its own per process on one host; the
+/// same on every host of a benchmark across hosts, whose bridges are given
+/// its scenario.
+pub fn bench_name(n: usize, across_hosts: bool) -> String {
+    if across_hosts {
+        format!("bench{n}")
+    } else {
+        format!("bench{n}-{}", std::process::id())
+    }
 }
 
 /// The benchmark scenario for N agents: the section 6.1 platoon (stable, so long
@@ -300,28 +327,67 @@ fn percentile(sorted: &[u64], p: f64) -> f64 {
     sorted[((sorted.len() - 1) as f64 * p).round() as usize] as f64 / 1e3
 }
 
-/// `coordinator bench`: runs real swarms of each size and the reference.
+/// `coordinator bench`: runs real swarms of each size and the reference;
+/// with `hosts`, the one size of its layout across the hosts.
 pub fn bench(
     ns: &[usize],
     d: usize,
     steps: u64,
     base: &RunOptions,
+    hosts: Option<&BenchHosts>,
     scratch: &Path,
     signal: &AtomicUsize,
 ) -> Result<Vec<BenchRow>, CommandError> {
     let mut rows = Vec::new();
     for &n in ns {
-        let name = format!("bench{n}-{}", std::process::id());
+        let name = bench_name(n, hosts.is_some());
         let text = bench_scenario(&name, n, d, steps);
+        let dir: PathBuf = scratch.join(&name);
+        let stats_file = scratch.join(format!("{name}-bridge.json"));
+        let hosts = match hosts {
+            Some(h) => {
+                // The hub's bridge reads the scenario's text from a file.
+                let file = scratch.join(format!("{name}.toml"));
+                std::fs::create_dir_all(scratch)
+                    .and_then(|()| std::fs::write(&file, &text))
+                    .map_err(|err| CommandError::Output {
+                        dir: scratch.display().to_string(),
+                        err,
+                    })?;
+                Some(crate::swarm::Hosts {
+                    layout: h.layout.clone(),
+                    file: h.file.clone(),
+                    scenario: file,
+                    bridge_bin: h.bridge_bin.clone(),
+                    stats: Some(stats_file.clone()),
+                })
+            }
+            None => None,
+        };
         let ls = scenario::parse(Path::new("<bench>"), text)?;
         let plan = Plan::build(&ls)?;
-        let dir: PathBuf = scratch.join(&name);
         let opts = RunOptions {
             keep_latencies: true,
             join: false,
+            hosts: hosts.clone(),
             ..base.clone()
         };
         let (_s, stats) = run(&ls, &plan, &dir, opts, signal).map_err(|b| b.1)?;
+        let bridge = match hosts {
+            Some(_) => Some(
+                std::fs::read_to_string(&stats_file)
+                    .ok()
+                    .and_then(|t| serde_json::from_str(&t).ok())
+                    .ok_or_else(|| CommandError::Output {
+                        dir: scratch.display().to_string(),
+                        err: std::io::Error::other(format!(
+                            "the bridge wrote no figures to {}",
+                            stats_file.display()
+                        )),
+                    })?,
+            ),
+            None => None,
+        };
         let t = Instant::now();
         simulate(&ls, &plan, &scratch.join(format!("{name}-ref")), signal)?;
         let ref_time = t.elapsed().as_secs_f64();
@@ -343,6 +409,7 @@ pub fn bench(
             },
             join_s: stats.join_time.as_secs_f64(),
             reference_steps_per_s: plan.steps as f64 / ref_time,
+            bridge,
         });
         let _ = std::fs::remove_dir_all(&dir);
         let _ = std::fs::remove_dir_all(scratch.join(format!("{name}-ref")));

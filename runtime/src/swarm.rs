@@ -84,6 +84,8 @@ pub struct Hosts {
     pub scenario: PathBuf,
     /// The bridge binary.
     pub bridge_bin: PathBuf,
+    /// Where the bridge writes what it did (`bridge --stats`), if anywhere.
+    pub stats: Option<PathBuf>,
 }
 
 impl Hosts {
@@ -158,16 +160,18 @@ const NAP_DIVISOR: u32 = 8;
 const STEP_WINDOW: usize = 8;
 
 /// The durations of the last [`STEP_WINDOW`] steps (tick to the last state), from
-/// which a paced swarm's wait takes its first nap.
+/// which a paced swarm's wait takes its first nap (the coordinator's for states,
+/// a bridge's for the next tick).
 #[derive(Debug, Default)]
-struct StepClock {
+pub struct StepClock {
     recent: [Duration; STEP_WINDOW],
     next: usize,
     filled: usize,
 }
 
 impl StepClock {
-    fn push(&mut self, d: Duration) {
+    /// One more wait, of `d`.
+    pub fn push(&mut self, d: Duration) {
         self.recent[self.next] = d;
         self.next = (self.next + 1) % STEP_WINDOW;
         self.filled = (self.filled + 1).min(STEP_WINDOW);
@@ -176,7 +180,7 @@ impl StepClock {
     /// 7/8 of the shortest recent step (zero before the first): a step as fast as
     /// the fastest of late is seen one nap after it ends, and a faster one, late by
     /// at most that nap.
-    fn first_nap(&self) -> Duration {
+    pub fn first_nap(&self) -> Duration {
         self.recent[..self.filled]
             .iter()
             .min()
@@ -186,7 +190,7 @@ impl StepClock {
 
 /// How long a wait that has lasted `waited` sleeps next: up to `first`, then 1/8
 /// of the time waited, within [`MIN_NAP`]..[`MAX_NAP`].
-fn next_nap(waited: Duration, first: Duration) -> Duration {
+pub fn next_nap(waited: Duration, first: Duration) -> Duration {
     if waited < first {
         first - waited
     } else {
@@ -572,6 +576,23 @@ pub(crate) fn restrict_shm(cfg: &iceoryx2::config::Config) {
     }
 }
 
+/// CPU seconds process `pid` took, every thread of it counted (a thread that
+/// ended is no longer counted: for processes whose threads live as long as
+/// they do, as a bridge's).
+pub fn process_cpu_seconds(pid: u32) -> Option<f64> {
+    let tasks = std::fs::read_dir(format!("/proc/{pid}/task")).ok()?;
+    let mut ns = 0.0;
+    for t in tasks.flatten() {
+        let text = std::fs::read_to_string(t.path().join("schedstat")).unwrap_or_default();
+        ns += text
+            .split_whitespace()
+            .next()
+            .and_then(|v| v.parse::<f64>().ok())
+            .unwrap_or(0.0);
+    }
+    Some(ns * 1e-9)
+}
+
 fn cpu_seconds(pid: u32) -> Option<f64> {
     let text = std::fs::read_to_string(format!("/proc/{pid}/schedstat")).ok()?;
     let ns: f64 = text.split_whitespace().next()?.parse().ok()?;
@@ -780,6 +801,13 @@ impl<'a> Swarm<'a> {
             .arg("--hosts")
             .arg(&h.file)
             .args(["--host", me, "--swarm", &self.plan.name])
+            .args(
+                h.stats
+                    .iter()
+                    .flat_map(|f| [std::ffi::OsStr::new("--stats"), f.as_os_str()]),
+            )
+            // Paced, the hub sleeps through most of each period.
+            .args(self.opts.rate_hz.map(|_| "--paced"))
             .stdin(Stdio::null())
             .stdout(Stdio::null())
             .stderr(Stdio::piped())
