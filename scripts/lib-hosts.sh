@@ -77,12 +77,14 @@ hosts_up() {
   done
 }
 
-# host I CMD...: runs CMD on host I: in its namespace, with its /dev/shm.
+# host I CMD...: runs CMD on host I: in its namespace, with its /dev/shm —
+# and the swarm's files there too (a GROUNDING_SWARM_SHM from outside, as the
+# README test sets, would put every host's in one directory).
 host() {
   local i="$1"; shift
   ip netns exec "$tag${letters[$i]}" unshare -m --propagation private sh -c '
     mount --bind "$0" /dev/shm || exit 97
-    exec "$@"' "$work/shm-$i" "$@"
+    exec env -u GROUNDING_SWARM_SHM "$@"' "$work/shm-$i" "$@"
 }
 
 # hosts_file FILE PROTO RANGE...: the hosts file of the hosts, host i running
