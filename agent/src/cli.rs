@@ -1,7 +1,22 @@
-//! Small pieces every binary of the project shares: stderr logging and checked
-//! durations from the command line.
+//! Small pieces every binary of the project shares: the stop signals, stderr
+//! logging and checked durations from the command line.
 
 use std::time::Duration;
+
+/// The signals that stop a run in order — SIGINT, SIGTERM and SIGHUP (a
+/// closed terminal) — each stored in the flag returned when it comes.
+pub fn stop_signals() -> Result<std::sync::Arc<std::sync::atomic::AtomicUsize>, String> {
+    let signal = std::sync::Arc::new(std::sync::atomic::AtomicUsize::new(0));
+    for sig in [
+        signal_hook::consts::SIGINT,
+        signal_hook::consts::SIGTERM,
+        signal_hook::consts::SIGHUP,
+    ] {
+        signal_hook::flag::register_usize(sig, std::sync::Arc::clone(&signal), sig as usize)
+            .map_err(|e| format!("installing the signal handler: {e}"))?;
+    }
+    Ok(signal)
+}
 
 /// Logs to stderr through `tracing`, filtered by `RUST_LOG` (default: warnings).
 pub fn init_stderr_logging() {

@@ -10,7 +10,7 @@
 //! fault a host reports: the hub exits non-zero naming the host and the step,
 //! and the coordinator, which watches it, ends the run.
 
-use crate::frame::{self, Frame, Kind};
+use crate::frame::{self, Kind};
 use crate::link::Link;
 use crate::meter::Meter;
 use crate::{BridgeError, Context, LINK_WAIT, SILENCE, ended};
@@ -342,18 +342,7 @@ fn send(
     records: Vec<u8>,
     states: Vec<(u32, law::State)>,
 ) -> Result<(), BridgeError> {
-    let f = Frame {
-        kind,
-        swarm: cx.swarm.to_string(),
-        layout: cx.hash,
-        step,
-        host: cx.me as u16,
-        dim: cx.dim,
-        records,
-        states,
-    };
-    let mut bytes = Vec::new();
-    frame::encode(&f, &mut bytes);
+    let bytes = cx.frame(kind, step, records, states);
     let t = Instant::now();
     link.send(to, &bytes)?;
     if t.elapsed() >= Duration::from_millis(100) {

@@ -56,6 +56,29 @@ pub struct Context<'a> {
 }
 
 impl Context<'_> {
+    /// The bytes of a frame of `kind` from this host.
+    pub fn frame(
+        &self,
+        kind: Kind,
+        step: u64,
+        records: Vec<u8>,
+        states: Vec<(u32, law::State)>,
+    ) -> Vec<u8> {
+        let f = frame::Frame {
+            kind,
+            swarm: self.swarm.to_string(),
+            layout: self.hash,
+            step,
+            host: self.me as u16,
+            dim: self.dim,
+            records,
+            states,
+        };
+        let mut bytes = Vec::new();
+        frame::encode(&f, &mut bytes);
+        bytes
+    }
+
     /// What a frame from host `from` must be.
     pub fn expect<'k>(&self, kinds: &'k [Kind], from: usize) -> Expect<'k>
     where

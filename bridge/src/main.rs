@@ -7,7 +7,6 @@ use clap::Parser;
 use rundir::hosts::Layout;
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::sync::Arc;
 use std::sync::atomic::AtomicUsize;
 
 #[derive(Parser)]
@@ -64,17 +63,13 @@ fn main() -> ExitCode {
     agent::cli::init_stderr_logging_with(
         "warn,zenoh=error,zenoh_link_tls=error,zenoh_link_tls::unicast=debug",
     );
-    let signal = Arc::new(AtomicUsize::new(0));
-    for sig in [
-        signal_hook::consts::SIGINT,
-        signal_hook::consts::SIGTERM,
-        signal_hook::consts::SIGHUP,
-    ] {
-        if let Err(e) = signal_hook::flag::register_usize(sig, Arc::clone(&signal), sig as usize) {
-            eprintln!("bridge: error: installing the signal handler: {e}");
+    let signal = match agent::cli::stop_signals() {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("bridge: error: {e}");
             return ExitCode::from(1);
         }
-    }
+    };
     match run(&cli, &signal) {
         Ok(()) => ExitCode::SUCCESS,
         Err(Failure::Usage(e)) => {

@@ -12,7 +12,7 @@
 //! budget, then blocks on the link in naps of 1/8 of the time waited
 //! ([`runtime::swarm::next_nap`]), as the coordinator waits for states.
 
-use crate::frame::{self, Frame, Kind};
+use crate::frame::{self, Kind};
 use crate::link::Link;
 use crate::meter::Meter;
 use crate::{BridgeError, Context, LINK_WAIT, SILENCE, ended};
@@ -162,18 +162,7 @@ fn send(
     records: Vec<u8>,
     states: Vec<(u32, law::State)>,
 ) -> Result<(), BridgeError> {
-    let f = Frame {
-        kind,
-        swarm: cx.swarm.to_string(),
-        layout: cx.hash,
-        step,
-        host: cx.me as u16,
-        dim: cx.dim,
-        records,
-        states,
-    };
-    let mut bytes = Vec::new();
-    frame::encode(&f, &mut bytes);
+    let bytes = cx.frame(kind, step, records, states);
     Ok(link.send(cx.layout.coordinator, &bytes)?)
 }
 
@@ -230,14 +219,18 @@ impl Side<'_> {
             }
             let mut busy = false;
             if let Some(step) = awaiting {
-                let states: Option<Vec<(u32, law::State)>> = self
+                // Polled while it spins: read until the first agent not
+                // there yet, and gather the states only once all are.
+                let ready = self
                     .local
                     .iter()
-                    .map(|&i| {
-                        let s = host.sample(i, step);
-                        (s.step == step).then_some((i as u32, s.x))
-                    })
-                    .collect();
+                    .all(|&i| host.sample(i, step).step == step);
+                let states = ready.then(|| {
+                    self.local
+                        .iter()
+                        .map(|&i| (i as u32, host.sample(i, step).x))
+                        .collect::<Vec<_>>()
+                });
                 if let Some(states) = states {
                     send(cx, link, Kind::States, step, Vec::new(), states)?;
                     meter.answered();

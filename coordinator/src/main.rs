@@ -10,8 +10,6 @@ use runtime::swarm::{Hosts, RunError, RunOptions, SPIN_US_PER_AGENT, SPIN_US_RAN
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
-use std::sync::Arc;
-use std::sync::atomic::AtomicUsize;
 use tracing_subscriber::layer::SubscriberExt;
 use tracing_subscriber::util::SubscriberInitExt;
 use viewer::commands::ViewError;
@@ -425,18 +423,14 @@ fn fail_view(e: &ViewError) -> ExitCode {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    let signal = Arc::new(AtomicUsize::new(0));
     // SIGHUP (a closed terminal) stops a run as SIGTERM does: in order.
-    for sig in [
-        signal_hook::consts::SIGINT,
-        signal_hook::consts::SIGTERM,
-        signal_hook::consts::SIGHUP,
-    ] {
-        if let Err(e) = signal_hook::flag::register_usize(sig, Arc::clone(&signal), sig as usize) {
-            eprintln!("coordinator: error: installing the signal handler: {e}");
+    let signal = match agent::cli::stop_signals() {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("coordinator: error: {e}");
             return ExitCode::from(1);
         }
-    }
+    };
     let _ = rlimit::increase_nofile_limit(u64::MAX);
     match cli.cmd {
         Cmd::Check(a) => match commands::load_plan(a.scenario.as_deref()) {

@@ -599,22 +599,28 @@ fn cpu_seconds(pid: u32) -> Option<f64> {
     Some(ns * 1e-9)
 }
 
+/// Waits until `deadline` for `child` (told to stop) to exit, kills it if it
+/// has not, and reaps it.
+fn reap_by(child: &mut Child, deadline: Instant) {
+    loop {
+        match child.try_wait() {
+            Ok(Some(_)) | Err(_) => return,
+            Ok(None) if Instant::now() >= deadline => {
+                let _ = child.kill();
+                let _ = child.wait();
+                return;
+            }
+            Ok(None) => std::thread::sleep(Duration::from_millis(5)),
+        }
+    }
+}
+
 /// Waits up to [`STOP_GRACE`] for every child (told to stop) to exit, kills
 /// those that have not, and reaps them all.
 pub fn reap(children: &mut Vec<(usize, Child)>) {
     let deadline = Instant::now() + STOP_GRACE;
     for (_, child) in children.iter_mut() {
-        loop {
-            match child.try_wait() {
-                Ok(Some(_)) | Err(_) => break,
-                Ok(None) if Instant::now() >= deadline => {
-                    let _ = child.kill();
-                    let _ = child.wait();
-                    break;
-                }
-                Ok(None) => std::thread::sleep(Duration::from_millis(5)),
-            }
-        }
+        reap_by(child, deadline);
     }
     children.clear();
 }
@@ -1284,31 +1290,11 @@ impl<'a> Swarm<'a> {
         let deadline = Instant::now() + STOP_GRACE;
         if let Some(mut b) = self.bridge.take() {
             // It forwards the last tick to the other hosts, then exits.
-            loop {
-                match b.child.try_wait() {
-                    Ok(Some(_)) | Err(_) => break,
-                    Ok(None) if Instant::now() >= deadline => {
-                        let _ = b.child.kill();
-                        let _ = b.child.wait();
-                        break;
-                    }
-                    Ok(None) => std::thread::sleep(Duration::from_millis(5)),
-                }
-            }
+            reap_by(&mut b.child, deadline);
         }
         for c in self.children.iter_mut() {
             if let Some(child) = c {
-                loop {
-                    match child.try_wait() {
-                        Ok(Some(_)) | Err(_) => break,
-                        Ok(None) if Instant::now() >= deadline => {
-                            let _ = child.kill();
-                            let _ = child.wait();
-                            break;
-                        }
-                        Ok(None) => std::thread::sleep(Duration::from_millis(5)),
-                    }
-                }
+                reap_by(child, deadline);
             }
             *c = None;
         }
