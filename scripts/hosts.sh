@@ -7,7 +7,8 @@
 # checked against the in-process reference bit for bit, and every namespace,
 # link and file is removed afterwards, also when something fails.
 #
-#   scripts/hosts.sh SCENARIO [--hosts 2|3] [--split "0-9;10-19"] [--out DIR] [--join] [--fault F]
+#   scripts/hosts.sh SCENARIO [--hosts 2|3] [--split "0-9;10-19"] [--out DIR] [--join]
+#                    [--tls [--intruder]] [--attack-on-b] [--fault F]
 #
 #   --hosts N    hosts to emulate (default 2); agents split evenly, in order
 #   --split S    which agents run where, one range list per host, ';' between
@@ -19,6 +20,12 @@
 #                (scripts/tls-credentials.sh makes a throw-away CA and a pair
 #                per host); --intruder also runs a zenoh peer without a
 #                certificate that tries to inject states and ticks
+#   --attack-on-b  attackers on host b, through its own port, during a run
+#                paced at 100 steps/s: one freezes host b's first agent at
+#                step 200 (it must be applied, and the reference is the
+#                scenario with that attack at the step it applied), one names
+#                agent 0 on host a (it must be refused: a host's port grounds
+#                that host's agents); both are in attacks.jsonl with host "b"
 #   --fault F    first a run with a fault on host b — kill-bridge (SIGKILL its
 #                bridge mid-run), link-down (its veth down mid-run), no-join
 #                (its bridge never starts), other-scenario (its bridge is given
@@ -39,6 +46,7 @@ fault=none
 tls=0
 intruder=0
 join=0
+attack_b=0
 while [ $# -gt 0 ]; do
   case "$1" in
     --hosts) hosts="${2:?--hosts needs a number}"; shift 2 ;;
@@ -48,6 +56,7 @@ while [ $# -gt 0 ]; do
     --join) join=1; shift ;;
     --tls) tls=1; shift ;;
     --intruder) intruder=1; shift ;;
+    --attack-on-b) attack_b=1; shift ;;
     -h|--help) sed -n '2,/^set -/p' "$0" | sed '$d' | sed 's/^# \{0,1\}//'; exit 0 ;;
     -*) echo "$script: unknown option $1" >&2; exit 2 ;;
     *) [ -z "$scenario" ] || { echo "$script: one scenario only" >&2; exit 2; }; scenario="$1"; shift ;;
@@ -125,6 +134,7 @@ run() {
     { cat "$scenario"; echo "# another scenario: its text differs"; } > "$bscenario"
   fi
   [ "$fault" = none ] || extra=(--rate 100 --join-timeout 3)
+  [ "$fault" != none ] || [ "$attack_b" = 0 ] || extra=(--rate 100)
   for i in $(seq 1 $((hosts - 1))); do
     local s="$scenario"; [ "$i" = 1 ] && s="$bscenario"
     if [ "$fault" = no-join ] && [ "$i" = 1 ]; then pids+=(""); continue; fi
@@ -156,6 +166,17 @@ run() {
     ip netns exec "${tag}b" "$intruder_bin" "$name" b "tls/10.201.0.1:7447" 2 "$work/tls/ca.pem" \
       > "$work/intruder.out" 2> "$work/intruder.err" || true
     sed 's/^/  /' "$work/intruder.out"
+  fi
+  if [ "$fault" = none ] && [ "$attack_b" = 1 ]; then
+    # Through host b's own port, while the swarm runs (they wait for its boards).
+    attack_node=$(ids "${ranges[1]}" | head -n 1)
+    attack_other=$(ids "${ranges[0]}" | head -n 1)
+    refused_rc=0
+    host 1 "$bin/attacker" --swarm "$name" --node "$attack_other" --at 150 --wait-for-swarm 10 freeze \
+      > "$work/attack-refused.out" 2>&1 || refused_rc=$?
+    attack_rc=0
+    host 1 "$bin/attacker" --swarm "$name" --node "$attack_node" --at 200 --wait-for-swarm 10 freeze \
+      > "$work/attack.out" 2>&1 || attack_rc=$?
   fi
   case "$fault" in
     kill-bridge|link-down)
@@ -245,7 +266,24 @@ if [ "$intruder" = 1 ]; then
   [ "$refused" -gt 0 ] || fail "the hub's log shows no refused connection"
 fi
 shm_clean "after the run"
-"$bin/coordinator" simulate "$scenario" --out "$out.reference" --force >/dev/null
+reference="$scenario"
+if [ "$attack_b" = 1 ]; then
+  sed 's/^/  host b: /' "$work/attack-refused.out" "$work/attack.out"
+  [ "$refused_rc" != 0 ] || fail "an attacker on host b grounded agent $attack_other of host a"
+  grep -q 'refused' "$work/attack-refused.out" || fail "the order naming host a's agent was not refused: $(cat "$work/attack-refused.out")"
+  [ "$attack_rc" = 0 ] || fail "the attacker on host b failed (exit $attack_rc): $(cat "$work/attack.out")"
+  applied=$(sed -n 's/.* from step \([0-9]*\) .*/\1/p' "$work/attack.out" | head -n 1)
+  [ -n "$applied" ] || fail "the attacker on host b did not say when its order applies: $(cat "$work/attack.out")"
+  lines=$(grep -c '"host":"b"' "$out/attacks.jsonl" || true)
+  [ "$lines" = 2 ] || fail "attacks.jsonl records $lines orders from host b, not 2"
+  grep '"host":"b"' "$out/attacks.jsonl" | grep -q 'do not run on host' ||
+    fail "attacks.jsonl does not say why host b's order for agent $attack_other was refused"
+  echo "  host b's port: node $attack_node frozen from step $applied; the order for host a's agent refused"
+  # The reference: the scenario with the attack as it applied.
+  reference="$work/reference.toml"
+  { cat "$scenario"; printf '\n[[attack]]\nnode = %s\nmode = "freeze"\nat = %s\n' "$attack_node" "$applied"; } > "$reference"
+fi
+"$bin/coordinator" simulate "$reference" --out "$out.reference" --force >/dev/null
 if cmp -s "$out/trajectories.csv" "$out.reference/trajectories.csv"; then
   echo "  trajectories across $hosts hosts equal the in-process reference bit for bit"
 else

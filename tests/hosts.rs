@@ -135,6 +135,23 @@ fn agents_started_by_hand_on_the_other_hosts_join_through_their_bridges() {
     assert!(!text.contains("started by hand exited"), "{text}");
 }
 
+#[test]
+fn an_attacker_on_another_host_grounds_that_hosts_agents_through_its_port() {
+    if !emulation_possible() {
+        return;
+    }
+    // The script runs two attackers on host b during a paced run: one freezes
+    // b's first agent (10) at step 200, one names agent 0 on host a. The first
+    // applies and the run equals the scenario with that attack; the second is
+    // refused; attacks.jsonl records both as host b's.
+    let text = emulate("network", &["--hosts", "2", "--attack-on-b"]);
+    assert!(
+        text.contains("host b's port: node 10 frozen from step 200"),
+        "{text}"
+    );
+    assert!(text.contains("identified  node 10"), "{text}");
+}
+
 /// A fault on host b of the section 6.2 network over two hosts; the script
 /// checks the exit, its time, the names and the clean next run; returns the
 /// line that reports the coordinator's exit.

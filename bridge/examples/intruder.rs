@@ -1,6 +1,6 @@
 //! A zenoh peer without the swarm's credentials that tries to take part: it
-//! connects to a bridge's endpoint and publishes forged frames — states for
-//! the hub, a tick for a host — on the swarm's keys for a few seconds, then
+//! connects to a bridge's endpoint and publishes forged frames — states and
+//! an attack order for the hub, a tick for a host — on the swarm's keys for a few seconds, then
 //! says how many peers it ever had. `scripts/hosts.sh --tls --intruder` runs it
 //! against a swarm with TLS and mutual certificates: it must have none, and
 //! the swarm must end bit-equal to the reference.
@@ -46,8 +46,24 @@ fn main() -> zenoh::Result<()> {
             step,
             host: 1,
             dim: 2,
-            records: Vec::new(),
-            states: (0..20).map(|i| (i, [1e6; law::MAX_DIM])).collect(),
+            records: match kind {
+                // Agent 0 frozen at 1e6 from step 1.
+                Kind::Orders => {
+                    let mut d = agent::protocol::Delivered::NONE;
+                    d.sequence = 0;
+                    d.order.kind = agent::protocol::AttackOrder::FREEZE;
+                    d.order.targets[0] = 1;
+                    d.order.at = 1;
+                    d.order.c = [1e6; law::MAX_DIM];
+                    d.order.flags = 1;
+                    bridge::frame::order_records(&[d])
+                }
+                _ => Vec::new(),
+            },
+            states: match kind {
+                Kind::Orders => Vec::new(),
+                _ => (0..20).map(|i| (i, [1e6; law::MAX_DIM])).collect(),
+            },
         };
         let mut bytes = Vec::new();
         encode(&f, &mut bytes);
@@ -61,9 +77,12 @@ fn main() -> zenoh::Result<()> {
             .put(key(swarm, "up", host), forged(Kind::States, step))
             .wait()?;
         session
+            .put(key(swarm, "up", host), forged(Kind::Orders, step))
+            .wait()?;
+        session
             .put(key(swarm, "down", host), forged(Kind::Tick, step))
             .wait()?;
-        sent += 2;
+        sent += 3;
         peers = peers.max(session.info().peers_zid().wait().count());
         std::thread::sleep(Duration::from_millis(10));
     }

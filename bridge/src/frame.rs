@@ -9,18 +9,24 @@
 //! every state for being finite, so that a frame of another swarm, step or
 //! layout is an error with its reason, never a number used.
 //!
+//! Attack orders travel with them: a host's bridge sends up the orders its
+//! own attack port took ([`Kind::Orders`]), and each tick down carries, besides
+//! the orders delivered, the receipts of that host's orders ([`TickRecords`]).
+//!
 //! Layout (little-endian): `"GSWF"`, version u16, kind u8, 0u8, layout u64,
 //! step u64, host u16, name length u8 and the name, dim u8, count u32, (kinds
 //! with records: their length u32 and the records), then count × (agent u32,
-//! dim × f64).
+//! dim × f64). A tick's records: the tick, k u32, k × [`Delivered`], then
+//! [`OrderReceipt`]s to the end; an orders frame's: [`Delivered`]s, each
+//! numbered in the sending host's port.
 
-use agent::protocol::MAX_NAME_LEN;
-use agent::protocol::wire::Wire;
+use agent::protocol::wire::{Out, Wire};
+use agent::protocol::{Delivered, MAX_NAME_LEN, OrderReceipt, Tick};
 use law::{MAX_AGENTS, MAX_DIM, State};
 use thiserror::Error;
 
 /// The frame layout's version; a frame of another is refused by name.
-pub const FRAME_VERSION: u16 = 2;
+pub const FRAME_VERSION: u16 = 3;
 /// The first bytes of every frame.
 pub const MAGIC: [u8; 4] = *b"GSWF";
 /// The most record bytes a frame carries: a plan of [`MAX_AGENTS`] agents.
@@ -41,6 +47,8 @@ pub enum Kind {
     Hello = 4,
     /// Why a host gives up (records: the message), up.
     Fault = 5,
+    /// The orders a host's attack port took (records), up.
+    Orders = 6,
 }
 
 impl Kind {
@@ -51,13 +59,14 @@ impl Kind {
             3 => Kind::Plan,
             4 => Kind::Hello,
             5 => Kind::Fault,
+            6 => Kind::Orders,
             _ => return None,
         })
     }
 
     /// Whether its frames carry records.
     pub fn has_records(self) -> bool {
-        matches!(self, Kind::Tick | Kind::Plan | Kind::Fault)
+        matches!(self, Kind::Tick | Kind::Plan | Kind::Fault | Kind::Orders)
     }
 }
 
@@ -217,6 +226,103 @@ pub enum FrameError {
     /// Occurs when bytes follow the last state.
     #[error("frame has {0} bytes after its last state")]
     Trailing(usize),
+    /// Occurs when a frame's records are not what its kind holds.
+    #[error("frame's records: {0}")]
+    Records(String),
+}
+
+/// What a tick frame's records hold.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TickRecords {
+    /// The tick, as the coordinator wrote it.
+    pub tick: Tick,
+    /// Orders delivered since the last tick sent to the host (numbered in the
+    /// coordinator's sequence).
+    pub orders: Vec<Delivered>,
+    /// Receipts of orders the host's own port took (numbered in its sequence).
+    pub receipts: Vec<OrderReceipt>,
+}
+
+impl TickRecords {
+    /// The records' bytes.
+    pub fn to_bytes(&self) -> Vec<u8> {
+        let mut o = Out(Vec::with_capacity(
+            Tick::SIZE
+                + 4
+                + self.orders.len() * Delivered::SIZE
+                + self.receipts.len() * OrderReceipt::SIZE,
+        ));
+        self.tick.put(&mut o);
+        o.0.extend_from_slice(&(self.orders.len() as u32).to_le_bytes());
+        for d in &self.orders {
+            d.put(&mut o);
+        }
+        for r in &self.receipts {
+            r.put(&mut o);
+        }
+        o.0
+    }
+
+    /// Reads a tick frame's records.
+    pub fn from_bytes(records: &[u8]) -> Result<TickRecords, FrameError> {
+        let bad = FrameError::Records;
+        let (tick, rest) = records.split_at_checked(Tick::SIZE).ok_or_else(|| {
+            bad(format!(
+                "{} bytes, where a tick alone is {}",
+                records.len(),
+                Tick::SIZE
+            ))
+        })?;
+        let tick = Tick::from_bytes(tick).map_err(|e| bad(e.to_string()))?;
+        let (k, rest) = rest
+            .split_at_checked(4)
+            .ok_or_else(|| bad("no count of orders after the tick".into()))?;
+        let k = u32::from_le_bytes([k[0], k[1], k[2], k[3]]) as usize;
+        let (orders, receipts) = rest
+            .split_at_checked(k.saturating_mul(Delivered::SIZE))
+            .ok_or_else(|| {
+                bad(format!(
+                    "{k} orders announced, {} bytes of them",
+                    rest.len()
+                ))
+            })?;
+        Ok(TickRecords {
+            tick,
+            orders: records_of(orders)?,
+            receipts: records_of(receipts)?,
+        })
+    }
+}
+
+/// The records of an orders frame: `orders`, each numbered in the sending
+/// host's port.
+pub fn order_records(orders: &[Delivered]) -> Vec<u8> {
+    let mut o = Out(Vec::with_capacity(orders.len() * Delivered::SIZE));
+    for d in orders {
+        d.put(&mut o);
+    }
+    o.0
+}
+
+/// The orders of an orders frame's records.
+pub fn orders_of(records: &[u8]) -> Result<Vec<Delivered>, FrameError> {
+    records_of(records)
+}
+
+fn records_of<T: Wire>(bytes: &[u8]) -> Result<Vec<T>, FrameError> {
+    if !bytes.len().is_multiple_of(T::SIZE) {
+        return Err(FrameError::Records(format!(
+            "{} bytes are not a whole number of records of {} bytes ({})",
+            bytes.len(),
+            T::SIZE,
+            T::NAME
+        )));
+    }
+    bytes
+        .chunks_exact(T::SIZE)
+        .map(T::from_bytes)
+        .collect::<Result<_, _>>()
+        .map_err(|e| FrameError::Records(e.to_string()))
 }
 
 /// Appends the bytes of `f` to `out`.
@@ -444,6 +550,7 @@ mod tests {
             Kind::Plan => &[Kind::Plan],
             Kind::Hello => &[Kind::Hello],
             Kind::Fault => &[Kind::Fault],
+            Kind::Orders => &[Kind::Orders],
         };
         Expect {
             kinds,
@@ -470,6 +577,7 @@ mod tests {
             Kind::Plan,
             Kind::Hello,
             Kind::Fault,
+            Kind::Orders,
         ] {
             let f = frame(kind);
             let b = bytes(&f);
@@ -509,7 +617,7 @@ mod tests {
                 "frame too short: a state needs 8 bytes, 7 left",
             ),
             (patched(0, b'X'), e, "not a grounding-swarm frame"),
-            (patched(4, 9), e, "frame version 9, this build reads 2"),
+            (patched(4, 9), e, "frame version 9, this build reads 3"),
             (patched(6, 7), e, "frame kind 7, expected States"),
             (
                 good.clone(),
@@ -623,5 +731,55 @@ mod tests {
             .expect_err("short")
             .to_string();
         assert!(err.contains("the records needs 1000 bytes"), "{err}");
+    }
+
+    #[test]
+    fn tick_and_order_records_round_trip_and_refuse_what_does_not_fit() {
+        let mut tick = Tick::INITIAL;
+        tick.step = 12;
+        tick.orders = 2;
+        let mut d = Delivered::NONE;
+        d.sequence = 1;
+        d.order.kind = agent::protocol::AttackOrder::FREEZE;
+        d.order.origin = 2;
+        d.order.c[1] = -0.5;
+        let r = OrderReceipt {
+            sequence: 0,
+            applied: 300,
+        };
+        let t = TickRecords {
+            tick,
+            orders: vec![Delivered::NONE, d],
+            receipts: vec![r, OrderReceipt::NONE],
+        };
+        let bytes = t.to_bytes();
+        assert_eq!(TickRecords::from_bytes(&bytes).unwrap(), t);
+        let bare = TickRecords {
+            tick,
+            orders: vec![],
+            receipts: vec![],
+        };
+        assert_eq!(TickRecords::from_bytes(&bare.to_bytes()).unwrap(), bare);
+        assert_eq!(orders_of(&order_records(&[d, d])).unwrap(), vec![d, d]);
+        let why = |r: Result<TickRecords, FrameError>| r.unwrap_err().to_string();
+        assert!(why(TickRecords::from_bytes(&bytes[..10])).contains("where a tick alone is"));
+        assert!(
+            why(TickRecords::from_bytes(&bytes[..Tick::SIZE + 2])).contains("no count of orders")
+        );
+        // More orders announced than the bytes hold.
+        let mut more = bytes.clone();
+        more[Tick::SIZE..Tick::SIZE + 4].copy_from_slice(&9u32.to_le_bytes());
+        assert!(why(TickRecords::from_bytes(&more)).contains("9 orders announced"));
+        // A receipt cut short.
+        assert!(
+            why(TickRecords::from_bytes(&bytes[..bytes.len() - 3]))
+                .contains("(an order's receipt)")
+        );
+        assert!(
+            orders_of(&order_records(&[d])[1..])
+                .unwrap_err()
+                .to_string()
+                .contains("a delivered order")
+        );
     }
 }

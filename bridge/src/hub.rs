@@ -9,17 +9,26 @@
 //! agent or by the hub. A host silent for [`SILENCE`], a frame refused, a
 //! fault a host reports: the hub exits non-zero naming the host and the step,
 //! and the coordinator, which watches it, ends the run.
+//!
+//! **Orders from other hosts.** A host's bridge sends up what its attack port
+//! took; the hub appends each order, stamped with its origin, to the
+//! coordinator's port as an attacker would (when the port has room), so the
+//! relay checks, stamps and records it like any other; the delivery of port
+//! order `s` is delivery `s` (the port is the relay's one source), and its
+//! receipt goes back to the host with the tick that counts it, in the host's
+//! own sequence.
 
-use crate::frame::{self, Kind};
+use crate::frame::{self, Kind, TickRecords};
 use crate::link::Link;
 use crate::meter::Meter;
 use crate::{BridgeError, Context, LINK_WAIT, SILENCE, ended};
 use agent::protocol::wire::{Out, Wire};
 use agent::protocol::{
-    self, ClockReader, Delivered, OrderInbox, PlanReader, StateReader, StateWriter, Tick,
+    self, AttackOrder, AttackSender, ClockReader, Delivered, OrderInbox, OrderReceipt, PlanReader,
+    SendError, StateReader, StateWriter, Tick,
 };
 use rundir::hosts::BridgeStats;
-use std::collections::BTreeSet;
+use std::collections::{BTreeSet, VecDeque};
 use std::sync::atomic::AtomicUsize;
 use std::time::{Duration, Instant};
 
@@ -37,6 +46,26 @@ struct Remote {
     /// The last tick sent to it, and how many orders it has.
     sent: Option<Tick>,
     orders: usize,
+    /// Its port's orders not yet receipted, oldest first, and the number the
+    /// next one it sends must have.
+    port: VecDeque<Pending>,
+    port_next: u64,
+}
+
+/// An order of another host's port, on its way.
+struct Pending {
+    /// Its number on that host's port.
+    local: u64,
+    state: Stage,
+}
+
+enum Stage {
+    /// Waiting for room on the coordinator's port.
+    Queued(Box<AttackOrder>),
+    /// Appended there as order `s`.
+    Appended(u64),
+    /// Delivered (or refused): its receipt is due.
+    Done(OrderReceipt),
 }
 
 /// Serves the swarm's other hosts until the coordinator ends the run; says
@@ -102,6 +131,8 @@ pub fn run(
                     owes: None,
                     sent: None,
                     orders: 0,
+                    port: VecDeque::new(),
+                    port_next: 0,
                 }
             })
         })
@@ -126,6 +157,8 @@ pub fn run(
         }
     }
     let mut orders: Vec<Delivered> = Vec::new();
+    // The coordinator's port, opened when a host first sends orders.
+    let mut port: Option<AttackSender> = None;
     let mut last = clock.tick();
     let mut beat = (last.heartbeat, Instant::now());
     let spin = Duration::from_micros(plans.first().map_or(0, |p| p.spin_us));
@@ -146,7 +179,7 @@ pub fn run(
         while let Some(bytes) = link.recv(wait)? {
             wait = Duration::ZERO;
             busy = true;
-            let expect = cx.any(&[Kind::Hello, Kind::States, Kind::Fault]);
+            let expect = cx.any(&[Kind::Hello, Kind::States, Kind::Fault, Kind::Orders]);
             let f = match frame::decode(&bytes, &expect) {
                 Ok(f) => f,
                 Err(err) => {
@@ -215,6 +248,29 @@ pub fn run(
                         answered = Some(Instant::now());
                     }
                 }
+                Kind::Orders => {
+                    let from = frame::orders_of(&f.records)
+                        .map_err(|err| BridgeError::Frame { from: name(h), err })?;
+                    for d in from {
+                        if d.sequence != r.port_next {
+                            return Err(BridgeError::Plan(format!(
+                                "host {:?} sent its port's order {} where order {} was due",
+                                name(h),
+                                d.sequence,
+                                r.port_next
+                            )));
+                        }
+                        r.port_next += 1;
+                        tracing::info!(host = %name(h), sequence = d.sequence, "an order from the host's port");
+                        r.port.push_back(Pending {
+                            local: d.sequence,
+                            state: Stage::Queued(Box::new(AttackOrder {
+                                origin: h as u32 + 1,
+                                ..d.order
+                            })),
+                        });
+                    }
+                }
                 Kind::Fault => {
                     return Err(BridgeError::HostFault {
                         host: name(h),
@@ -223,6 +279,31 @@ pub fn run(
                     });
                 }
                 _ => {}
+            }
+        }
+        // The other hosts' orders, onto the coordinator's port while it has room.
+        for r in remotes.iter_mut().flatten() {
+            for p in r.port.iter_mut() {
+                let Stage::Queued(order) = &p.state else {
+                    continue;
+                };
+                let sender = match &port {
+                    Some(s) => s,
+                    None => port.insert(AttackSender::open(&node, cx.swarm)?),
+                };
+                match sender.send(&node, order, Instant::now()) {
+                    Ok(s) => {
+                        p.state = Stage::Appended(s);
+                        busy = true;
+                    }
+                    // Full, or another attacker appends: the next pass.
+                    Err(SendError::Full { .. } | SendError::Busy(_)) => break,
+                    Err(e) => {
+                        return Err(BridgeError::Plan(format!(
+                            "appending another host's order to the coordinator's port: {e}"
+                        )));
+                    }
+                }
             }
         }
         // What the coordinator wrote.
@@ -254,7 +335,18 @@ pub fn run(
             }
             let upto = tick.orders as usize;
             if orders.len() < upto {
+                let from = orders.len();
                 inbox.drain_delivered(tick.orders, &mut |d| orders.push(d));
+                // Receipts of the other hosts' orders among them.
+                for d in &orders[from..] {
+                    for r in remotes.iter_mut().flatten() {
+                        for p in r.port.iter_mut() {
+                            if matches!(p.state, Stage::Appended(s) if s == d.sequence) {
+                                p.state = Stage::Done(OrderReceipt::of(p.local, d));
+                            }
+                        }
+                    }
+                }
             }
             for (h, r) in remotes.iter_mut().enumerate() {
                 // Only hosts that said hello, and each tick once.
@@ -267,10 +359,20 @@ pub fn run(
                 let new_step = tick.command == protocol::Command::RUN
                     && r.sent
                         .is_none_or(|s| s.command != protocol::Command::RUN || s.step != tick.step);
-                let mut records = Out(tick.to_bytes());
-                for d in orders.iter().take(upto).skip(r.orders) {
-                    d.put(&mut records);
+                let mut receipts = Vec::new();
+                while let Some(Pending {
+                    state: Stage::Done(receipt),
+                    ..
+                }) = r.port.front()
+                {
+                    receipts.push(*receipt);
+                    r.port.pop_front();
                 }
+                let records = TickRecords {
+                    tick,
+                    orders: orders.iter().take(upto).skip(r.orders).copied().collect(),
+                    receipts,
+                };
                 let states = if new_step {
                     let mut states = Vec::with_capacity(r.boundary.len());
                     for &j in &r.boundary {
@@ -290,7 +392,15 @@ pub fn run(
                 } else {
                     Vec::new()
                 };
-                send(cx, link, h, Kind::Tick, tick.step, records.0, states)?;
+                send(
+                    cx,
+                    link,
+                    h,
+                    Kind::Tick,
+                    tick.step,
+                    records.to_bytes(),
+                    states,
+                )?;
                 if new_step {
                     r.owes = Some(tick.step + 1);
                     meter.asked();

@@ -3,7 +3,8 @@
 //! starts its agents (or waits for agents started here), and then, per step,
 //! writes what the hub sent — the orders, the other hosts' states its agents
 //! read, the tick — wakes its sleepers, waits for its agents' next states and
-//! sends them up. It refreshes this host's heartbeat only with the hub's
+//! sends them up. What this host's attack port takes goes up as it comes; its
+//! receipts come down with the ticks ([`crate::hub`] says how). It refreshes this host's heartbeat only with the hub's
 //! ticks: when the hub falls silent, this host's agents stop by themselves,
 //! and so does the bridge, leaving nothing behind.
 //!
@@ -12,7 +13,7 @@
 //! budget, then blocks on the link in naps of 1/8 of the time waited
 //! ([`runtime::swarm::next_nap`]), as the coordinator waits for states.
 
-use crate::frame::{self, Kind};
+use crate::frame::{self, Kind, TickRecords};
 use crate::link::Link;
 use crate::meter::Meter;
 use crate::{BridgeError, Context, LINK_WAIT, SILENCE, ended};
@@ -212,12 +213,36 @@ impl Side<'_> {
         // Since when this host's agents' states are awaited.
         let mut since = Instant::now();
         let mut delivered = 0u64;
+        // Orders of this host's port sent up, and receipts written.
+        let (mut port_sent, mut receipted) = (0u64, 0u64);
         let mut ran: Option<u64> = None;
         loop {
             if let Some(s) = ended(signal) {
                 return Err(BridgeError::Signal(s));
             }
             let mut busy = false;
+            // An attacker appends only while fewer than a ring's worth wait
+            // for their receipts: the slots read here are not overwritten yet.
+            let appended = host.attack().count();
+            if appended > port_sent {
+                let up: Vec<Delivered> = (port_sent..appended)
+                    .map(|s| Delivered {
+                        sequence: s,
+                        order: host.attack().order(s),
+                    })
+                    .collect();
+                send(
+                    cx,
+                    link,
+                    Kind::Orders,
+                    self.tick.step,
+                    frame::order_records(&up),
+                    Vec::new(),
+                )?;
+                tracing::info!(orders = up.len(), "orders of this host's port sent up");
+                port_sent = appended;
+                busy = true;
+            }
             if let Some(step) = awaiting {
                 // Polled while it spins: read until the first agent not
                 // there yet, and gather the states only once all are.
@@ -279,7 +304,14 @@ impl Side<'_> {
                         why: String::from_utf8_lossy(&f.records).into_owned(),
                     });
                 }
-                let (tick, orders) = tick_of(&f.records).map_err(BridgeError::Plan)?;
+                let TickRecords {
+                    tick,
+                    orders,
+                    receipts,
+                } = TickRecords::from_bytes(&f.records).map_err(|err| BridgeError::Frame {
+                    from: hub_name.clone(),
+                    err,
+                })?;
                 if tick.step != f.step || tick.step < self.tick.step {
                     return Err(BridgeError::Plan(format!(
                         "a tick of step {} in a frame of step {} after step {}",
@@ -291,6 +323,17 @@ impl Side<'_> {
                         host.deliver(d);
                         delivered += 1;
                     }
+                }
+                for r in receipts {
+                    if r.sequence != receipted || r.sequence >= port_sent {
+                        return Err(BridgeError::Plan(format!(
+                            "the hub sent the receipt of this host's order {} where order {} was \
+                             due ({port_sent} sent up)",
+                            r.sequence, receipted
+                        )));
+                    }
+                    host.receipt(r);
+                    receipted += 1;
                 }
                 for (agent, x) in &f.states {
                     let at = remote.binary_search_by_key(&(*agent as usize), |(i, _)| *i);
@@ -376,21 +419,4 @@ impl Side<'_> {
         host.release();
         host.remove_files();
     }
-}
-
-/// The tick and the orders a tick frame's records hold.
-pub fn tick_of(records: &[u8]) -> Result<(Tick, Vec<Delivered>), String> {
-    let (tick, rest) = records
-        .split_at_checked(Tick::SIZE)
-        .ok_or_else(|| format!("a tick frame of {} record bytes", records.len()))?;
-    let tick = Tick::from_bytes(tick).map_err(|e| e.to_string())?;
-    if rest.len() % Delivered::SIZE != 0 {
-        return Err(format!("{} bytes of orders after the tick", rest.len()));
-    }
-    let orders = rest
-        .chunks_exact(Delivered::SIZE)
-        .map(Delivered::from_bytes)
-        .collect::<Result<_, _>>()
-        .map_err(|e| e.to_string())?;
-    Ok((tick, orders))
 }

@@ -160,6 +160,10 @@ pub struct AppliedAttack {
     /// Why the coordinator refused to deliver it.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub refused: Option<String>,
+    /// The host whose attack port it came through, when not the
+    /// coordinator's (a swarm across several hosts).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub host: Option<String>,
 }
 
 /// What a run's end says about consensus: decided by the last regime's

@@ -13,8 +13,8 @@
 
 use crate::swarm::{RunError, clean_stale, restrict_shm};
 use agent::protocol::{
-    self, AgentPlan, AttackBoard, ClockBoard, Delivered, Ipc, OrderBoard, PlanBoard, StateBoard,
-    StateSample, Tick,
+    self, AgentPlan, AttackBoard, ClockBoard, Delivered, Ipc, OrderBoard, OrderReceipt, PlanBoard,
+    StateBoard, StateSample, Tick,
 };
 use agent::wake::WakeNotifier;
 use iceoryx2::prelude::*;
@@ -156,6 +156,12 @@ impl Host {
     /// Delivers an order to this host's agents (the next in sequence).
     pub fn deliver(&self, d: Delivered) {
         self.boards().orders.deliver(d);
+    }
+
+    /// Writes the receipt of an order of this host's port (the next in its
+    /// sequence) for the attacker that appended it.
+    pub fn receipt(&self, r: OrderReceipt) {
+        self.boards().orders.receipt(r);
     }
 
     /// Removes the resources of dead processes, then drops every board and the

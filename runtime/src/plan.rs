@@ -401,6 +401,7 @@ impl Plan {
                     attack: r.order.written(r.nodes, self.dim()),
                     applied: Some(attack.at),
                     refused: None,
+                    host: None,
                 })
             })
             .collect()

@@ -9,10 +9,19 @@
 //! beyond what every agent is known to have read (the orders counted by the last
 //! tick whose step all agents completed), and the rest wait on the attack port,
 //! whose attackers append only while it has room.
+//!
+//! **Across hosts**, the coordinator's host's bridge appends to this port the
+//! orders of the other hosts' ports, each stamped with its origin
+//! ([`AttackOrder::origin`]). An attacker on another host grounds agents of
+//! that host only (a host's port is a compromised node's channel there): an
+//! order from host h naming an agent elsewhere is refused and recorded so. The
+//! coordinator's own host is where the scenario's attacks start: its orders
+//! may name any agent.
 
 use crate::plan::Plan;
 use agent::protocol::{ATTACK_SLOTS, AttackOrder, Delivered};
 use law::AgentSet;
+use rundir::hosts::Layout;
 use rundir::summary::{AppliedAttack, OrderSource};
 use std::collections::HashMap;
 
@@ -25,6 +34,8 @@ pub struct Relay {
     read_by_all: u64,
     /// Attacker processes the coordinator started for the scenario's attacks.
     scenario_pids: HashMap<u32, usize>,
+    /// The hosts (none: the swarm runs on one).
+    hosts: Option<Layout>,
 }
 
 impl Relay {
@@ -41,6 +52,11 @@ impl Relay {
     /// Every agent completed a step whose tick counted `orders`: they have read them.
     pub fn read_up_to(&mut self, orders: u64) {
         self.read_by_all = self.read_by_all.max(orders);
+    }
+
+    /// The swarm spans the hosts of `layout`: orders may come through their ports.
+    pub fn across(&mut self, layout: Layout) {
+        self.hosts = Some(layout);
     }
 
     /// The attacker process `pid` carries the scenario's attack `index`.
@@ -79,6 +95,7 @@ impl Relay {
             },
             applied: None,
             refused: None,
+            host: None,
         };
         let refuse = |mut record: AppliedAttack, why: String| {
             record.refused = Some(why);
@@ -94,6 +111,34 @@ impl Relay {
             return refuse(record, format!("unknown order kind {}", wire.kind));
         };
         record.attack = order.written(targets.clone(), plan.dim());
+        if wire.origin != 0 {
+            let h = wire.origin as usize - 1;
+            let Some((layout, host)) = self
+                .hosts
+                .as_ref()
+                .and_then(|l| l.hosts.get(h).map(|host| (l, host)))
+            else {
+                return refuse(
+                    record,
+                    format!("it came from host #{h}, which this swarm does not have"),
+                );
+            };
+            record.host = Some(host.name.clone());
+            let elsewhere: Vec<usize> = targets
+                .iter()
+                .copied()
+                .filter(|&i| layout.host_of(i) != Some(h))
+                .collect();
+            if !elsewhere.is_empty() {
+                let why = format!(
+                    "agents {} do not run on host {:?}, whose port it came through (an attacker \
+                     on a host grounds that host's agents)",
+                    crate::swarm::abbreviate(&elsewhere),
+                    host.name
+                );
+                return refuse(record, why);
+            }
+        }
         if let Err(e) = record
             .attack
             .resolve(plan.n(), plan.graph.max_degree(), &plan.law)
@@ -181,6 +226,51 @@ mod tests {
             assert_eq!(rec.applied, None);
             assert_eq!(rec.source, OrderSource::Scenario { index: 3 });
         }
+    }
+
+    #[test]
+    fn an_order_from_another_host_grounds_that_hosts_agents_only() {
+        let plan = plan();
+        let n = plan.n();
+        let text = format!(
+            "insecure = true\n[[host]]\nname = \"a\"\nagents = \"0-{}\"\nendpoint = \
+             \"tcp/10.0.0.1:7447\"\n[[host]]\nname = \"b\"\nagents = \"{}-{}\"\nendpoint = \
+             \"tcp/10.0.0.2:7447\"\n",
+            n / 2 - 1,
+            n / 2,
+            n - 1
+        );
+        let layout = Layout::parse(&text, n).unwrap();
+        let from_b = |nodes: &[usize]| AttackOrder {
+            origin: 2,
+            ..freeze(nodes, 5)
+        };
+        // Alone, a swarm has no other host to take orders from.
+        let (d, rec) = Relay::default().admit(&from_b(&[n - 1]), 0, &plan);
+        assert_eq!(d.order, AttackOrder::NONE);
+        assert!(
+            rec.refused
+                .unwrap()
+                .contains("host #1, which this swarm does not have")
+        );
+        let mut r = Relay::default();
+        r.across(layout);
+        let (d, rec) = r.admit(&from_b(&[n - 1, n / 2]), 0, &plan);
+        assert_eq!((d.order.at, rec.applied), (5, Some(5)));
+        assert_eq!(rec.host.as_deref(), Some("b"));
+        let (d, rec) = r.admit(&from_b(&[0, n - 1]), 0, &plan);
+        assert_eq!((d.sequence, d.order), (1, AttackOrder::NONE));
+        assert_eq!(rec.host.as_deref(), Some("b"));
+        let why = rec.refused.unwrap();
+        assert!(why.contains("agents 0 do not run on host \"b\""), "{why}");
+        assert_eq!(
+            rec.attack.mode.name(),
+            "freeze",
+            "the record says what was refused"
+        );
+        // The coordinator's host (origin 0) may name any agent.
+        let (d, rec) = r.admit(&freeze(&[0, n - 1], 7), 0, &plan);
+        assert_eq!((d.order.at, rec.host), (7, None));
     }
 
     #[test]

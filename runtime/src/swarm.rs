@@ -681,6 +681,10 @@ impl<'a> Swarm<'a> {
             .map(|i| opts.hosts.as_ref().is_none_or(|h| h.is_local(i)))
             .collect();
         let host = Host::create(&plan.name, &plans, &local, protocol::COORDINATOR_NODE)?;
+        let mut relay = Relay::default();
+        if let Some(h) = &opts.hosts {
+            relay.across(h.layout.clone());
+        }
         Ok(Swarm {
             plan,
             opts,
@@ -695,7 +699,7 @@ impl<'a> Swarm<'a> {
             last_scan: Instant::now(),
             steps: StepClock::default(),
             xs: vec![[0.0; protocol::MAX_DIM]; plan.n()],
-            relay: Relay::default(),
+            relay,
             received: Vec::new(),
         })
     }
@@ -735,9 +739,14 @@ impl<'a> Swarm<'a> {
             .count()
             .saturating_sub(self.relay.delivered());
         for _ in 0..waiting.min(self.relay.room()) {
-            let wire = self.host.attack().order(self.relay.delivered());
+            // This host's port is the relay's one source: its sequence and the
+            // delivery sequence are one.
+            let port = self.relay.delivered();
+            let wire = self.host.attack().order(port);
             let (delivered, record) = self.relay.admit(&wire, next, self.plan);
             self.host.deliver(delivered);
+            self.host
+                .receipt(protocol::OrderReceipt::of(port, &delivered));
             match &record.refused {
                 Some(why) => {
                     tracing::warn!(sequence = record.sequence, why, "attack order refused")

@@ -345,8 +345,11 @@ fn reproduce(t: &mut String, run: &RunData) {
                 format!("the scenario's attack {index}")
             }
             rundir::summary::OrderSource::Attacker => format!(
-                "an attacker process{}",
-                o.pid.map_or_else(String::new, |p| format!(" (pid {p})"))
+                "an attacker process{}{}",
+                o.pid.map_or_else(String::new, |p| format!(" (pid {p})")),
+                o.host
+                    .as_ref()
+                    .map_or_else(String::new, |h| format!(" on host {h:?}"))
             ),
         };
         let when = match (o.applied, &o.refused) {

@@ -9,13 +9,13 @@
 //! | `S/agent/<i>/state` | [`StateBoard`] (reads every state) | [`StateWriter`] (agent i, or a bridge), [`StateReader`] (neighbours, the group's leader) |
 //! | `S/control` | [`ClockBoard`] (writes the tick) | [`ClockReader`] (agents, attackers) |
 //! | `S/attack` | [`AttackBoard`] (the relay reads it) | [`AttackSender`] (attackers) |
-//! | `S/orders` | [`OrderBoard`] (the relay writes it) | [`OrderInbox`] (agents), [`AttackSender`] (attackers' receipts) |
+//! | `S/orders` | [`OrderBoard`] (the relay, or a host's bridge, writes it) | [`OrderInbox`] (agents), [`AttackSender`] (attackers' receipts) |
 
 use super::{
     ARMED_KEY, ATTACK_COUNT_KEY, ATTACK_EXTRA_READERS, ATTACK_SLOTS, AgentPlan, AttackOrder,
-    Delivered, EXTRA_STATE_READERS, INFO_KEY, Ipc, IpcError, NO_STEP, ProtocolError, StateSample,
-    SwarmInfo, TAKEN_KEY, TICK_KEY, Tick, attack_service, control_service, ipc, orders_service,
-    plan_service, slot, state_service,
+    Delivered, EXTRA_STATE_READERS, INFO_KEY, Ipc, IpcError, NO_STEP, OrderReceipt, ProtocolError,
+    RECEIPT_BASE, RECEIPTS_KEY, StateSample, SwarmInfo, TAKEN_KEY, TICK_KEY, Tick, attack_service,
+    control_service, ipc, orders_service, plan_service, slot, state_service,
 };
 use iceoryx2::port::reader::EntryHandle;
 use iceoryx2::port::writer::EntryHandleMut;
@@ -413,11 +413,14 @@ impl AttackBoard {
     }
 }
 
-/// The delivery ring's creating side: the coordinator's relay, its only writer.
+/// The delivery and receipt rings' creating side: the coordinator's relay,
+/// their only writer (on a host without the coordinator, that host's bridge).
 pub struct OrderBoard {
     _service: PortFactory<Ipc, u64>,
     taken: EntryHandleMut<Ipc, u64, u64>,
     slots: Vec<EntryHandleMut<Ipc, u64, Delivered>>,
+    receipts: EntryHandleMut<Ipc, u64, u64>,
+    receipt_slots: Vec<EntryHandleMut<Ipc, u64, OrderReceipt>>,
 }
 
 impl OrderBoard {
@@ -428,9 +431,12 @@ impl OrderBoard {
             .blackboard_creator::<u64>()
             .max_readers(n + ATTACK_EXTRA_READERS)
             .max_nodes(swarm_wide(n))
-            .add::<u64>(TAKEN_KEY, 0);
+            .add::<u64>(TAKEN_KEY, 0)
+            .add::<u64>(RECEIPTS_KEY, 0);
         for i in 0..ATTACK_SLOTS as u64 {
-            builder = builder.add::<Delivered>(i, Delivered::NONE);
+            builder = builder
+                .add::<Delivered>(i, Delivered::NONE)
+                .add::<OrderReceipt>(RECEIPT_BASE + i, OrderReceipt::NONE);
         }
         let service = builder.create().map_err(ipc("creating the orders board"))?;
         let writer = service
@@ -444,19 +450,37 @@ impl OrderBoard {
             .map(|i| writer.entry::<Delivered>(&i))
             .collect::<Result<Vec<_>, _>>()
             .map_err(ipc("orders slots"))?;
+        let receipts = writer
+            .entry::<u64>(&RECEIPTS_KEY)
+            .map_err(ipc("receipts written"))?;
+        let receipt_slots = (0..ATTACK_SLOTS as u64)
+            .map(|i| writer.entry::<OrderReceipt>(&(RECEIPT_BASE + i)))
+            .collect::<Result<Vec<_>, _>>()
+            .map_err(ipc("receipt slots"))?;
         Ok(OrderBoard {
             _service: service,
             taken,
             slots,
+            receipts,
+            receipt_slots,
         })
     }
 
-    /// Delivers order `d.sequence` (the next one): its slot first, then the count
-    /// taken, so an attacker that sees the count finds its receipt written. The
-    /// agents take it once a tick counts it ([`super::Tick::orders`]).
+    /// Delivers order `d.sequence` (the next one): its slot first, then the
+    /// count delivered. The agents take it once a tick counts it
+    /// ([`super::Tick::orders`]).
     pub fn deliver(&self, d: Delivered) {
         self.slots[(d.sequence % ATTACK_SLOTS as u64) as usize].update_with_copy(d);
         self.taken.update_with_copy(d.sequence + 1);
+    }
+
+    /// Writes the receipt of order `r.sequence` of this host's port (the next
+    /// one): its slot first, then the count, so an attacker that sees the
+    /// count finds its receipt written — and may append again into the slot
+    /// of the order it took.
+    pub fn receipt(&self, r: OrderReceipt) {
+        self.receipt_slots[(r.sequence % ATTACK_SLOTS as u64) as usize].update_with_copy(r);
+        self.receipts.update_with_copy(r.sequence + 1);
     }
 }
 
@@ -542,12 +566,13 @@ pub enum SendError {
 }
 
 /// An attacker's side of the ports: appends one order at a time to `S/attack`
-/// and reads its receipt on `S/orders`.
+/// and reads its receipt on `S/orders`. (The coordinator's host's bridge is
+/// one too: it appends the orders of the other hosts' ports.)
 pub struct AttackSender {
     service: PortFactory<Ipc, u64>,
     count: EntryHandle<Ipc, u64, u64>,
     taken: EntryHandle<Ipc, u64, u64>,
-    receipts: Vec<EntryHandle<Ipc, u64, Delivered>>,
+    receipts: Vec<EntryHandle<Ipc, u64, OrderReceipt>>,
 }
 
 impl AttackSender {
@@ -565,12 +590,12 @@ impl AttackSender {
             .create()
             .map_err(ipc("orders reader"))?;
         let taken = orders
-            .entry::<u64>(&TAKEN_KEY)
-            .map_err(ipc("orders taken"))?;
+            .entry::<u64>(&RECEIPTS_KEY)
+            .map_err(ipc("receipts written"))?;
         let receipts = (0..ATTACK_SLOTS as u64)
-            .map(|i| orders.entry::<Delivered>(&i))
+            .map(|i| orders.entry::<OrderReceipt>(&(RECEIPT_BASE + i)))
             .collect::<Result<Vec<_>, _>>()
-            .map_err(ipc("orders slots"))?;
+            .map_err(ipc("receipt slots"))?;
         Ok(AttackSender {
             service,
             count,
@@ -640,11 +665,11 @@ impl AttackSender {
         if *self.taken.get() <= sequence {
             return Receipt::Waiting;
         }
-        let d = *self.receipts[(sequence % ATTACK_SLOTS as u64) as usize].get();
-        match d.sequence == sequence {
+        let r = *self.receipts[(sequence % ATTACK_SLOTS as u64) as usize].get();
+        match r.sequence == sequence {
             false => Receipt::Unknown,
-            true if d.order.kind == 0 => Receipt::Refused,
-            true => Receipt::Applies(d.order.at),
+            true if r.applied == NO_STEP => Receipt::Refused,
+            true => Receipt::Applies(r.applied),
         }
     }
 }

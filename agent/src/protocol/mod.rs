@@ -10,7 +10,7 @@
 //! | `S/agent/<i>/state` | blackboard, keys 0, 1 (step parity), [`ARMED_KEY`] | agent i (or a bridge) → neighbours, coordinator, its group's leader | [`StateSample`]; the step it blocks for |
 //! | `S/control` | blackboard, key 0 | coordinator → agents | [`Tick`] |
 //! | `S/attack` | blackboard, keys 0..[`ATTACK_SLOTS`] and [`ATTACK_COUNT_KEY`] | attackers (one at a time) → the coordinator's relay | [`AttackOrder`] ring, order count |
-//! | `S/orders` | blackboard, keys 0..[`ATTACK_SLOTS`] and [`TAKEN_KEY`] | the coordinator's relay → agents, attackers | [`Delivered`] ring (each order with the step it applies at), orders taken |
+//! | `S/orders` | blackboard, keys 0..[`ATTACK_SLOTS`] and [`TAKEN_KEY`]; [`RECEIPT_BASE`].. and [`RECEIPTS_KEY`] | the coordinator's relay (or a host's bridge) → agents, attackers | [`Delivered`] ring (each order with the step it applies at), orders delivered; [`OrderReceipt`] ring (keyed by the port's own sequence), receipts written |
 //!
 //! Attack orders travel attacker → coordinator → agents: the coordinator's clock
 //! stamps each with the one step at which all its targets apply it (its own step,
@@ -20,6 +20,11 @@
 //! defender is never told. An attacker appends only while the ring has room (the
 //! coordinator takes at most [`ATTACK_SLOTS`] ahead of what every agent has read),
 //! so no accepted order is overwritten.
+//!
+//! Deliveries and receipts are two rings because a swarm across several hosts
+//! numbers them apart: a host's deliveries follow the coordinator's sequence,
+//! which counts every host's orders, while its attackers' receipts follow its
+//! own port's. On one host the two sequences are one, and the relay writes both.
 //!
 //! Besides the services, each agent waits for a new tick on its own wake socket,
 //! `<root>/wake/<i>` ([`wake_socket`], the mechanics in [`crate::wake`]). The
@@ -665,8 +670,14 @@ pub fn orders_service(swarm: &str) -> Result<ServiceName, ProtocolError> {
 pub const ATTACK_SLOTS: usize = 64;
 /// Key of the order count (a `u64`) in the attack board.
 pub const ATTACK_COUNT_KEY: u64 = u64::MAX;
-/// Key of the count of orders the relay has taken (a `u64`) in the orders board.
+/// Key of the count of orders delivered (a `u64`) in the orders board.
 pub const TAKEN_KEY: u64 = u64::MAX;
+/// Key of the count of receipts written (a `u64`: orders taken off this host's
+/// port) in the orders board.
+pub const RECEIPTS_KEY: u64 = u64::MAX - 1;
+/// Key of the first of [`ATTACK_SLOTS`] receipt slots in the orders board
+/// (receipt `s` at `RECEIPT_BASE + s % ATTACK_SLOTS`).
+pub const RECEIPT_BASE: u64 = 1 << 32;
 /// Readers of the attack and orders boards beyond the agents and the
 /// coordinator: attackers.
 pub const ATTACK_EXTRA_READERS: usize = 8;
@@ -693,8 +704,10 @@ pub struct AttackOrder {
     pub flags: u32,
     /// The sending process's id (as it says: what the run directory records).
     pub source: u32,
-    /// Padding kept explicit for a stable layout.
-    pub _pad: u32,
+    /// The host whose port the order came through, as the coordinator's
+    /// host's bridge stamps it: 0, the coordinator's own; h + 1, host h of the
+    /// hosts file.
+    pub origin: u32,
     /// Freeze value.
     pub c: [f64; MAX_DIM],
     /// Ā, row-major MAX_DIM×MAX_DIM block.
@@ -727,7 +740,7 @@ impl AttackOrder {
         kind: 0,
         flags: 0,
         source: 0,
-        _pad: 0,
+        origin: 0,
         c: [0.0; MAX_DIM],
         abar: [0.0; MAX_DIM * MAX_DIM],
         k1: [0.0; MAX_DIM],
@@ -823,6 +836,38 @@ impl Delivered {
         sequence: NO_STEP,
         order: AttackOrder::NONE,
     };
+}
+
+/// What became of order `sequence` of a host's attack port: the attacker's
+/// receipt.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("grounding_swarm::OrderReceipt")]
+pub struct OrderReceipt {
+    /// The order's sequence number on this host's `S/attack` ([`NO_STEP`]:
+    /// an empty slot).
+    pub sequence: u64,
+    /// The step every target applies it at; [`NO_STEP`]: refused.
+    pub applied: u64,
+}
+
+impl OrderReceipt {
+    /// An empty slot.
+    pub const NONE: OrderReceipt = OrderReceipt {
+        sequence: NO_STEP,
+        applied: NO_STEP,
+    };
+
+    /// The receipt of order `sequence` of the port, as `delivered`.
+    pub fn of(sequence: u64, delivered: &Delivered) -> OrderReceipt {
+        OrderReceipt {
+            sequence,
+            applied: match delivered.order.kind {
+                0 => NO_STEP,
+                _ => delivered.order.at,
+            },
+        }
+    }
 }
 
 /// Node name of the coordinator.

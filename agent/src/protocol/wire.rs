@@ -6,7 +6,8 @@
 //! it could differ in the last bit.
 
 use super::{
-    AgentPlan, AttackOrder, Command, Delivered, MAX_DEGREE, MAX_DIM, SwarmInfo, TARGET_WORDS, Tick,
+    AgentPlan, AttackOrder, Command, Delivered, MAX_DEGREE, MAX_DIM, OrderReceipt, SwarmInfo,
+    TARGET_WORDS, Tick,
 };
 use thiserror::Error;
 
@@ -181,7 +182,7 @@ impl Wire for AttackOrder {
         o.u32(self.kind);
         o.u32(self.flags);
         o.u32(self.source);
-        o.u32(self._pad);
+        o.u32(self.origin);
         o.f64s(&self.c);
         o.f64s(&self.abar);
         o.f64s(&self.k1);
@@ -190,7 +191,7 @@ impl Wire for AttackOrder {
     fn get(r: &mut In<'_>) -> Self {
         let targets = r.u64s();
         let (at, until) = (r.u64(), r.u64());
-        let (kind, flags, source, _pad) = (r.u32(), r.u32(), r.u32(), r.u32());
+        let (kind, flags, source, origin) = (r.u32(), r.u32(), r.u32(), r.u32());
         let (c, abar, k1) = (r.f64s(), r.f64s(), r.f64s());
         let [c1, w] = r.f64s();
         AttackOrder {
@@ -200,7 +201,7 @@ impl Wire for AttackOrder {
             kind,
             flags,
             source,
-            _pad,
+            origin,
             c,
             abar,
             k1,
@@ -221,6 +222,21 @@ impl Wire for Delivered {
         Delivered {
             sequence: r.u64(),
             order: AttackOrder::get(r),
+        }
+    }
+}
+
+impl Wire for OrderReceipt {
+    const NAME: &'static str = "an order's receipt";
+    const SIZE: usize = 16;
+    fn put(&self, o: &mut Out) {
+        o.u64(self.sequence);
+        o.u64(self.applied);
+    }
+    fn get(r: &mut In<'_>) -> Self {
+        OrderReceipt {
+            sequence: r.u64(),
+            applied: r.u64(),
         }
     }
 }
@@ -257,6 +273,7 @@ mod tests {
         same_size::<AgentPlan>();
         same_size::<AttackOrder>();
         same_size::<Delivered>();
+        same_size::<OrderReceipt>();
         same_size::<SwarmInfo>();
         let mut t = Tick::INITIAL;
         t.step = 41;
@@ -282,6 +299,17 @@ mod tests {
         d.order.c[0] = 60.0;
         d.order.w = 0.5;
         assert_eq!(Delivered::from_bytes(&d.to_bytes()).unwrap(), d);
+        d.order.origin = 2;
+        assert_eq!(Delivered::from_bytes(&d.to_bytes()).unwrap(), d);
+        let r = OrderReceipt::of(7, &d);
+        assert_eq!(r.applied, 0);
+        assert_eq!(OrderReceipt::from_bytes(&r.to_bytes()).unwrap(), r);
+        d.order.kind = 0;
+        assert_eq!(
+            OrderReceipt::of(7, &d).applied,
+            crate::protocol::NO_STEP,
+            "refused"
+        );
         let info = SwarmInfo {
             n_agents: 20,
             ready: 1,
