@@ -141,12 +141,17 @@ fn an_attacker_on_another_host_grounds_that_hosts_agents_through_its_port() {
         return;
     }
     // The script runs two attackers on host b during a paced run: one freezes
-    // b's first agent (10) at step 200, one names agent 0 on host a. The first
-    // applies and the run equals the scenario with that attack; the second is
-    // refused; attacks.jsonl records both as host b's.
+    // b's first agent (10) at step 200 (or later, on a machine so loaded that
+    // the order comes late), one names agent 0 on host a. The first applies
+    // and the run equals the scenario with that attack at the step it applied;
+    // the second is refused; attacks.jsonl records both as host b's.
     let text = emulate("network", &["--hosts", "2", "--attack-on-b"]);
     assert!(
-        text.contains("host b's port: node 10 frozen from step 200"),
+        text.contains("host b's port: node 10 frozen from step "),
+        "{text}"
+    );
+    assert!(
+        text.contains("the order for host a's agent refused"),
         "{text}"
     );
     assert!(text.contains("identified  node 10"), "{text}");

@@ -157,8 +157,10 @@ pub fn run(
         }
     }
     let mut orders: Vec<Delivered> = Vec::new();
-    // The coordinator's port, opened when a host first sends orders.
-    let mut port: Option<AttackSender> = None;
+    // The coordinator's port, where the other hosts' orders go, and since
+    // when its writer has been held by someone else.
+    let port = AttackSender::open(&node, cx.swarm)?;
+    let mut port_busy: Option<Instant> = None;
     let mut last = clock.tick();
     let mut beat = (last.heartbeat, Instant::now());
     let spin = Duration::from_micros(plans.first().map_or(0, |p| p.spin_us));
@@ -287,17 +289,23 @@ pub fn run(
                 let Stage::Queued(order) = &p.state else {
                     continue;
                 };
-                let sender = match &port {
-                    Some(s) => s,
-                    None => port.insert(AttackSender::open(&node, cx.swarm)?),
-                };
-                match sender.send(&node, order, Instant::now()) {
+                match port.send(&node, order, Instant::now()) {
                     Ok(s) => {
                         p.state = Stage::Appended(s);
+                        port_busy = None;
                         busy = true;
                     }
-                    // Full, or another attacker appends: the next pass.
-                    Err(SendError::Full { .. } | SendError::Busy(_)) => break,
+                    // Full: the next pass.
+                    Err(SendError::Full { .. }) => break,
+                    // Another attacker appends, or died holding the writer.
+                    Err(SendError::Busy(_)) => {
+                        let since = *port_busy.get_or_insert_with(Instant::now);
+                        if since.elapsed() >= protocol::ATTACK_WRITER_RECLAIM {
+                            let _ = node.try_cleanup_dead_nodes();
+                            port_busy = None;
+                        }
+                        break;
+                    }
                     Err(e) => {
                         return Err(BridgeError::Plan(format!(
                             "appending another host's order to the coordinator's port: {e}"

@@ -10,8 +10,9 @@
 //! - the hosts file ([`rundir::hosts`], which the coordinator reads too) —
 //!   which agents run where, how hosts reach each other, which host holds the
 //!   coordinator — checked as a whole, and the layout hash every frame carries;
-//! - [`frame`]: the bytes one host sends another (states up; the tick, the
-//!   orders and the boundary states down; the plan once), versioned and
+//! - [`frame`]: the bytes one host sends another (states and the host's
+//!   attack orders up; the tick, the orders, the receipts and the boundary
+//!   states down; the plan once), versioned and
 //!   self-checking, so that a frame of another swarm, step or layout is an
 //!   error, never a number used;
 //! - [`link`]: the zenoh session, with the hosts file's endpoints only.

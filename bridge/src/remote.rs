@@ -222,8 +222,13 @@ impl Side<'_> {
             }
             let mut busy = false;
             // An attacker appends only while fewer than a ring's worth wait
-            // for their receipts: the slots read here are not overwritten yet.
-            let appended = host.attack().count();
+            // for their receipts: the slots read here are not overwritten yet
+            // (a count beyond that was not written by an attacker, and is not
+            // followed past the ring).
+            let appended = host
+                .attack()
+                .count()
+                .min(receipted + protocol::ATTACK_SLOTS as u64);
             if appended > port_sent {
                 let up: Vec<Delivered> = (port_sent..appended)
                     .map(|s| Delivered {

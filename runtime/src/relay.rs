@@ -77,9 +77,11 @@ impl Relay {
     ) -> (Delivered, AppliedAttack) {
         let sequence = self.delivered;
         self.delivered += 1;
+        // Pids are this host's: an order from another host is never the
+        // scenario's, whatever its pid.
         let source = match self.scenario_pids.get(&wire.source) {
-            Some(&index) => OrderSource::Scenario { index },
-            None => OrderSource::Attacker,
+            Some(&index) if wire.origin == 0 => OrderSource::Scenario { index },
+            _ => OrderSource::Attacker,
         };
         let targets = AgentSet::from_words(wire.targets)
             .iter()
@@ -255,9 +257,12 @@ mod tests {
         );
         let mut r = Relay::default();
         r.across(layout);
+        // Its pid is another host's, even when it equals a scenario attacker's here.
+        r.scenario_attacker(std::process::id(), 0);
         let (d, rec) = r.admit(&from_b(&[n - 1, n / 2]), 0, &plan);
         assert_eq!((d.order.at, rec.applied), (5, Some(5)));
         assert_eq!(rec.host.as_deref(), Some("b"));
+        assert_eq!(rec.source, OrderSource::Attacker);
         let (d, rec) = r.admit(&from_b(&[0, n - 1]), 0, &plan);
         assert_eq!((d.sequence, d.order), (1, AttackOrder::NONE));
         assert_eq!(rec.host.as_deref(), Some("b"));

@@ -12,10 +12,11 @@
 //! | `S/orders` | [`OrderBoard`] (the relay, or a host's bridge, writes it) | [`OrderInbox`] (agents), [`AttackSender`] (attackers' receipts) |
 
 use super::{
-    ARMED_KEY, ATTACK_COUNT_KEY, ATTACK_EXTRA_READERS, ATTACK_SLOTS, AgentPlan, AttackOrder,
-    Delivered, EXTRA_STATE_READERS, INFO_KEY, Ipc, IpcError, NO_STEP, OrderReceipt, ProtocolError,
-    RECEIPT_BASE, RECEIPTS_KEY, StateSample, SwarmInfo, TAKEN_KEY, TICK_KEY, Tick, attack_service,
-    control_service, ipc, orders_service, plan_service, slot, state_service,
+    ARMED_KEY, ATTACK_COUNT_KEY, ATTACK_EXTRA_READERS, ATTACK_SLOTS, ATTACK_WRITER_RECLAIM,
+    AgentPlan, AttackOrder, Delivered, EXTRA_STATE_READERS, INFO_KEY, Ipc, IpcError, NO_STEP,
+    OrderReceipt, ProtocolError, RECEIPT_BASE, RECEIPTS_KEY, StateSample, SwarmInfo, TAKEN_KEY,
+    TICK_KEY, Tick, attack_service, control_service, ipc, orders_service, plan_service, slot,
+    state_service,
 };
 use iceoryx2::port::reader::EntryHandle;
 use iceoryx2::port::writer::EntryHandleMut;
@@ -406,8 +407,9 @@ impl AttackBoard {
     }
 
     /// Order number `sequence`. Valid for a sequence below [`count`](Self::count)
-    /// and not yet taken: an attacker never overwrites an order the relay has not
-    /// taken (see [`AttackSender::send`]).
+    /// and not yet receipted: an attacker never overwrites an order whose
+    /// receipt is not written (see [`AttackSender::send`]) — by the relay, or
+    /// on a host without the coordinator by its bridge.
     pub fn order(&self, sequence: u64) -> AttackOrder {
         *self.slots[(sequence % ATTACK_SLOTS as u64) as usize].get()
     }
@@ -533,11 +535,13 @@ impl OrderInbox {
 /// What became of an attacker's order.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Receipt {
-    /// Not taken by the relay yet.
+    /// No receipt yet: not taken by the relay, or (on a host without the
+    /// coordinator) on its way to it or back.
     Waiting,
     /// Delivered: every target applies it at this step.
     Applies(u64),
-    /// Refused by the relay (an unknown kind, a target beyond N).
+    /// Refused by the relay (an unknown kind, a target beyond N, an agent
+    /// not on the host whose port it came through).
     Refused,
     /// Taken, but its receipt was overwritten by later orders before it was read.
     Unknown,
@@ -550,7 +554,7 @@ pub enum SendError {
     /// Occurs when [`ATTACK_SLOTS`] orders wait for the relay until the deadline:
     /// the swarm does not take them (stalled, or ending).
     #[error(
-        "the attack port is full: {waiting} orders wait for the coordinator to take them (it takes them at every step; is the swarm stalled?)"
+        "the attack port is full: {waiting} orders wait for their receipts (the coordinator takes orders at every step; is the swarm stalled?)"
     )]
     Full {
         /// Orders appended and not taken.
@@ -616,9 +620,6 @@ impl AttackSender {
         deadline: Instant,
     ) -> Result<u64, SendError> {
         const POLL: Duration = Duration::from_millis(20);
-        // A writer held this long is presumed dead and its node's resources
-        // reclaimed (a no-op while its attacker lives).
-        const RECLAIM_AFTER: Duration = Duration::from_millis(200);
         let start = Instant::now();
         let mut reclaimed = false;
         loop {
@@ -628,7 +629,7 @@ impl AttackSender {
                     if Instant::now() >= deadline {
                         return Err(SendError::Busy(ipc("taking its writer")(e)));
                     }
-                    if !reclaimed && start.elapsed() >= RECLAIM_AFTER {
+                    if !reclaimed && start.elapsed() >= ATTACK_WRITER_RECLAIM {
                         reclaimed = true;
                         let _ = node.try_cleanup_dead_nodes();
                     }

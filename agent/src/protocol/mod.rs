@@ -679,8 +679,13 @@ pub const RECEIPTS_KEY: u64 = u64::MAX - 1;
 /// (receipt `s` at `RECEIPT_BASE + s % ATTACK_SLOTS`).
 pub const RECEIPT_BASE: u64 = 1 << 32;
 /// Readers of the attack and orders boards beyond the agents and the
-/// coordinator: attackers.
+/// coordinator: attackers (and, on the coordinator's host of a swarm across
+/// several, the bridge that appends the other hosts' orders).
 pub const ATTACK_EXTRA_READERS: usize = 8;
+/// How long the attack port's one writer may be held before whoever waits
+/// for it presumes its holder dead and reclaims the dead nodes' resources (a
+/// no-op while the holder lives).
+pub const ATTACK_WRITER_RECLAIM: std::time::Duration = std::time::Duration::from_millis(200);
 /// Orders a scenario may list (they are injected before step 0).
 pub const ATTACK_BUFFER: usize = ATTACK_SLOTS / 2;
 /// Words of a bit set of agents on the wire ([`AgentSet::words`]).
