@@ -10,10 +10,11 @@
 # host b from the tick received to its agents' states sent (the difference is
 # the network both ways).
 #
-#   scripts/bench-hosts.sh [--n 20,100,200] [--steps 2000] [--rounds 3] [--rate R] [--blocking] [--tls] [--json]
+#   scripts/bench-hosts.sh [--n 20,100,200] [--steps 2000] [--rounds 3] [--rate R] [--blocking | --spin-us US] [--tls] [--json]
 #
 #   --rate R   pace the clock (e.g. 50: what the bridges cost a paced swarm)
 #   --blocking nothing spins (agents, coordinator and bridges block at once)
+#   --spin-us US  the spin budget of every wait, in both runs (default: the runtime's)
 #   --tls      TLS with mutual certificates between the hosts
 #   --json     one JSON object per run on stdout instead of the table
 #
@@ -36,6 +37,7 @@ while [ $# -gt 0 ]; do
     --rounds) rounds="${2:?--rounds needs a number}"; shift 2 ;;
     --rate) rate=(--rate "${2:?--rate needs steps per second}"); shift 2 ;;
     --blocking) runtime=(--blocking); shift ;;
+    --spin-us) runtime=(--spin-us "${2:?--spin-us needs microseconds}"); shift 2 ;;
     --tls) proto=tls; shift ;;
     --json) as_json=1; shift ;;
     -h|--help) sed -n '2,/^set -/p' "$0" | sed '$d' | sed 's/^# \{0,1\}//'; exit 0 ;;

@@ -15,7 +15,8 @@
 #   --out DIR    the run directory (default runs/hosts/<scenario>); the
 #                reference goes to DIR.reference, the hosts file to DIR.hosts.toml
 #   --join       the other hosts' agents are started by hand (`agent --swarm
-#                NAME --id I` on their host), their bridges wait for them
+#                NAME --id I` on their host, 5 s after the coordinator), their
+#                bridges wait for them
 #   --tls        TLS with mutual certificates between the hosts
 #                (scripts/tls-credentials.sh makes a throw-away CA and a pair
 #                per host); --intruder also runs a zenoh peer without a
@@ -46,6 +47,9 @@ fault=none
 tls=0
 intruder=0
 join=0
+# Seconds before the agents started by hand (--join) are: past the 2 s after
+# which a bridge gives up on a silent host.
+join_late=5
 attack_b=0
 while [ $# -gt 0 ]; do
   case "$1" in
@@ -143,14 +147,6 @@ run() {
     host "$i" "$bin/bridge" "$s" --hosts "$hostsfile" --host "${letters[$i]}" \
       "${joinargs[@]}" "${tlsargs[@]}" > "$work/bridge-$i.log" 2>&1 &
     pids+=($!)
-    if [ "$join" = 1 ]; then
-      # Started by hand, on their host: they wait for its bridge's boards.
-      local id
-      for id in $(ids "${ranges[$i]}"); do
-        host "$i" "$bin/agent" --swarm "$name" --id "$id" >> "$work/agents-$i.log" 2>&1 &
-        joined+=($!)
-      done
-    fi
   done
   local t0; t0=$(now)
   host 0 env GROUNDING_SWARM_BRIDGE="$bin/bridge" "${tlsenv[@]}" \
@@ -159,6 +155,18 @@ run() {
     > "$work/coordinator.out" 2> "$work/coordinator.err" &
   local coordinator=$!
   local at="$t0"
+  if [ "$join" = 1 ]; then
+    # Started by hand on their hosts, well after the hub's patience with a
+    # silent host: their bridges must tell the hub they live meanwhile.
+    sleep "$join_late"
+    local id
+    for i in $(seq 1 $((hosts - 1))); do
+      for id in $(ids "${ranges[$i]}"); do
+        host "$i" "$bin/agent" --swarm "$name" --id "$id" >> "$work/agents-$i.log" 2>&1 &
+        joined+=($!)
+      done
+    done
+  fi
   if [ "$fault" = none ] && [ "$intruder" = 1 ]; then
     # From host b's network, without credentials: forged states for the hub,
     # forged ticks for host b.

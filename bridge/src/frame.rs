@@ -31,6 +31,12 @@ pub const FRAME_VERSION: u16 = 3;
 pub const MAGIC: [u8; 4] = *b"GSWF";
 /// The most record bytes a frame carries: a plan of [`MAX_AGENTS`] agents.
 pub const MAX_RECORDS: usize = 16 + MAX_AGENTS * <agent::protocol::AgentPlan as Wire>::SIZE;
+/// The most bytes of a frame's head (magic to record length, with the
+/// longest swarm name).
+pub const MAX_HEAD: usize = 36 + MAX_NAME_LEN;
+/// The most bytes a frame [`decode`] accepts can have: the head, the most
+/// records and [`MAX_AGENTS`] states of [`MAX_DIM`].
+pub const MAX_FRAME: usize = MAX_HEAD + MAX_RECORDS + MAX_AGENTS * (4 + 8 * MAX_DIM);
 
 /// What a frame is.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

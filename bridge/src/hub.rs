@@ -215,8 +215,11 @@ pub fn run(
             watchdog.heard(h);
             match f.kind {
                 Kind::Hello if f.step == protocol::NO_STEP => {
-                    // It has no plan yet (or lost it): send it, and from then
-                    // on it owes the states of step 0.
+                    // It has no plan yet: send it, and from then on it owes
+                    // the states of step 0. (A hello sent again while the
+                    // plan was on its way is answered again; a host that
+                    // restarts mid-run is refused when its states of step 0
+                    // come: a run does not take a host back.)
                     send(cx, link, h, Kind::Plan, 0, plan_bytes.clone(), Vec::new())?;
                     r.owes.get_or_insert(0);
                     tracing::info!(host = %name(h), "host joined: plan sent");
@@ -253,6 +256,18 @@ pub fn run(
                 Kind::Orders => {
                     let from = frame::orders_of(&f.records)
                         .map_err(|err| BridgeError::Frame { from: name(h), err })?;
+                    // A host's bridge sends up no more than a port's ring
+                    // ahead of the receipts it wrote.
+                    if r.port.len() + from.len() > protocol::ATTACK_SLOTS {
+                        return Err(BridgeError::Plan(format!(
+                            "host {:?} sent {} orders while {} of its port wait for their \
+                             receipts (a port holds {})",
+                            name(h),
+                            from.len(),
+                            r.port.len(),
+                            protocol::ATTACK_SLOTS
+                        )));
+                    }
                     for d in from {
                         if d.sequence != r.port_next {
                             return Err(BridgeError::Plan(format!(
@@ -363,7 +378,8 @@ pub fn run(
                     continue;
                 }
                 // A host that has not sent its x(0) yet gets the ticks before
-                // step 0 (the heartbeat), never a step.
+                // step 0 (the heartbeat), never a step: the coordinator runs
+                // step 0 only once every x(0) is in.
                 let new_step = tick.command == protocol::Command::RUN
                     && r.sent
                         .is_none_or(|s| s.command != protocol::Command::RUN || s.step != tick.step);
@@ -421,7 +437,11 @@ pub fn run(
             if tick.command.ends() {
                 // Every host has it; frames are queued in order behind it.
                 std::thread::sleep(Duration::from_millis(50));
-                return Ok(meter.read(link));
+                return if tick.command == protocol::Command::STOP {
+                    Ok(meter.read(link))
+                } else {
+                    Err(BridgeError::Aborted { step: tick.step })
+                };
             }
         }
         for (h, r) in remotes.iter().enumerate() {

@@ -53,11 +53,16 @@ pub fn pieces(frame: &[u8]) -> Vec<Vec<u8>> {
         .collect()
 }
 
-/// Frames being put together, by the key their pieces come on.
+/// Frames being put together, by the key their pieces come on: at most one
+/// per key, of at most the pieces of [`crate::frame::MAX_FRAME`] bytes (a
+/// count beyond that is refused at its first piece, before anything is kept).
 #[derive(Debug, Default)]
 pub struct Reassembly {
     partial: std::collections::HashMap<String, (u16, u16, Vec<u8>)>,
 }
+
+/// The most pieces a frame can take.
+pub const MAX_PIECES: usize = crate::frame::MAX_FRAME.div_ceil(PIECE);
 
 impl Reassembly {
     /// Takes one message that came on `key`: the frame, once its last piece is in.
@@ -71,7 +76,7 @@ impl Reassembly {
         })?;
         let index = u16::from_le_bytes([head[0], head[1]]);
         let count = u16::from_le_bytes([head[2], head[3]]);
-        if count == 0 || index >= count || body.len() > PIECE {
+        if count == 0 || index >= count || body.len() > PIECE || usize::from(count) > MAX_PIECES {
             return Err(bad(format!(
                 "piece {index} of {count} with {} bytes",
                 body.len()
@@ -170,6 +175,9 @@ pub struct Zenoh {
     publishers: Vec<Option<Publisher<'static>>>,
     subscriber: Subscriber<FifoChannelHandler<Sample>>,
     names: Vec<String>,
+    /// The keys frames come on: the other hosts' `up` (the hub), this
+    /// host's `down` (any other).
+    inbound: Vec<String>,
     counts: std::cell::Cell<Counts>,
     reassembly: std::cell::RefCell<Reassembly>,
     _session: zenoh::Session,
@@ -276,10 +284,19 @@ impl Zenoh {
             .declare_subscriber(listen)
             .wait()
             .map_err(|e| fail(e.to_string()))?;
+        let inbound = if me == hub {
+            (layout.hosts.iter().enumerate())
+                .filter(|(h, _)| *h != hub)
+                .map(|(_, other)| key(swarm, "up", &other.name))
+                .collect()
+        } else {
+            vec![key(swarm, "down", &host.name)]
+        };
         Ok(Zenoh {
             publishers,
             subscriber,
             names,
+            inbound,
             counts: std::cell::Cell::default(),
             reassembly: std::cell::RefCell::default(),
             _session: session,
@@ -341,10 +358,19 @@ impl Link for Zenoh {
             let message = sample.payload().to_bytes();
             let mut c = self.counts.get();
             c.bytes_received += message.len() as u64;
-            let frame = self
-                .reassembly
-                .borrow_mut()
-                .take(sample.key_expr().as_str(), &message)?;
+            let on = sample.key_expr().as_str();
+            if !self.inbound.iter().any(|k| k == on) {
+                // `up/*` matches any name: no host of this swarm sends there,
+                // and nothing of it is kept.
+                tracing::warn!(
+                    key = on,
+                    bytes = message.len(),
+                    "a message on a key no host sends on, ignored"
+                );
+                self.counts.set(c);
+                continue;
+            }
+            let frame = self.reassembly.borrow_mut().take(on, &message)?;
             if frame.is_some() {
                 c.frames_received += 1;
             }
@@ -404,6 +430,15 @@ mod tests {
         assert!(e.contains("shorter than a piece's head"), "{e}");
         let e = r.take("a", &[3, 0, 2, 0]).expect_err("index").to_string();
         assert!(e.contains("piece 3 of 2"), "{e}");
+        // More pieces than the largest frame takes: refused at the first,
+        // nothing kept (a peer cannot make the bridge hold gigabytes).
+        let count = (MAX_PIECES + 1) as u16;
+        let mut first = vec![0, 0];
+        first.extend_from_slice(&count.to_le_bytes());
+        first.extend_from_slice(&[7; PIECE]);
+        let e = r.take("z", &first).expect_err("too many").to_string();
+        assert!(e.contains(&format!("piece 0 of {count}")), "{e}");
+        assert!(r.partial.is_empty(), "nothing kept of it");
         r.take("a", &pa[0]).expect("a0");
         let e = r
             .take("a", &pieces(&[1, 2])[0])

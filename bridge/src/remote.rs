@@ -4,9 +4,11 @@
 //! writes what the hub sent — the orders, the other hosts' states its agents
 //! read, the tick — wakes its sleepers, waits for its agents' next states and
 //! sends them up. What this host's attack port takes goes up as it comes; its
-//! receipts come down with the ticks ([`crate::hub`] says how). It refreshes this host's heartbeat only with the hub's
-//! ticks: when the hub falls silent, this host's agents stop by themselves,
-//! and so does the bridge, leaving nothing behind.
+//! receipts come down with the ticks ([`crate::hub`] says how). It refreshes
+//! this host's heartbeat only with the hub's ticks (and, while it starts the
+//! agents, with its own): when the hub falls silent, this host's agents stop
+//! by themselves, and so does the bridge, leaving nothing behind. It tells the
+//! hub it lives at least every [`HELLO_PERIOD`], also while its agents join.
 //!
 //! **Waiting.** For the hub's frames it blocks on the link, which wakes it
 //! when one comes; for its agents' states it yields for the plan's spin
@@ -51,7 +53,16 @@ pub fn run(
     let local: Vec<bool> = (0..layout.n)
         .map(|i| layout.host_of(i) == Some(cx.me))
         .collect();
-    let mut host = Host::create(cx.swarm, &plans, &local, protocol::BRIDGE_NODE)?;
+    let mut host = match Host::create(cx.swarm, &plans, &local, protocol::BRIDGE_NODE) {
+        Ok(host) => host,
+        Err(e) => {
+            // The hub hears why (nothing of the swarm is left on this host).
+            let e = BridgeError::from(e);
+            let why = e.to_string().into_bytes();
+            let _ = send(cx, link, Kind::Fault, 0, why, Vec::new());
+            return Err(e);
+        }
+    };
     let mut side = Side {
         cx,
         children: Vec::new(),
@@ -144,12 +155,36 @@ fn plans_of(cx: &Context<'_>, records: &[u8]) -> Result<Vec<AgentPlan>, BridgeEr
         .map(AgentPlan::from_bytes)
         .collect::<Result<_, _>>()
         .map_err(|e| bad(e.to_string()))?;
+    let n = cx.layout.n;
     for (i, p) in plans.iter().enumerate() {
         if p.id as usize != i || p.dim as usize != cx.dim {
             return Err(bad(format!(
                 "plan {i} is agent {}'s of dimension {} (expected agent {i}, dimension {})",
                 p.id, p.dim, cx.dim
             )));
+        }
+        // What this host's boards are sized from and its agents index with.
+        if p.degree as usize > protocol::MAX_DEGREE || p.group as usize >= n || p.leader > 1 {
+            return Err(bad(format!(
+                "plan {i} has degree {}, wake group {}, leader flag {} (at most degree {}, a \
+                 group below {n}, a flag of 0 or 1)",
+                p.degree,
+                p.group,
+                p.leader,
+                protocol::MAX_DEGREE
+            )));
+        }
+        let nbrs = &p.neighbors[..p.degree as usize];
+        if nbrs.iter().any(|&j| j as usize >= n || j as usize == i)
+            || nbrs.windows(2).any(|w| w[0] >= w[1])
+        {
+            return Err(bad(format!(
+                "plan {i}'s neighbours {nbrs:?} are not distinct other agents of {n}, ascending"
+            )));
+        }
+        let floats = p.a.iter().chain(&p.b).chain(&p.k).chain(&p.x0).chain(&p.h);
+        if !floats.chain(&p.neighbor_h).all(|v| v.is_finite()) {
+            return Err(bad(format!("plan {i} holds a NaN or infinite number")));
         }
     }
     Ok(plans)
@@ -194,8 +229,18 @@ impl Side<'_> {
         for i in (0..cx.layout.n).filter(|i| self.local.binary_search(i).is_err()) {
             remote.push((i, host.writer(i)?));
         }
+        // The tick before step 0, before the first agent can look for it
+        // (the hub's heartbeats refresh it).
+        host.publish(self.tick);
         if let Some(bin) = &agents.bin {
-            for &id in &self.local {
+            let mut beat = Instant::now();
+            for id in self.local.clone() {
+                // Spawning many takes a while: the first agents, and the hub,
+                // must keep hearing this host meanwhile.
+                if beat.elapsed() >= HELLO_PERIOD {
+                    beat = Instant::now();
+                    self.keep_alive(host, link)?;
+                }
                 let child = runtime::swarm::spawn_agent(bin, cx.swarm, id, agents.join_timeout)
                     .map_err(|err| BridgeError::Spawn {
                         id,
@@ -205,8 +250,6 @@ impl Side<'_> {
                 self.children.push((id, child));
             }
         }
-        // The tick before step 0 (the hub's heartbeats refresh it).
-        host.publish(self.tick);
         let mut awaiting = Some(0u64);
         let joined_by = Instant::now() + agents.join_timeout;
         let (mut heard, mut sent, mut scanned) = (Instant::now(), Instant::now(), Instant::now());
@@ -323,11 +366,23 @@ impl Side<'_> {
                         tick.step, f.step, self.tick.step
                     )));
                 }
+                // Each delivery once, in order, and all that the tick counts:
+                // an agent skips an order the tick counts but its board lacks.
                 for d in orders {
-                    if d.sequence == delivered {
-                        host.deliver(d);
-                        delivered += 1;
+                    if d.sequence != delivered {
+                        return Err(BridgeError::Plan(format!(
+                            "the hub sent delivery {} where delivery {delivered} was due",
+                            d.sequence
+                        )));
                     }
+                    host.deliver(d);
+                    delivered += 1;
+                }
+                if tick.orders != delivered {
+                    return Err(BridgeError::Plan(format!(
+                        "the hub's tick of step {} counts {} deliveries, of which it sent {delivered}",
+                        tick.step, tick.orders
+                    )));
                 }
                 for r in receipts {
                     if r.sequence != receipted || r.sequence >= port_sent {
@@ -377,7 +432,9 @@ impl Side<'_> {
                     silent: heard.elapsed().as_secs_f64(),
                 });
             }
-            if awaiting.is_none() && sent.elapsed() >= HELLO_PERIOD {
+            // Also while this host's agents join (or a step takes long): the
+            // hub's proof that this host lives.
+            if sent.elapsed() >= HELLO_PERIOD {
                 send(
                     cx,
                     link,
@@ -403,6 +460,24 @@ impl Side<'_> {
         }
     }
 
+    /// While the bridge spawns this host's agents (and reads no frame): a
+    /// hello tells the hub this host lives, and the tick, written again with
+    /// a heartbeat of its own, tells the agents started first that their
+    /// host's bridge does. (Agents only look for a heartbeat that changed.)
+    fn keep_alive(&mut self, host: &Host, link: &impl Link) -> Result<(), BridgeError> {
+        send(
+            self.cx,
+            link,
+            Kind::Hello,
+            self.tick.step,
+            Vec::new(),
+            Vec::new(),
+        )?;
+        self.tick.heartbeat = self.tick.heartbeat.wrapping_add(1);
+        host.publish(self.tick);
+        Ok(())
+    }
+
     /// Ends this host's agents (STOP when the run completed, ABORT otherwise),
     /// reaps them, and removes this host's share of the swarm.
     fn stop(&mut self, host: &mut Host, completed: bool) {
@@ -423,5 +498,90 @@ impl Side<'_> {
         runtime::swarm::reap(&mut self.children);
         host.release();
         host.remove_files();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use agent::protocol::wire::Out;
+
+    const HOSTS: &str = "insecure = true\n\
+        [[host]]\nname = \"a\"\nagents = \"0-1\"\nendpoint = \"tcp/127.0.0.1:7447\"\n\
+        [[host]]\nname = \"b\"\nagents = \"2-3\"\nendpoint = \"tcp/127.0.0.1:7448\"\n";
+
+    /// A ring of four agents of dimension 2, as the hub would send it.
+    fn plans() -> Vec<AgentPlan> {
+        (0..4u64)
+            .map(|i| {
+                let mut p = AgentPlan {
+                    id: i,
+                    dim: 2,
+                    degree: 2,
+                    group: i / 2 * 2,
+                    leader: u64::from(i % 2 == 0),
+                    ..AgentPlan::EMPTY
+                };
+                let mut nbrs = [(i + 3) % 4, (i + 1) % 4];
+                nbrs.sort_unstable();
+                p.neighbors[..2].copy_from_slice(&nbrs);
+                p
+            })
+            .collect()
+    }
+
+    fn bytes(plans: &[AgentPlan]) -> Vec<u8> {
+        let info = SwarmInfo {
+            n_agents: plans.len() as u64,
+            ready: 1,
+        };
+        let mut out = Out::default();
+        info.put(&mut out);
+        for p in plans {
+            p.put(&mut out);
+        }
+        out.0
+    }
+
+    fn refusal(layout: &rundir::hosts::Layout, plans: &[AgentPlan]) -> String {
+        let cx = Context {
+            layout,
+            me: 1,
+            swarm: "s",
+            hash: 0,
+            dim: 2,
+        };
+        match plans_of(&cx, &bytes(plans)) {
+            Ok(_) => String::new(),
+            Err(e) => e.to_string(),
+        }
+    }
+
+    #[test]
+    fn a_plan_that_this_host_could_not_run_safely_is_refused_by_name() {
+        let layout = rundir::hosts::Layout::parse(HOSTS, 4).expect("hosts");
+        assert_eq!(refusal(&layout, &plans()), "", "a sound plan is taken");
+        let mut bad = plans();
+        bad[1].degree = protocol::MAX_DEGREE as u64 + 1;
+        assert!(refusal(&layout, &bad).contains("plan 1 has degree 33"));
+        let mut bad = plans();
+        bad[2].group = 4;
+        assert!(refusal(&layout, &bad).contains("wake group 4"));
+        let mut bad = plans();
+        bad[3].neighbors[1] = 4;
+        assert!(refusal(&layout, &bad).contains("plan 3's neighbours [0, 4]"));
+        let mut bad = plans();
+        bad[0].neighbors[..2].copy_from_slice(&[3, 1]);
+        assert!(refusal(&layout, &bad).contains("ascending"));
+        let mut bad = plans();
+        bad[0].neighbors[0] = 0;
+        assert!(refusal(&layout, &bad).contains("plan 0's neighbours"));
+        let mut bad = plans();
+        bad[2].k[1] = f64::NAN;
+        assert!(refusal(&layout, &bad).contains("plan 2 holds a NaN"));
+        let mut bad = plans();
+        bad[1].id = 3;
+        assert!(refusal(&layout, &bad).contains("plan 1 is agent 3's"));
+        assert!(refusal(&layout, &plans()[..3]).contains("for 3 agents"));
     }
 }

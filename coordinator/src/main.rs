@@ -6,7 +6,9 @@ use clap::{Args, Parser, Subcommand};
 use rundir::scenario::{LoadedScenario, Policy};
 use runtime::commands::{self, CommandError};
 use runtime::plan::Plan;
-use runtime::swarm::{Hosts, RunError, RunOptions, SPIN_US_PER_AGENT, SPIN_US_RANGE};
+use runtime::swarm::{
+    Hosts, RunError, RunOptions, SPIN_US_ACROSS_HOSTS, SPIN_US_PER_AGENT, SPIN_US_RANGE,
+};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -132,7 +134,8 @@ struct Runtime {
     /// Purely blocking waits (no spinning): no CPU burnt while waiting.
     #[arg(long, conflicts_with = "spin_us")]
     blocking: bool,
-    /// Spin budget of every wait before blocking, µs [default: 5 µs per agent, within 200–1,000].
+    /// Spin budget of every wait before blocking, µs [default: 5 µs per agent, 400 µs more across
+    /// hosts, within 200–1,000].
     #[arg(long)]
     spin_us: Option<u64>,
     /// Let the scheduler place the agents instead of pinning each wake group to a CPU.
@@ -599,8 +602,15 @@ fn main() -> ExitCode {
                                 Some(0) => "blocking".to_string(),
                                 Some(us) => format!("spin {us} µs then block"),
                                 None => format!(
-                                    "spin about one step ({} µs per agent within {}–{} µs) then block",
-                                    SPIN_US_PER_AGENT, SPIN_US_RANGE.0, SPIN_US_RANGE.1
+                                    "spin about one step ({} µs per agent{} within {}–{} µs) then block",
+                                    SPIN_US_PER_AGENT,
+                                    if hosts.is_some() {
+                                        format!(", {SPIN_US_ACROSS_HOSTS} µs more across hosts")
+                                    } else {
+                                        String::new()
+                                    },
+                                    SPIN_US_RANGE.0,
+                                    SPIN_US_RANGE.1
                                 ),
                             },
                             if opts.pin {

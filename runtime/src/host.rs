@@ -75,23 +75,31 @@ impl Host {
             detail: format!("{e}; set {} to a shorter directory", protocol::SHM_BASE_ENV),
         })?;
         clean_stale(swarm)?;
-        let cfg = protocol::create_swarm_config(swarm)?;
-        let node = protocol::swarm_node(&cfg, node_name)?;
-        // iceoryx2 makes its global management segment (in /dev/shm itself)
-        // writable by everyone; the swarm's processes are all this user's.
-        restrict_shm(&cfg);
-        let mut host = Host {
-            swarm: swarm.to_string(),
-            cfg,
-            node: None,
-            boards: None,
-        };
-        let boards = create_boards(&node, swarm, plans, local);
-        host.node = Some(node);
-        let boards = boards?;
-        boards.plan.mark_ready();
-        host.boards = Some(boards);
-        Ok(host)
+        // From here on, whatever of the swarm exists on this host was made by
+        // this call: a failure half-way removes it.
+        let made = (|| -> Result<Host, RunError> {
+            let cfg = protocol::create_swarm_config(swarm)?;
+            let node = protocol::swarm_node(&cfg, node_name)?;
+            // iceoryx2 makes its global management segment (in /dev/shm itself)
+            // writable by everyone; the swarm's processes are all this user's.
+            restrict_shm(&cfg);
+            let mut host = Host {
+                swarm: swarm.to_string(),
+                cfg,
+                node: None,
+                boards: None,
+            };
+            let boards = create_boards(&node, swarm, plans, local);
+            host.node = Some(node);
+            let boards = boards?;
+            boards.plan.mark_ready();
+            host.boards = Some(boards);
+            Ok(host)
+        })();
+        if made.is_err() {
+            remove_files(swarm);
+        }
+        made
     }
 
     fn boards(&self) -> &Boards {
@@ -177,10 +185,16 @@ impl Host {
     /// Removes the swarm's root and its prefixed shared-memory files on this
     /// host, and the user's root once none of their swarms uses it.
     pub fn remove_files(&self) {
-        let _ = std::fs::remove_dir_all(protocol::swarm_root(&self.swarm));
-        crate::swarm::remove_prefixed_shm(&self.swarm);
-        let _ = std::fs::remove_dir(protocol::user_root());
+        remove_files(&self.swarm);
     }
+}
+
+/// Removes swarm `swarm`'s root and its prefixed shared-memory files on this
+/// host, and the user's root once none of their swarms uses it.
+fn remove_files(swarm: &str) {
+    let _ = std::fs::remove_dir_all(protocol::swarm_root(swarm));
+    crate::swarm::remove_prefixed_shm(swarm);
+    let _ = std::fs::remove_dir(protocol::user_root());
 }
 
 fn create_boards(

@@ -51,7 +51,7 @@ pub struct RunOptions {
     /// Pace the clock to this many steps per second.
     pub rate_hz: Option<f64>,
     /// Spin budget of every wait, µs (0: purely blocking; None: [`default_spin_us`]
-    /// for the swarm's size).
+    /// for the swarm's size, and whether it spans hosts).
     pub spin_us: Option<u64>,
     /// Agents pin themselves to CPUs ([`placement`]); false: the scheduler places
     /// them.
@@ -144,12 +144,19 @@ pub fn placement(pin: bool, rate_hz: Option<f64>, n: usize) -> u64 {
 pub const SPIN_US_PER_AGENT: u64 = 5;
 /// Bounds of the default spin budget (µs).
 pub const SPIN_US_RANGE: (u64, u64) = (200, 1_000);
+/// What a step across hosts adds to every wait (µs): a network round trip and
+/// the far host's turn (`scripts/bench-hosts.sh` measures the hub waiting
+/// 300–400 µs for host b at N = 20 to 100, against a 30–180 µs step on one host).
+pub const SPIN_US_ACROSS_HOSTS: u64 = 400;
 
 /// The default spin budget of a swarm of `n` agents (µs): about one step's time,
-/// within [`SPIN_US_RANGE`]. Spinning yields the core at every turn, and a swarm
-/// that waits longer blocks.
-pub fn default_spin_us(n: usize) -> u64 {
-    (SPIN_US_PER_AGENT * n as u64).clamp(SPIN_US_RANGE.0, SPIN_US_RANGE.1)
+/// within [`SPIN_US_RANGE`]; across hosts (`across`) the step is longer by
+/// [`SPIN_US_ACROSS_HOSTS`], and a budget of one host's step would block, and
+/// pay a wake-up, at nearly every step. Spinning yields the core at every turn,
+/// and a swarm that waits longer blocks.
+pub fn default_spin_us(n: usize, across: bool) -> u64 {
+    let hosts = if across { SPIN_US_ACROSS_HOSTS } else { 0 };
+    (SPIN_US_PER_AGENT * n as u64 + hosts).clamp(SPIN_US_RANGE.0, SPIN_US_RANGE.1)
 }
 /// Grace period for agents to exit after STOP before they are killed.
 pub const STOP_GRACE: Duration = Duration::from_secs(3);
@@ -666,7 +673,7 @@ impl<'a> Swarm<'a> {
         }
         let spin_us = *opts
             .spin_us
-            .get_or_insert_with(|| default_spin_us(plan.n()));
+            .get_or_insert_with(|| default_spin_us(plan.n(), opts.hosts.is_some()));
         let pin = placement(opts.pin, opts.rate_hz, plan.n());
         if pin == protocol::PIN_PACKED {
             // The coordinator wakes the leaders: on their CPU, locally.
@@ -1405,10 +1412,26 @@ mod tests {
 
     #[test]
     fn the_default_spin_is_about_one_step_and_bounded() {
-        assert_eq!(default_spin_us(2), SPIN_US_RANGE.0);
-        assert_eq!(default_spin_us(100), 500);
-        assert_eq!(default_spin_us(200), SPIN_US_RANGE.1);
-        assert_eq!(default_spin_us(protocol::MAX_AGENTS), SPIN_US_RANGE.1);
-        assert!((1..=protocol::MAX_AGENTS).all(|n| default_spin_us(n) <= default_spin_us(n + 1)));
+        assert_eq!(default_spin_us(2, false), SPIN_US_RANGE.0);
+        assert_eq!(default_spin_us(100, false), 500);
+        assert_eq!(default_spin_us(200, false), SPIN_US_RANGE.1);
+        assert_eq!(
+            default_spin_us(protocol::MAX_AGENTS, false),
+            SPIN_US_RANGE.1
+        );
+        // Across hosts a step is longer by a round trip and the far host's turn.
+        assert_eq!(default_spin_us(20, true), 500);
+        assert_eq!(default_spin_us(100, true), 900);
+        assert_eq!(default_spin_us(200, true), SPIN_US_RANGE.1);
+        for across in [false, true] {
+            assert!(
+                (1..=protocol::MAX_AGENTS)
+                    .all(|n| default_spin_us(n, across) <= default_spin_us(n + 1, across))
+            );
+        }
+        assert!(
+            (1..=protocol::MAX_AGENTS)
+                .all(|n| default_spin_us(n, false) <= default_spin_us(n, true))
+        );
     }
 }
