@@ -4,12 +4,12 @@
 use std::path::PathBuf;
 
 /// Path of a workspace binary built into the same target directory as the running
-/// test (`cargo test --workspace` builds every member's binaries first).
+/// test (`cargo test --workspace --release` builds every member's binaries first).
 pub fn workspace_bin(name: &str) -> PathBuf {
     built(name, "")
 }
 
-/// Path of a workspace example (`cargo test --workspace` builds them too).
+/// Path of a workspace example (`cargo test --workspace --release` builds them too).
 pub fn workspace_example(name: &str) -> PathBuf {
     built(name, "examples")
 }
@@ -26,7 +26,7 @@ fn built(name: &str, sub: &str) -> PathBuf {
         .join(format!("{name}{}", std::env::consts::EXE_SUFFIX));
     assert!(
         bin.exists(),
-        "{} not built: run the tests with `cargo test --workspace`",
+        "{} not built: run the tests with `cargo test --workspace --release`",
         bin.display()
     );
     bin
