@@ -13,7 +13,11 @@
 //! **Waiting.** For the hub's frames it blocks on the link, which wakes it
 //! when one comes; for its agents' states it yields for the plan's spin
 //! budget, then blocks on the link in naps of 1/8 of the time waited
-//! ([`runtime::swarm::next_nap`]), as the coordinator waits for states.
+//! ([`runtime::swarm::next_nap`]), as the coordinator waits for states. With
+//! nothing spinning (a paced or blocking swarm) the first nap is 7/8 of the
+//! shortest recent turn of its agents ([`runtime::swarm::StepClock`]), so a
+//! step costs it a few wake-ups, not one per nap from 20 µs up. (That nap
+//! cannot feed on itself: the agents' turn does not wait for the bridge.)
 
 use crate::frame::{self, Kind, TickRecords};
 use crate::link::Link;
@@ -255,6 +259,9 @@ impl Side<'_> {
         let (mut heard, mut sent, mut scanned) = (Instant::now(), Instant::now(), Instant::now());
         // Since when this host's agents' states are awaited.
         let mut since = Instant::now();
+        // How long this host's agents took of late (steps after 0): with
+        // nothing spinning, the first nap of a wait for their states.
+        let mut turns = runtime::swarm::StepClock::default();
         let mut delivered = 0u64;
         // Orders of this host's port sent up, and receipts written.
         let (mut port_sent, mut receipted) = (0u64, 0u64);
@@ -305,6 +312,9 @@ impl Side<'_> {
                         .collect::<Vec<_>>()
                 });
                 if let Some(states) = states {
+                    if step > 0 {
+                        turns.push(since.elapsed());
+                    }
                     send(cx, link, Kind::States, step, Vec::new(), states)?;
                     meter.answered();
                     sent = Instant::now();
@@ -330,7 +340,14 @@ impl Side<'_> {
                     std::thread::yield_now();
                     Duration::ZERO
                 }
-                Some(_) => runtime::swarm::next_nap(since.elapsed(), Duration::ZERO),
+                Some(_) => runtime::swarm::next_nap(
+                    since.elapsed(),
+                    if spin.is_zero() {
+                        turns.first_nap()
+                    } else {
+                        Duration::ZERO
+                    },
+                ),
             };
             if let Some(bytes) = link.recv(wait)? {
                 let f = frame::decode(
