@@ -1,9 +1,9 @@
 //! One swarm across emulated hosts: `scripts/hosts.sh` runs the real binaries
 //! in network namespaces with private `/dev/shm` (so the only path between
 //! hosts is the network), and the run must equal the in-process reference bit
-//! for bit — the section 6.2 network over two hosts, and the section 6.3 story
-//! over three with the attacked agent on one host and the agents the defender
-//! grounds on another. And the faults, each on host b of two: its bridge
+//! for bit — the section 6.2 network over two hosts and over three, and the
+//! section 6.3 story over two and over three, with the attacked agent on one
+//! host and the agents the defender grounds on another. And the faults, each on host b of two: its bridge
 //! SIGKILLed mid-run, its link cut, a host that never joins, a host started
 //! with another scenario — the coordinator exits 1 within 5 s naming the host
 //! (and the step), host b's agents are gone within 5 s, and the next run of
@@ -103,6 +103,33 @@ fn the_section_6_2_network_across_two_hosts_equals_the_reference() {
     // The grounding on host a is seen, and consensus is lost as on one host.
     assert!(text.contains("identified  node 0"), "{text}");
     assert!(text.contains("diverging"), "{text}");
+}
+
+#[test]
+fn the_section_6_2_network_across_three_hosts_equals_the_reference() {
+    if !emulation_possible() {
+        return;
+    }
+    // Split evenly in order: the grounded node 0 on host a, its neighbours on
+    // all three hosts.
+    let text = emulate("section-6-2", &["--hosts", "3"]);
+    assert!(text.contains("identified  node 0"), "{text}");
+    assert!(text.contains("diverging"), "{text}");
+}
+
+#[test]
+fn the_section_6_3_story_across_two_hosts_equals_the_reference() {
+    if !emulation_possible() {
+        return;
+    }
+    // Node 0 (attacked) on host b; nodes 6 and 7 (grounded by the defender)
+    // on host a, with the coordinator.
+    let text = emulate(
+        "section-6-3-two-more",
+        &["--hosts", "2", "--split", "1-9;0,10-19"],
+    );
+    assert!(text.contains("grounded [7, 6]"), "{text}");
+    assert!(text.contains("recovered   yes"), "{text}");
 }
 
 #[test]
