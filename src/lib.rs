@@ -61,3 +61,21 @@ impl Drop for KillOnDrop {
         let _ = self.0.wait();
     }
 }
+
+/// Whether this test runs as root, which `why` needs. A test that cannot run
+/// otherwise says so and passes on a developer's machine, but fails under CI
+/// (`CI=true`), which runs as root: a guard skipped there would hide the test.
+pub fn runs_as_root(why: &str) -> bool {
+    let root = std::process::Command::new("id")
+        .arg("-u")
+        .output()
+        .is_ok_and(|o| String::from_utf8_lossy(&o.stdout).trim() == "0");
+    if !root {
+        assert!(
+            std::env::var("CI").as_deref() != Ok("true"),
+            "{why}: CI runs as root"
+        );
+        eprintln!("not run: {why}");
+    }
+    root
+}

@@ -27,8 +27,8 @@ fn known(name: &str) -> Option<Value> {
         "HEARTBEAT_PERIOD_MS" => Time(Duration::from_millis(agent::protocol::HEARTBEAT_PERIOD_MS)),
         "WAIT_SLICE" => Time(agent::transport::WAIT_SLICE),
         "SCAN_PERIOD" => Time(runtime::swarm::SCAN_PERIOD),
-        "STOP_GRACE" => Time(runtime::swarm::STOP_GRACE),
-        "PACKED_AGENT_STEP" => Time(runtime::swarm::PACKED_AGENT_STEP),
+        "STOP_GRACE" => Time(runtime::children::STOP_GRACE),
+        "PACKED_AGENT_STEP" => Time(runtime::pace::PACKED_AGENT_STEP),
         "FORMAT_VERSION" => Count(u64::from(rundir::summary::FORMAT_VERSION)),
         _ => return None,
     })

@@ -20,19 +20,9 @@ use std::process::Command;
 
 /// Whether namespaces can be made here; under CI they must be.
 fn emulation_possible() -> bool {
-    let root = Command::new("id")
-        .arg("-u")
-        .output()
-        .is_ok_and(|o| String::from_utf8_lossy(&o.stdout).trim() == "0");
-    if !root {
-        let why = "the emulated hosts need root (network namespaces, private /dev/shm)";
-        assert!(
-            std::env::var("CI").as_deref() != Ok("true"),
-            "{why}: CI runs as root"
-        );
-        eprintln!("hosts: not run: {why}");
-    }
-    root
+    grounding_swarm::runs_as_root(
+        "the emulated hosts need root (network namespaces, private /dev/shm)",
+    )
 }
 
 /// Runs `scripts/hosts.sh` with `args` on the test build's binaries; returns

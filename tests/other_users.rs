@@ -1,7 +1,7 @@
 //! Other users on the same machine: an unprivileged user can neither read,
 //! join, attack, rename nor block root's swarm, and root's swarm of the same
 //! name does not block theirs. Needs root (to create the user); it says so and
-//! passes vacuously elsewhere. The user, its processes, the private shm base and
+//! passes elsewhere, but fails under CI (`CI=true`). The user, its processes, the private shm base and
 //! every file are removed at the end, pass or fail.
 
 use grounding_swarm::{KillOnDrop, wait_bounded, workspace_bin};
@@ -156,8 +156,7 @@ fn text(o: &Output) -> String {
 
 #[test]
 fn another_user_can_neither_reach_nor_block_roots_swarm_nor_be_blocked() {
-    if agent::protocol::current_uid() != 0 {
-        eprintln!("skipped: creating a test user needs root");
+    if !grounding_swarm::runs_as_root("creating a test user needs root") {
         return;
     }
     let w = World::new();

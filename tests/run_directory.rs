@@ -28,7 +28,8 @@ fn a_run_reads_back_and_bad_files_are_named_with_the_line() {
     let text = NETWORK_SCENARIO.replace("steps = 300", "steps = 20");
     let ls = parse(Path::new("t.toml"), text).unwrap();
     let plan = Plan::build(&ls).unwrap();
-    runtime::commands::simulate(&ls, &plan, &dir, &AtomicUsize::new(0)).unwrap();
+    runtime::commands::simulate(&ls, &plan, &dir, Default::default(), &AtomicUsize::new(0))
+        .unwrap();
     let run = RunData::load(&dir).unwrap();
     assert_eq!((run.n, run.dim, run.steps()), (20, 2, 20));
     assert_eq!(run.states[0][3][..2], plan.x0[3][..2]);
@@ -66,7 +67,7 @@ impl Run {
         let dir = std::env::temp_dir().join(format!("gs-report-{}-{file}", std::process::id()));
         let ls = parse(Path::new(file), text.to_string()).expect("a reference run");
         let plan = Plan::build(&ls).expect("a reference run");
-        runtime::commands::simulate(&ls, &plan, &dir, &AtomicUsize::new(0))
+        runtime::commands::simulate(&ls, &plan, &dir, Default::default(), &AtomicUsize::new(0))
             .expect("a reference run");
         let run = RunData::load(&dir).expect("a reference run");
         let a = analyse(&run).expect("a reference run");
@@ -149,7 +150,9 @@ fn a_defended_attacked_run_reads_back_to_the_byte() {
     )
     .unwrap();
     let plan = Plan::build(&ls).unwrap();
-    let written = runtime::commands::simulate(&ls, &plan, &dir, &AtomicUsize::new(0)).unwrap();
+    let written =
+        runtime::commands::simulate(&ls, &plan, &dir, Default::default(), &AtomicUsize::new(0))
+            .unwrap();
 
     let summary = files::read_summary(&dir).unwrap();
     assert_eq!(summary.format, rundir::summary::FORMAT_VERSION);
@@ -200,7 +203,8 @@ fn a_newer_format_or_a_renamed_field_is_refused_by_name() {
     )
     .unwrap();
     let plan = Plan::build(&ls).unwrap();
-    runtime::commands::simulate(&ls, &plan, &dir, &AtomicUsize::new(0)).unwrap();
+    runtime::commands::simulate(&ls, &plan, &dir, Default::default(), &AtomicUsize::new(0))
+        .unwrap();
     let path = dir.join(files::SUMMARY);
     let good = std::fs::read_to_string(&path).unwrap();
     let newer = good.replacen(

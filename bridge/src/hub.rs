@@ -75,9 +75,9 @@ enum Stage {
 /// which wakes it when they come; once none does, the coordinator's next tick
 /// follows within microseconds, and the hub yields for it as the coordinator
 /// does for states — for the plan's spin budget, then in naps of 1/8 of the
-/// time waited ([`runtime::swarm::next_nap`]). When the coordinator paces the
+/// time waited ([`runtime::pace::next_nap`]). When the coordinator paces the
 /// clock (`paced`), the first nap is 7/8 of the shortest recent wait
-/// ([`runtime::swarm::StepClock`]) and nothing spins, so the hub sleeps
+/// ([`runtime::pace::StepClock`]) and nothing spins, so the hub sleeps
 /// through a period in a few naps. (Free-running, such a first nap would feed
 /// on itself: a late hub measures longer waits.)
 pub fn run(
@@ -167,7 +167,7 @@ pub fn run(
     let mut idle = Instant::now();
     // Since when every host has answered, and how long the next tick took.
     let mut answered: Option<Instant> = None;
-    let mut tick_waits = runtime::swarm::StepClock::default();
+    let mut tick_waits = runtime::pace::StepClock::default();
     let mut wait = Duration::ZERO;
     let mut meter = Meter::new(&layout.hosts[cx.me].name);
     let name = |h: usize| layout.hosts[h].name.clone();
@@ -235,8 +235,8 @@ pub fn run(
                              agents {} was due",
                             name(h),
                             f.step,
-                            runtime::swarm::abbreviate(&ids),
-                            runtime::swarm::abbreviate(&r.agents)
+                            runtime::error::abbreviate(&ids),
+                            runtime::error::abbreviate(&r.agents)
                         )));
                     }
                     for (a, x) in &f.states {
@@ -463,7 +463,7 @@ pub fn run(
             std::thread::yield_now();
         } else {
             // Paced, the first nap sleeps most of the period at once.
-            std::thread::sleep(runtime::swarm::next_nap(
+            std::thread::sleep(runtime::pace::next_nap(
                 idle.elapsed(),
                 tick_waits.first_nap(),
             ));

@@ -292,7 +292,7 @@ pub enum BridgeError {
     Link(#[from] link::LinkError),
     /// Occurs when this host's boards cannot be made or used.
     #[error(transparent)]
-    Run(#[from] runtime::swarm::RunError),
+    Run(#[from] runtime::error::RunError),
     /// Occurs when a board cannot be opened.
     #[error(transparent)]
     Ipc(#[from] agent::protocol::IpcError),

@@ -80,5 +80,5 @@ impl Meter {
 }
 
 fn cpu() -> f64 {
-    runtime::swarm::process_cpu_seconds(std::process::id()).unwrap_or(0.0)
+    runtime::children::process_cpu_seconds(std::process::id()).unwrap_or(0.0)
 }

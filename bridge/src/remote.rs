@@ -13,9 +13,9 @@
 //! **Waiting.** For the hub's frames it blocks on the link, which wakes it
 //! when one comes; for its agents' states it yields for the plan's spin
 //! budget, then blocks on the link in naps of 1/8 of the time waited
-//! ([`runtime::swarm::next_nap`]), as the coordinator waits for states. With
+//! ([`runtime::pace::next_nap`]), as the coordinator waits for states. With
 //! nothing spinning (a paced or blocking swarm) the first nap is 7/8 of the
-//! shortest recent turn of its agents ([`runtime::swarm::StepClock`]), so a
+//! shortest recent turn of its agents ([`runtime::pace::StepClock`]), so a
 //! step costs it a few wake-ups, not one per nap from 20 µs up. (That nap
 //! cannot feed on itself: the agents' turn does not wait for the bridge.)
 
@@ -245,7 +245,7 @@ impl Side<'_> {
                     beat = Instant::now();
                     self.keep_alive(host, link)?;
                 }
-                let child = runtime::swarm::spawn_agent(bin, cx.swarm, id, agents.join_timeout)
+                let child = runtime::children::spawn_agent(bin, cx.swarm, id, agents.join_timeout)
                     .map_err(|err| BridgeError::Spawn {
                         id,
                         bin: bin.display().to_string(),
@@ -261,7 +261,7 @@ impl Side<'_> {
         let mut since = Instant::now();
         // How long this host's agents took of late (steps after 0): with
         // nothing spinning, the first nap of a wait for their states.
-        let mut turns = runtime::swarm::StepClock::default();
+        let mut turns = runtime::pace::StepClock::default();
         let mut delivered = 0u64;
         // Orders of this host's port sent up, and receipts written.
         let (mut port_sent, mut receipted) = (0u64, 0u64);
@@ -328,7 +328,7 @@ impl Side<'_> {
                         .filter(|&i| host.sample(i, 0).step != 0)
                         .collect();
                     return Err(BridgeError::AgentsNeverJoined {
-                        missing: runtime::swarm::abbreviate(&missing),
+                        missing: runtime::error::abbreviate(&missing),
                         waited: agents.join_timeout.as_secs_f64(),
                     });
                 }
@@ -340,7 +340,7 @@ impl Side<'_> {
                     std::thread::yield_now();
                     Duration::ZERO
                 }
-                Some(_) => runtime::swarm::next_nap(
+                Some(_) => runtime::pace::next_nap(
                     since.elapsed(),
                     if spin.is_zero() {
                         turns.first_nap()
@@ -512,7 +512,7 @@ impl Side<'_> {
             host.publish(last);
             host.wake(last);
         }
-        runtime::swarm::reap(&mut self.children);
+        runtime::children::reap(&mut self.children);
         host.release();
         host.remove_files();
     }

@@ -5,10 +5,11 @@
 use clap::{Args, Parser, Subcommand};
 use rundir::scenario::{LoadedScenario, Policy};
 use runtime::commands::{self, CommandError};
+use runtime::error::RunError;
+use runtime::observers::Extra;
+use runtime::pace::{SPIN_US_ACROSS_HOSTS, SPIN_US_PER_AGENT, SPIN_US_RANGE};
 use runtime::plan::Plan;
-use runtime::swarm::{
-    Hosts, RunError, RunOptions, SPIN_US_ACROSS_HOSTS, SPIN_US_PER_AGENT, SPIN_US_RANGE,
-};
+use runtime::swarm::{Hosts, RunOptions};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -356,7 +357,7 @@ fn prepare(common: &Common, swarm: bool) -> Result<(LoadedScenario, Plan, PathBu
     let (ls, mut plan) = commands::load_plan(common.scenario.as_deref()).map_err(|e| fail(&e))?;
     // Before any file is touched: the live run of a swarm of this name (whose
     // directory may well be the default one here) must not be harmed.
-    if swarm && let Err(e) = runtime::swarm::ensure_not_running(&plan.name) {
+    if swarm && let Err(e) = runtime::host::ensure_not_running(&plan.name) {
         return Err(fail(&CommandError::Run(e)));
     }
     if let Some(p) = common.policy {
@@ -419,7 +420,7 @@ fn fail(e: &CommandError) -> ExitCode {
 fn fail_view(e: &ViewError) -> ExitCode {
     eprintln!("coordinator: error: {e}");
     ExitCode::from(match e {
-        ViewError::Usage(_) | ViewError::Plot(viewer::plot::PlotError::Input { .. }) => 2,
+        ViewError::Usage(_) | ViewError::Plot(viewer::error::PlotError::Input { .. }) => 2,
         _ => 1,
     })
 }
@@ -489,7 +490,7 @@ fn main() -> ExitCode {
                 steps = plan.steps,
                 "reference simulation"
             );
-            match commands::simulate(&ls, &plan, &dir, &signal) {
+            match commands::simulate(&ls, &plan, &dir, Extra::default(), &signal) {
                 Ok(s) => {
                     out(&if a.common.json {
                         json(&s)
@@ -520,7 +521,7 @@ fn main() -> ExitCode {
                     return ExitCode::from(2);
                 }
             };
-            match commands::run(&ls, &plan, &dir, opts, &signal) {
+            match commands::run(&ls, &plan, &dir, opts, Extra::default(), &signal) {
                 Ok((s, _)) => {
                     out(&if a.common.json {
                         json(&s)

@@ -5,7 +5,7 @@
 //! ([`attack`]: how a user writes one, how it is checked, how it takes effect),
 //! the set of agent ids ([`AgentSet`]), and [`AgentStepper`], the one piece of
 //! code that turns an agent's schedule and the control of a tick into its next
-//! state. The agent process, the coordinator's reference simulator and the
+//! state; and what a network's states say about consensus ([`measure`]). The agent process, the coordinator's reference simulator and the
 //! defender's identification all call the stepper, so their arithmetic is the
 //! same by construction, not by copies kept in step.
 //!
@@ -14,12 +14,14 @@
 //! around this crate, never inside it.
 
 pub mod attack;
+pub mod measure;
 mod set;
 pub mod step;
 mod stepper;
 
 pub use attack::Mode;
 pub use attack::{Attack, AttackError, AttackMode, Effect, Grounding, Order, Resolved, Schedule};
+pub use measure::disagreement;
 pub use set::{AgentSet, AgentSetError};
 pub use step::Law;
 pub use stepper::{AgentStepper, Control, Neighbor, StepperError};

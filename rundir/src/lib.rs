@@ -16,6 +16,7 @@
 
 pub mod files;
 pub mod hosts;
+pub mod input;
 mod num;
 pub mod rates;
 pub mod scenario;

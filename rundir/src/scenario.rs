@@ -316,7 +316,7 @@ impl LoadedScenario {
 /// Reads and parses a scenario file (syntax and unknown keys; values are checked
 /// when the plan is built).
 pub fn load(path: &Path) -> Result<LoadedScenario, ScenarioError> {
-    let text = crate::files::read_bounded(path, crate::files::MAX_INPUT_FILE).map_err(|e| {
+    let text = crate::input::read_bounded(path, crate::input::MAX_INPUT_FILE).map_err(|e| {
         ScenarioError {
             file: path.display().to_string(),
             field: "file".into(),

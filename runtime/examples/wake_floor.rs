@@ -18,7 +18,7 @@
 
 use agent::protocol::{self, wake_groups};
 use agent::wake::{WakeListener, WakeNotifier, Woken};
-use runtime::swarm::placement;
+use runtime::pace::placement;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitCode};
 use std::time::{Duration, Instant};

@@ -3,12 +3,14 @@
 //! parses flags and maps outcomes to exit codes.
 
 use crate::defence::Defender;
+use crate::error::RunError;
+use crate::observers::{Ending, Extra, Observers, planned_summary};
 use crate::plan::Plan;
 use crate::record::Recorder;
 use crate::reference;
-use crate::swarm::{RunError, RunOptions, RunStats, Swarm};
+use crate::swarm::{RunOptions, RunStats, Swarm};
 use rundir::scenario::{self, LoadedScenario, ScenarioError};
-use rundir::summary::{NodeStep, Outcome, RunMode, Summary, Verdict};
+use rundir::summary::{Outcome, RunMode, Summary};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::AtomicUsize;
@@ -58,60 +60,25 @@ fn recorder(dir: &Path, plan: &Plan, ls: &LoadedScenario) -> Result<Recorder, Co
     })
 }
 
-fn summary(
-    plan: &Plan,
-    rec: &Recorder,
-    def: &Defender,
+/// How a run ended, for its summary: `error`, if any, decides the outcome.
+fn ending(
     mode: RunMode,
     wall: Duration,
     loop_time: Duration,
-    steps: u64,
-) -> Summary {
-    Summary {
-        format: rundir::summary::FORMAT_VERSION,
-        name: plan.name.clone(),
+    join_time: Option<Duration>,
+    error: Option<&RunError>,
+) -> Ending {
+    Ending {
         mode,
-        n_agents: plan.n(),
-        dim: plan.dim(),
-        steps_requested: plan.steps,
-        steps_completed: steps,
-        final_disagreement: rec.last_disagreement,
-        converged: match def.conclude() {
-            Some(v) => matches!(v, Verdict::Consensus { .. }),
-            None => rec.converged(),
+        wall,
+        loop_time,
+        join_time,
+        outcome: match error {
+            None => Outcome::Completed,
+            Some(RunError::Interrupted { .. }) => Outcome::Interrupted,
+            Some(_) => Outcome::Failed,
         },
-        wall_time_s: wall.as_secs_f64(),
-        steps_per_s: if loop_time.is_zero() {
-            0.0
-        } else {
-            steps as f64 / loop_time.as_secs_f64()
-        },
-        join_time_s: None,
-        k: plan.k(),
-        attacks: plan.attacks.clone(),
-        applied_attacks: rec.applied_attacks.clone(),
-        detection_step: def.detection_step(),
-        identified: def
-            .identified()
-            .iter()
-            .map(|&(node, step)| NodeStep { node, step })
-            .collect(),
-        rejoined: def
-            .rejoined()
-            .iter()
-            .map(|&(node, step)| NodeStep { node, step })
-            .collect(),
-        policy: plan.policy,
-        countermeasure_steps: def.countermeasure_steps.clone(),
-        countermeasures: def.decisions.clone(),
-        rates: def.rates.clone(),
-        // One verdict for everything that says how the run ended.
-        recovered: (!def.countermeasure_steps.is_empty())
-            .then(|| matches!(def.conclude(), Some(Verdict::Consensus { .. }))),
-        verdict: def.conclude(),
-        outcome: Outcome::Completed,
-        error: None,
-        run_dir: rec.dir().display().to_string(),
+        error: error.map(RunError::to_string),
     }
 }
 
@@ -121,34 +88,30 @@ pub fn simulate(
     ls: &LoadedScenario,
     plan: &Plan,
     out: &Path,
+    extra: Extra,
     signal: &AtomicUsize,
 ) -> Result<Summary, CommandError> {
     let t = Instant::now();
-    let mut rec = recorder(out, plan, ls)?;
+    let rec = recorder(out, plan, ls)?;
     let io = |err| CommandError::Output {
         dir: out.display().to_string(),
         err,
     };
-    let mut def = Defender::for_plan(plan);
-    let result = reference::simulate_into(plan, &mut rec, &mut def, signal);
-    def.measure_rates(&plan.network);
+    let mut obs = Observers::new(&plan.network, Defender::for_plan(plan))
+        .witness(rec)
+        .with(extra);
+    let result = reference::simulate_into(plan, &mut obs, signal);
     let wall = t.elapsed();
-    let steps = rec.last_step.unwrap_or(0);
-    let mut s = summary(plan, &rec, &def, RunMode::Reference, wall, wall, steps);
+    let end = ending(RunMode::Reference, wall, wall, None, result.as_ref().err());
+    let (s, written) = obs.finish(plan, &out.display().to_string(), end);
     match result {
         Ok(()) => {
-            rec.write_summary(&s).map_err(io)?;
+            written.map_err(io)?;
             Ok(s)
         }
         Err(RunError::Io(err)) => Err(io(err)),
         Err(e) => {
-            s.outcome = if matches!(e, RunError::Interrupted { .. }) {
-                Outcome::Interrupted
-            } else {
-                Outcome::Failed
-            };
-            s.error = Some(e.to_string());
-            rec.write_summary(&s).map_err(io)?;
+            written.map_err(io)?;
             Err(e.into())
         }
     }
@@ -161,102 +124,57 @@ pub fn run(
     plan: &Plan,
     out: &Path,
     opts: RunOptions,
+    extra: Extra,
     signal: &AtomicUsize,
 ) -> Result<(Summary, RunStats), Box<(Summary, CommandError)>> {
     let t = Instant::now();
+    let run_dir = out.display().to_string();
+    let unstarted = || planned_summary(plan, RunMode::Swarm, &run_dir);
     // The swarm first: a coordinator that finds its swarm running must not
     // touch the live run's directory.
     let swarm = match Swarm::create(plan, opts, signal) {
         Err(e @ RunError::AlreadyRunning { .. }) => {
-            return Err(Box::new((summary_without_recording(plan, out), e.into())));
+            return Err(Box::new((unstarted(), e.into())));
         }
         other => other,
     };
-    let mut rec = match recorder(out, plan, ls) {
+    let rec = match recorder(out, plan, ls) {
         Ok(r) => r,
         Err(e) => {
             if let Ok(s) = swarm {
                 s.shutdown(false);
             }
-            return Err(Box::new((summary_without_recording(plan, out), e)));
+            return Err(Box::new((unstarted(), e)));
         }
     };
-    let mut def = Defender::for_plan(plan);
+    let mut obs = Observers::new(&plan.network, Defender::for_plan(plan))
+        .witness(rec)
+        .with(extra);
     let result = match swarm {
         Ok(mut swarm) => {
-            let r = swarm.run(&mut rec, &mut def);
+            let r = swarm.run(&mut obs);
             swarm.shutdown(r.is_ok());
             r
         }
         Err(e) => Err(e),
     };
     let wall = t.elapsed();
-    def.measure_rates(&plan.network);
     let (stats, err) = match result {
         Ok(stats) => (stats, None),
         Err(e) => (RunStats::default(), Some(e)),
     };
-    let steps = rec.last_step.unwrap_or(0);
     let loop_time = if stats.loop_time.is_zero() {
         wall
     } else {
         stats.loop_time
     };
-    let mut s = summary(plan, &rec, &def, RunMode::Swarm, wall, loop_time, steps);
-    if err.is_none() {
-        s.join_time_s = Some(stats.join_time.as_secs_f64());
-    }
-    if let Some(e) = &err {
-        s.outcome = if matches!(e, RunError::Interrupted { .. }) {
-            Outcome::Interrupted
-        } else {
-            Outcome::Failed
-        };
-        s.error = Some(e.to_string());
-    }
-    let written = rec.write_summary(&s);
+    let join_time = err.is_none().then_some(stats.join_time);
+    let end = ending(RunMode::Swarm, wall, loop_time, join_time, err.as_ref());
+    let (s, written) = obs.finish(plan, &run_dir, end);
     match (err, written) {
         (Some(e), _) => Err(Box::new((s, e.into()))),
-        (None, Err(err)) => Err(Box::new((
-            s,
-            CommandError::Output {
-                dir: out.display().to_string(),
-                err,
-            },
-        ))),
+        (None, Err(err)) => Err(Box::new((s, CommandError::Output { dir: run_dir, err }))),
         (None, Ok(())) => Ok((s, stats)),
-    }
-}
-
-fn summary_without_recording(plan: &Plan, out: &Path) -> Summary {
-    Summary {
-        format: rundir::summary::FORMAT_VERSION,
-        name: plan.name.clone(),
-        mode: RunMode::Swarm,
-        n_agents: plan.n(),
-        dim: plan.dim(),
-        steps_requested: plan.steps,
-        steps_completed: 0,
-        final_disagreement: f64::NAN,
-        converged: false,
-        wall_time_s: 0.0,
-        steps_per_s: 0.0,
-        join_time_s: None,
-        k: plan.k(),
-        attacks: plan.attacks.clone(),
-        applied_attacks: Vec::new(),
-        detection_step: None,
-        identified: Vec::new(),
-        rejoined: Vec::new(),
-        policy: plan.policy,
-        countermeasure_steps: Vec::new(),
-        countermeasures: Vec::new(),
-        rates: Vec::new(),
-        recovered: None,
-        verdict: None,
-        outcome: Outcome::Failed,
-        error: None,
-        run_dir: out.display().to_string(),
     }
 }
 
@@ -372,7 +290,7 @@ pub fn bench(
             hosts: hosts.clone(),
             ..base.clone()
         };
-        let (_s, stats) = run(&ls, &plan, &dir, opts, signal).map_err(|b| b.1)?;
+        let (_s, stats) = run(&ls, &plan, &dir, opts, Extra::default(), signal).map_err(|b| b.1)?;
         let bridge = match hosts {
             Some(_) => Some(
                 std::fs::read_to_string(&stats_file)
@@ -389,7 +307,8 @@ pub fn bench(
             None => None,
         };
         let t = Instant::now();
-        simulate(&ls, &plan, &scratch.join(format!("{name}-ref")), signal)?;
+        let ref_dir = scratch.join(format!("{name}-ref"));
+        simulate(&ls, &plan, &ref_dir, Extra::default(), signal)?;
         let ref_time = t.elapsed().as_secs_f64();
         let mut lat = stats.latencies_ns.clone();
         lat.sort_unstable();

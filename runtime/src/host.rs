@@ -1,6 +1,7 @@
 //! One host's share of a swarm: the boards in its shared memory, created from
-//! the agents' plans, and the wake-ups of the agents that sleep there. The
-//! coordinator owns its host's ([`crate::swarm::Swarm`]); on every other host
+//! the agents' plans (each agent's share of the network as the plan board
+//! carries it, [`agent_plan`]), and the wake-ups of the agents that sleep there. The
+//! coordinator owns its host's (its swarm); on every other host
 //! of a swarm that spans several, the bridge owns that host's, filled with the
 //! plan bytes the coordinator built. Either way the owner writes the tick,
 //! wakes its host's sleepers, and leaves nothing behind ([`Host::remove_files`]).
@@ -10,14 +11,23 @@
 //! follower elsewhere. The owner of each host wakes the group leaders on it and
 //! every agent on it whose leader is not ([`wakers`]); with every agent local,
 //! that is the leaders alone, as before.
+//!
+//! **A host's shared memory.** Before it creates anything the owner removes
+//! what a dead run of the same swarm left ([`clean_stale`]; a live owner is
+//! refused, [`ensure_not_running`]), and it makes what it created this user's
+//! alone.
 
-use crate::swarm::{RunError, clean_stale, restrict_shm};
+use crate::error::RunError;
+use crate::plan::Network;
 use agent::protocol::{
     self, AgentPlan, AttackBoard, ClockBoard, Delivered, Ipc, OrderBoard, OrderReceipt, PlanBoard,
     StateBoard, StateSample, Tick,
 };
 use agent::wake::WakeNotifier;
+use iceoryx2::node::NodeView;
 use iceoryx2::prelude::*;
+use law::MAX_DIM;
+use std::time::{Duration, Instant};
 
 /// The boards of one host, as its owner created them, and its sleepers' wake
 /// sockets.
@@ -193,7 +203,7 @@ impl Host {
 /// host, and the user's root once none of their swarms uses it.
 fn remove_files(swarm: &str) {
     let _ = std::fs::remove_dir_all(protocol::swarm_root(swarm));
-    crate::swarm::remove_prefixed_shm(swarm);
+    remove_prefixed_shm(swarm);
     let _ = std::fs::remove_dir(protocol::user_root());
 }
 
@@ -236,9 +246,225 @@ fn create_boards(
     })
 }
 
+/// Agent `id`'s share of the network, as the plan board carries it.
+pub fn agent_plan(net: &Network, id: usize, spin_us: u64, pin: u64) -> AgentPlan {
+    let mut p = AgentPlan::EMPTY;
+    p.id = id as u64;
+    p.dim = net.dim() as u64;
+    let nb = net.graph.neighbors(id);
+    p.degree = nb.len() as u64;
+    p.spin_us = spin_us;
+    let groups = protocol::wake_groups(net.n());
+    let g = groups.iter().position(|r| r.contains(&id)).unwrap_or(0);
+    p.group = g as u64;
+    p.leader = u64::from(groups.get(g).is_some_and(|r| r.start == id));
+    p.pin = pin;
+    p.a = net.law.a;
+    p.b = net.law.b;
+    p.k = net.law.k;
+    p.x0 = net.x0[id];
+    p.h = net.offsets[id];
+    for (slot, &j) in nb.iter().enumerate() {
+        p.neighbors[slot] = j as u64;
+        p.neighbor_h[slot * MAX_DIM..(slot + 1) * MAX_DIM].copy_from_slice(&net.offsets[j]);
+    }
+    p
+}
+
+/// Refuses when a coordinator of swarm `swarm` is alive, touching nothing: what
+/// a run checks before it creates a single file, so that a second coordinator
+/// of a running swarm cannot harm the live run's directory.
+pub fn ensure_not_running(swarm: &str) -> Result<(), RunError> {
+    let Some(cfg) = existing_config(swarm)? else {
+        return Ok(());
+    };
+    let mut owner = None;
+    let _ = Node::<Ipc>::list(&cfg, |state| {
+        if let NodeState::Alive(view) = &state
+            && let Some(what) = view
+                .details()
+                .as_ref()
+                .and_then(|d| owner_of(d.name().as_str()))
+        {
+            owner = Some((
+                what,
+                view.id()
+                    .pid::<Ipc>()
+                    .map(|p| p.value() as u32)
+                    .unwrap_or(0),
+            ));
+            return CallbackProgression::Stop;
+        }
+        CallbackProgression::Continue
+    });
+    match owner {
+        Some((owner, pid)) => Err(RunError::AlreadyRunning {
+            swarm: swarm.to_string(),
+            owner,
+            pid,
+        }),
+        None => Ok(()),
+    }
+}
+
+/// Whether a node of this name owns a host's boards (the coordinator, or the
+/// bridge of a host without it), and what to call it.
+fn owner_of(node: &str) -> Option<&'static str> {
+    match node {
+        protocol::COORDINATOR_NODE => Some("coordinator"),
+        protocol::BRIDGE_NODE => Some("bridge"),
+        _ => None,
+    }
+}
+
+/// The configuration of the swarm's existing root, if there is one with a run
+/// id (None: nothing of the swarm exists, or only a root half made); an error
+/// when the user's root is not theirs alone.
+fn existing_config(swarm: &str) -> Result<Option<iceoryx2::config::Config>, RunError> {
+    match protocol::swarm_config(swarm) {
+        Ok(cfg) => Ok(Some(cfg)),
+        Err(protocol::ProtocolError::NotSetUp(_)) => Ok(None),
+        Err(e) => Err(e.into()),
+    }
+}
+
+/// Removes what a dead run of this swarm left behind. Refuses when a coordinator of
+/// the swarm is alive; waits briefly for orphaned agents (they exit by themselves
+/// once the heartbeat stops).
+pub fn clean_stale(swarm: &str) -> Result<(), RunError> {
+    let root = protocol::swarm_root(swarm);
+    let Some(cfg) = existing_config(swarm)? else {
+        // Nothing a live process could use: a root half made, or none.
+        let _ = std::fs::remove_dir_all(&root);
+        remove_prefixed_shm(swarm);
+        return Ok(());
+    };
+    let deadline = Instant::now() + Duration::from_millis(protocol::COORDINATOR_SILENCE_MS + 1_500);
+    loop {
+        let mut alive_agents = 0usize;
+        let mut coordinator: Option<(&'static str, u32)> = None;
+        let mut dead = Vec::new();
+        let listed = Node::<Ipc>::list(&cfg, |state| {
+            match state {
+                NodeState::Alive(view) => {
+                    let name = view
+                        .details()
+                        .as_ref()
+                        .map(|d| d.name().to_string())
+                        .unwrap_or_default();
+                    if let Some(owner) = owner_of(&name) {
+                        coordinator = Some((
+                            owner,
+                            view.id()
+                                .pid::<Ipc>()
+                                .map(|p| p.value() as u32)
+                                .unwrap_or(0),
+                        ));
+                    } else {
+                        alive_agents += 1;
+                    }
+                }
+                NodeState::Dead(view) => dead.push(view),
+                _ => {}
+            }
+            CallbackProgression::Continue
+        });
+        if listed.is_err() {
+            break;
+        }
+        for view in dead {
+            let _ = view.try_remove_stale_resources();
+        }
+        if let Some((owner, pid)) = coordinator {
+            return Err(RunError::AlreadyRunning {
+                swarm: swarm.to_string(),
+                owner,
+                pid,
+            });
+        }
+        if alive_agents == 0 || Instant::now() >= deadline {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    // Nothing of this swarm is alive: whatever remains is stale.
+    let _ = std::fs::remove_dir_all(&root);
+    remove_prefixed_shm(swarm);
+    Ok(())
+}
+
+/// Removes this user's files of every run of the swarm from the shm base and
+/// from `/dev/shm` itself (iceoryx2 puts its shared memory there whatever the
+/// root, so with `GROUNDING_SWARM_SHM` set both hold files of the swarm): those
+/// whose names start with the swarm's prefix, and only if this user owns them.
+pub(crate) fn remove_prefixed_shm(swarm: &str) {
+    use std::os::unix::fs::MetadataExt;
+    let prefix = protocol::swarm_prefix(swarm);
+    let me = protocol::current_uid();
+    let mut dirs = vec![protocol::shm_base()];
+    if dirs[0] != protocol::SHM_BASE {
+        dirs.push(protocol::SHM_BASE.to_string());
+    }
+    for dir in dirs {
+        if let Ok(entries) = std::fs::read_dir(&dir) {
+            for e in entries.flatten() {
+                if e.file_name().to_string_lossy().starts_with(&prefix)
+                    && e.metadata().is_ok_and(|m| m.uid() == me)
+                {
+                    let _ = std::fs::remove_file(e.path());
+                }
+            }
+        }
+    }
+}
+
+/// Makes every file of this run in the shm base and in /dev/shm that this user
+/// owns readable and writable by this user alone (0600).
+pub(crate) fn restrict_shm(cfg: &iceoryx2::config::Config) {
+    use std::os::unix::fs::{MetadataExt, PermissionsExt};
+    let prefix = String::from_utf8_lossy(cfg.global.prefix.as_bytes()).into_owned();
+    let me = protocol::current_uid();
+    let mut dirs = vec![protocol::shm_base()];
+    if dirs[0] != protocol::SHM_BASE {
+        dirs.push(protocol::SHM_BASE.to_string());
+    }
+    for dir in dirs {
+        for e in std::fs::read_dir(&dir).into_iter().flatten().flatten() {
+            if e.file_name().to_string_lossy().starts_with(&prefix)
+                && let Ok(m) = e.metadata()
+                && m.uid() == me
+                && m.mode() & 0o077 != 0
+            {
+                let _ = std::fs::set_permissions(e.path(), std::fs::Permissions::from_mode(0o600));
+            }
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn an_agent_plan_carries_its_neighbours_in_ascending_order() {
+        let ls = rundir::scenario::parse(
+            std::path::Path::new("t.toml"),
+            rundir::scenario::NETWORK_SCENARIO.to_string(),
+        )
+        .expect("scenario");
+        let p = crate::plan::Plan::build(&ls).expect("plan");
+        let ap = agent_plan(&p, 3, 200, protocol::PIN_BY_GROUP);
+        assert_eq!(ap.degree, 6);
+        assert_eq!((ap.spin_us, ap.pin), (200, protocol::PIN_BY_GROUP));
+        assert_eq!(
+            &ap.neighbors[..6],
+            &p.graph
+                .neighbors(3)
+                .iter()
+                .map(|&j| j as u64)
+                .collect::<Vec<_>>()[..]
+        );
+    }
 
     #[test]
     fn a_host_wakes_its_leaders_and_the_members_whose_leader_is_elsewhere() {

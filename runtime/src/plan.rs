@@ -1,8 +1,9 @@
 //! The plan: a validated scenario turned into exactly what the swarm runs — the
 //! graph's edge list, A, B, K, x(0), offsets — and each agent's share of it.
 
-use agent::protocol::{self, AgentPlan, MAX_AGENTS, MAX_DEGREE, MAX_DIM};
+use agent::protocol::{self, MAX_DEGREE};
 use law::{AgentStepper, Attack, AttackMode, Law, State};
+use law::{MAX_AGENTS, MAX_DIM};
 use rundir::scenario::{LoadedScenario, Policy, ScenarioError, Trigger};
 use rundir::summary::{AppliedAttack, GainSource, OrderSource, PlanFacts};
 use topology::generate::{self, RegularMethod};
@@ -91,7 +92,7 @@ fn build_graph(ls: &LoadedScenario) -> Result<Graph, ScenarioError> {
                 return Err(ls.error("graph.seed", "a seed makes no sense with graph.file"));
             }
             let path = ls.resolve(file);
-            let text = rundir::files::read_bounded(&path, rundir::files::MAX_INPUT_FILE)
+            let text = rundir::input::read_bounded(&path, rundir::input::MAX_INPUT_FILE)
                 .map_err(|e| ls.error("graph.file", format!("{}: {e}", path.display())))?;
             Graph::parse(&text).map_err(|e| ls.error("graph.file", e.to_string()))?
         }
@@ -454,31 +455,6 @@ impl Network {
             })
             .collect()
     }
-
-    /// Agent `id`'s share of the plan.
-    pub fn agent_plan(&self, id: usize, spin_us: u64, pin: u64) -> AgentPlan {
-        let mut p = AgentPlan::EMPTY;
-        p.id = id as u64;
-        p.dim = self.dim() as u64;
-        let nb = self.graph.neighbors(id);
-        p.degree = nb.len() as u64;
-        p.spin_us = spin_us;
-        let groups = protocol::wake_groups(self.n());
-        let g = groups.iter().position(|r| r.contains(&id)).unwrap_or(0);
-        p.group = g as u64;
-        p.leader = u64::from(groups.get(g).is_some_and(|r| r.start == id));
-        p.pin = pin;
-        p.a = self.law.a;
-        p.b = self.law.b;
-        p.k = self.law.k;
-        p.x0 = self.x0[id];
-        p.h = self.offsets[id];
-        for (slot, &j) in nb.iter().enumerate() {
-            p.neighbors[slot] = j as u64;
-            p.neighbor_h[slot * MAX_DIM..(slot + 1) * MAX_DIM].copy_from_slice(&self.offsets[j]);
-        }
-        p
-    }
 }
 
 #[cfg(test)]
@@ -496,17 +472,6 @@ mod tests {
         let p = plan(NETWORK_SCENARIO).unwrap();
         assert_eq!(p.n(), 20);
         assert_eq!(p.gain_source, GainSource::Designed);
-        let ap = p.agent_plan(3, 200, protocol::PIN_BY_GROUP);
-        assert_eq!(ap.degree, 6);
-        assert_eq!((ap.spin_us, ap.pin), (200, protocol::PIN_BY_GROUP));
-        assert_eq!(
-            &ap.neighbors[..6],
-            &p.graph
-                .neighbors(3)
-                .iter()
-                .map(|&j| j as u64)
-                .collect::<Vec<_>>()[..]
-        );
     }
 
     #[test]

@@ -2,21 +2,20 @@
 //! ([`law::AgentStepper`], one per agent, holding the scenario's attack orders),
 //! one process. The multi-process run must equal it bit for bit.
 
-use crate::defence::Defender;
+use crate::error::RunError;
+use crate::observers::{Next, Observers};
 use crate::plan::Plan;
-use crate::record::{Recorder, observe_step};
-use crate::swarm::RunError;
 use law::{AgentStepper, Control, State};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 /// Runs `steppers` (one per agent) over the plan's steps from x(0). `on_step`
 /// gets the states of every step k and returns the control under which x(k + 1)
 /// is computed — as the swarm's coordinator gets them and answers with a tick.
-pub fn run_steps(
+pub fn run_steps<E>(
     plan: &Plan,
     steppers: &mut [AgentStepper],
-    mut on_step: impl FnMut(u64, &[State]) -> std::io::Result<Control>,
-) -> std::io::Result<()> {
+    mut on_step: impl FnMut(u64, &[State]) -> Result<Control, E>,
+) -> Result<(), E> {
     assert_eq!(steppers.len(), plan.n(), "one stepper per agent");
     let mut x: Vec<State> = plan.x0.clone();
     let mut next = x.clone();
@@ -44,62 +43,40 @@ pub fn simulate(
     })
 }
 
-/// Runs the plan in-process into a recorder, with the defender acting exactly as
-/// it does for the swarm: a control it decides on the states of step k takes
+/// Runs the plan in-process through its observers, the defender acting exactly
+/// as it does for the swarm: a control it decides on the states of step k takes
 /// effect when x(k + 1) is computed. A signal (its number in `signal`, set by
-/// the binary's handler) stops it after the step being recorded.
+/// the binary's handler) stops it after the step being observed.
 pub fn simulate_into(
     plan: &Plan,
-    rec: &mut Recorder,
-    defender: &mut Defender,
+    obs: &mut Observers<'_>,
     signal: &AtomicUsize,
 ) -> Result<(), RunError> {
+    obs.begin()?;
     // The scenario's attacks, as the swarm's relay records them when nothing
     // else attacks it: each applied at the step it names.
     for a in plan.scenario_orders() {
-        rec.attack(a)?;
+        obs.attack(a)?;
     }
     let mut steppers = plan.steppers();
-    let mut stopped = None;
-    let r = run_steps(plan, &mut steppers, |k, xs| {
-        // A run that ends early keeps its error beside the io::Result
-        // `run_steps` speaks.
-        let ended = |e: RunError| {
-            let io = std::io::Error::other(e.to_string());
-            (e, io)
-        };
-        let control = match observe_step(rec, defender, &plan.network, k, xs, |d| {
-            Ok(d.analyse(&plan.network))
-        }) {
-            Ok(c) => c,
-            Err(e) => {
-                let (e, io) = ended(e);
-                stopped = Some(e);
-                return Err(io);
-            }
-        };
-        match signal.load(Ordering::Relaxed) {
-            0 => Ok(control),
-            s => {
-                let (e, io) = ended(RunError::Interrupted {
-                    signal: s as i32,
-                    step: k,
-                });
-                stopped = Some(e);
-                Err(io)
-            }
+    run_steps(plan, &mut steppers, |k, xs| {
+        if obs.step(k, xs)? == Next::Analyse {
+            obs.analyse()?;
         }
-    });
-    match (stopped, r) {
-        (Some(e), _) => Err(e),
-        (None, r) => r.map_err(RunError::Io),
-    }
+        match signal.load(Ordering::Relaxed) {
+            0 => Ok(obs.control()),
+            s => Err(RunError::Interrupted {
+                signal: s as i32,
+                step: k,
+            }),
+        }
+    })
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::record::disagreement;
+    use law::disagreement;
     use law::{Grounding, Order};
     use rundir::scenario::{NETWORK_SCENARIO, parse};
     use std::path::Path;
@@ -114,7 +91,7 @@ mod tests {
         let mut d = Vec::new();
         run_steps(&plan, &mut steppers, |_, xs| {
             d.push(disagreement(xs, &plan.offsets, plan.dim()).0);
-            Ok(Control::INITIAL)
+            Ok::<_, std::io::Error>(Control::INITIAL)
         })
         .unwrap();
         (plan, d)

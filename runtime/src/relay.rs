@@ -135,7 +135,7 @@ impl Relay {
                 let why = format!(
                     "agents {} do not run on host {:?}, whose port it came through (an attacker \
                      on a host grounds that host's agents)",
-                    crate::swarm::abbreviate(&elsewhere),
+                    crate::error::abbreviate(&elsewhere),
                     host.name
                 );
                 return refuse(record, why);

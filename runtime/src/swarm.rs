@@ -24,22 +24,25 @@
 //! period), remove dead nodes' resources, drop every service, then remove the
 //! swarm's root directory and its prefixed shared-memory files.
 
-use crate::defence::Defender;
-use crate::host::Host;
+use crate::children::{
+    ATTACKER_DEADLINE, STOP_GRACE, cpu_seconds, kill_group, reap_by, spawn_agent,
+};
+use crate::error::{RunError, abbreviate};
+use crate::host::{Host, agent_plan};
+use crate::observers::{Next, Observers};
+use crate::pace::{StepClock, default_spin_us, next_nap, placement};
 use crate::plan::Plan;
-use crate::record::{Recorder, observe_step};
 use crate::relay::Relay;
-use agent::protocol::{self, Command, IpcError, Tick};
+use agent::protocol::{self, Command, Tick};
 use iceoryx2::node::NodeView;
 use iceoryx2::prelude::*;
 use law::State;
-use rundir::summary::{AppliedAttack, Event};
+use rundir::summary::AppliedAttack;
 use std::os::unix::process::CommandExt;
 use std::path::PathBuf;
 use std::process::{Child, Stdio};
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::{Duration, Instant};
-use thiserror::Error;
 
 use agent::protocol::Ipc;
 
@@ -117,259 +120,12 @@ struct BridgeChild {
     said: std::sync::Arc<std::sync::Mutex<String>>,
 }
 
-/// What one agent-step of a paced swarm costs at most, all processes counted, for
-/// [`placement`]'s purposes: a margin over what `scripts/bench-idle.sh` measured
-/// at `--rate 50` on a 2-core virtual machine (nearly all of it waking a process
-/// that slept).
-pub const PACKED_AGENT_STEP: Duration = Duration::from_micros(50);
-
-/// Where the agents of a swarm of `n` run ([`protocol::pin_cpu`]): unpinned when
-/// `pin` is off; all on one CPU with the coordinator when the clock is paced and
-/// the steps, at [`PACKED_AGENT_STEP`] per agent, fill at most half the period
-/// (the swarm then idles in bursts, and a burst is cheapest on one warm CPU); by
-/// wake group otherwise.
-pub fn placement(pin: bool, rate_hz: Option<f64>, n: usize) -> u64 {
-    let packed = rate_hz.is_some_and(|r| PACKED_AGENT_STEP.as_secs_f64() * n as f64 <= 0.5 / r);
-    match (pin, packed) {
-        (false, _) => protocol::PIN_NONE,
-        (true, true) => protocol::PIN_PACKED,
-        (true, false) => protocol::PIN_BY_GROUP,
-    }
-}
-
-/// Spin budget per agent (µs) of the default: about one running step's CPU per
-/// agent, so a wait of one step's length catches the next state without the
-/// wake-up a block costs (chosen with `coordinator bench` against fixed
-/// budgets; the README's Speed section).
-pub const SPIN_US_PER_AGENT: u64 = 5;
-/// Bounds of the default spin budget (µs).
-pub const SPIN_US_RANGE: (u64, u64) = (200, 1_000);
-/// What a step across hosts adds to every wait (µs): a network round trip and
-/// the far host's turn (`scripts/bench-hosts.sh` measures the hub waiting
-/// 300–400 µs for host b at N = 20 to 100, against a 30–180 µs step on one host).
-pub const SPIN_US_ACROSS_HOSTS: u64 = 400;
-
-/// The default spin budget of a swarm of `n` agents (µs): about one step's time,
-/// within [`SPIN_US_RANGE`]; across hosts (`across`) the step is longer by
-/// [`SPIN_US_ACROSS_HOSTS`], and a budget of one host's step would block, and
-/// pay a wake-up, at nearly every step. Spinning yields the core at every turn,
-/// and a swarm that waits longer blocks.
-pub fn default_spin_us(n: usize, across: bool) -> u64 {
-    let hosts = if across { SPIN_US_ACROSS_HOSTS } else { 0 };
-    (SPIN_US_PER_AGENT * n as u64 + hosts).clamp(SPIN_US_RANGE.0, SPIN_US_RANGE.1)
-}
-/// Grace period for agents to exit after STOP before they are killed.
-pub const STOP_GRACE: Duration = Duration::from_secs(3);
-const MIN_NAP: Duration = Duration::from_micros(20);
-const MAX_NAP: Duration = Duration::from_millis(5);
-const NAP_DIVISOR: u32 = 8;
-/// Steps the [`StepClock`] remembers.
-const STEP_WINDOW: usize = 8;
-
-/// The durations of the last [`STEP_WINDOW`] steps (tick to the last state), from
-/// which a paced swarm's wait takes its first nap (the coordinator's for states,
-/// a bridge's for the next tick).
-#[derive(Debug, Default)]
-pub struct StepClock {
-    recent: [Duration; STEP_WINDOW],
-    next: usize,
-    filled: usize,
-}
-
-impl StepClock {
-    /// One more wait, of `d`.
-    pub fn push(&mut self, d: Duration) {
-        self.recent[self.next] = d;
-        self.next = (self.next + 1) % STEP_WINDOW;
-        self.filled = (self.filled + 1).min(STEP_WINDOW);
-    }
-
-    /// 7/8 of the shortest recent step (zero before the first): a step as fast as
-    /// the fastest of late is seen one nap after it ends, and a faster one, late by
-    /// at most that nap.
-    pub fn first_nap(&self) -> Duration {
-        self.recent[..self.filled]
-            .iter()
-            .min()
-            .map_or(Duration::ZERO, |d| (*d * 7 / 8).min(MAX_NAP))
-    }
-}
-
-/// How long a wait that has lasted `waited` sleeps next: up to `first`, then 1/8
-/// of the time waited, within [`MIN_NAP`]..[`MAX_NAP`].
-pub fn next_nap(waited: Duration, first: Duration) -> Duration {
-    if waited < first {
-        first - waited
-    } else {
-        (waited / NAP_DIVISOR).clamp(MIN_NAP, MAX_NAP)
-    }
-}
 const HEALTH_PERIOD: Duration = Duration::from_millis(protocol::HEARTBEAT_PERIOD_MS);
 /// How often the agents' liveness is checked (a `waitpid` per spawned agent, or a
 /// listing of the swarm's nodes in join mode): often enough to name a dead agent
 /// well within the 5 s a user waits, rarely enough that a paced swarm's
 /// coordinator does not pay N system calls at every step.
 pub const SCAN_PERIOD: Duration = Duration::from_millis(500);
-
-/// Why a run did not complete.
-#[derive(Debug, Error)]
-#[non_exhaustive]
-pub enum RunError {
-    /// Occurs when an IPC operation fails.
-    #[error(transparent)]
-    Ipc(#[from] IpcError),
-    /// Occurs when the swarm's name is invalid or its root cannot be used
-    /// (another user's, open to others).
-    #[error(transparent)]
-    Protocol(#[from] protocol::ProtocolError),
-    /// Occurs when the swarm's name or root cannot be used.
-    #[error("{what}: {detail}")]
-    Setup {
-        /// What was attempted.
-        what: String,
-        /// Why it cannot be done.
-        detail: String,
-    },
-    /// Occurs when a coordinator of the same swarm is alive.
-    #[error("swarm {swarm:?} is already running on this host ({owner} pid {pid})")]
-    AlreadyRunning {
-        /// Swarm.
-        swarm: String,
-        /// What owns its boards here: its coordinator, or a bridge.
-        owner: &'static str,
-        /// Its pid.
-        pid: u32,
-    },
-    /// Occurs when an agent process cannot be started.
-    #[error("cannot start agent {id} ({bin}): {err}")]
-    Spawn {
-        /// Agent id.
-        id: usize,
-        /// Binary.
-        bin: String,
-        /// The OS error.
-        err: std::io::Error,
-    },
-    /// Occurs when not every agent joined in time.
-    #[error("agents {missing} did not join within {waited:.1} s")]
-    JoinTimeout {
-        /// The missing ids, abbreviated.
-        missing: String,
-        /// Seconds waited.
-        waited: f64,
-    },
-    /// Occurs when an agent process exits or dies during the run.
-    #[error("agent {id} died at step {step} ({status})")]
-    AgentDied {
-        /// Agent id.
-        id: usize,
-        /// The step being computed.
-        step: u64,
-        /// Exit status or "node dead".
-        status: String,
-    },
-    /// Occurs when agents are alive but did not deliver a step in time.
-    #[error("agents {ids} did not deliver step {step} within {waited:.1} s")]
-    StepTimeout {
-        /// The silent ids, abbreviated.
-        ids: String,
-        /// The step due.
-        step: u64,
-        /// Seconds waited.
-        waited: f64,
-    },
-    /// Occurs when the coordinator itself did not run for longer than the agents
-    /// wait for it (stopped with SIGSTOP, or starved of CPU).
-    #[error(
-        "the coordinator itself was stalled for {seconds:.1} s at step {step} \
-         (agents give up after {} s of silence)",
-        protocol::COORDINATOR_SILENCE_MS as f64 / 1000.0
-    )]
-    CoordinatorStalled {
-        /// The step being run.
-        step: u64,
-        /// How long it did not run.
-        seconds: f64,
-    },
-    /// Occurs when a state carries the wrong step number (a protocol violation).
-    #[error("agent {id} delivered step {found} where step {expected} was due")]
-    WrongStep {
-        /// Agent id.
-        id: usize,
-        /// Found.
-        found: u64,
-        /// Expected.
-        expected: u64,
-    },
-    /// Occurs when an attacker process for a scenario attack did not succeed.
-    #[error("attack {index} of the scenario: the attacker process failed ({status}): {stderr}")]
-    Attacker {
-        /// Index in the scenario's `[[attack]]` list.
-        index: usize,
-        /// Its exit status.
-        status: String,
-        /// What it said.
-        stderr: String,
-    },
-    /// Occurs when SIGINT or SIGTERM stopped the run.
-    #[error("interrupted by signal {signal} at step {step}")]
-    Interrupted {
-        /// The signal.
-        signal: i32,
-        /// Last step recorded.
-        step: u64,
-    },
-    /// Occurs when a state left f64 (∞ or NaN): the run ends at that step.
-    #[error("overflow at step {step}: the states of agents {agents} are no longer finite")]
-    Overflow {
-        /// The step whose states overflowed.
-        step: u64,
-        /// The agents, abbreviated.
-        agents: String,
-    },
-    /// Occurs when the bridge to the other hosts exits during the run.
-    #[error("the bridge to the other hosts exited at step {step} ({status}): {said}")]
-    Bridge {
-        /// The step being computed.
-        step: u64,
-        /// How it ended.
-        status: String,
-        /// Its last words (the host and what went wrong).
-        said: String,
-    },
-    /// Occurs when the defender's analysis failed (a bug: it panicked).
-    #[error("the defender's analysis of step {step} failed")]
-    Analysis {
-        /// The step observed.
-        step: u64,
-    },
-    /// Occurs when the recording cannot be written.
-    #[error("recording: {0}")]
-    Io(#[from] std::io::Error),
-}
-
-/// How long a scenario attack's attacker process may take.
-pub const ATTACKER_DEADLINE: Duration = Duration::from_secs(10);
-
-/// Kills process group `pgid` (an attacker process and whatever it started);
-/// `kill(1)` does it, as this workspace has no unsafe code for `kill(2)`.
-fn kill_group(pgid: u32) {
-    let _ = std::process::Command::new("kill")
-        .args(["-KILL", "--", &format!("-{pgid}")])
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .status();
-}
-
-/// Ids as an error names them: the first eight, and how many in all.
-pub fn abbreviate(ids: &[usize]) -> String {
-    let shown: Vec<String> = ids.iter().take(8).map(usize::to_string).collect();
-    if ids.len() > 8 {
-        format!("{} … ({} in all)", shown.join(", "), ids.len())
-    } else {
-        shown.join(", ")
-    }
-}
 
 /// Measurements of a run.
 #[derive(Debug, Clone, Default)]
@@ -413,250 +169,6 @@ pub struct Swarm<'a> {
     received: Vec<AppliedAttack>,
 }
 
-/// Refuses when a coordinator of swarm `swarm` is alive, touching nothing: what
-/// a run checks before it creates a single file, so that a second coordinator
-/// of a running swarm cannot harm the live run's directory.
-pub fn ensure_not_running(swarm: &str) -> Result<(), RunError> {
-    let Some(cfg) = existing_config(swarm)? else {
-        return Ok(());
-    };
-    let mut owner = None;
-    let _ = Node::<Ipc>::list(&cfg, |state| {
-        if let NodeState::Alive(view) = &state
-            && let Some(what) = view
-                .details()
-                .as_ref()
-                .and_then(|d| owner_of(d.name().as_str()))
-        {
-            owner = Some((
-                what,
-                view.id()
-                    .pid::<Ipc>()
-                    .map(|p| p.value() as u32)
-                    .unwrap_or(0),
-            ));
-            return CallbackProgression::Stop;
-        }
-        CallbackProgression::Continue
-    });
-    match owner {
-        Some((owner, pid)) => Err(RunError::AlreadyRunning {
-            swarm: swarm.to_string(),
-            owner,
-            pid,
-        }),
-        None => Ok(()),
-    }
-}
-
-/// Whether a node of this name owns a host's boards (the coordinator, or the
-/// bridge of a host without it), and what to call it.
-fn owner_of(node: &str) -> Option<&'static str> {
-    match node {
-        protocol::COORDINATOR_NODE => Some("coordinator"),
-        protocol::BRIDGE_NODE => Some("bridge"),
-        _ => None,
-    }
-}
-
-/// The configuration of the swarm's existing root, if there is one with a run
-/// id (None: nothing of the swarm exists, or only a root half made); an error
-/// when the user's root is not theirs alone.
-fn existing_config(swarm: &str) -> Result<Option<iceoryx2::config::Config>, RunError> {
-    match protocol::swarm_config(swarm) {
-        Ok(cfg) => Ok(Some(cfg)),
-        Err(protocol::ProtocolError::NotSetUp(_)) => Ok(None),
-        Err(e) => Err(e.into()),
-    }
-}
-
-/// Removes what a dead run of this swarm left behind. Refuses when a coordinator of
-/// the swarm is alive; waits briefly for orphaned agents (they exit by themselves
-/// once the heartbeat stops).
-pub fn clean_stale(swarm: &str) -> Result<(), RunError> {
-    let root = protocol::swarm_root(swarm);
-    let Some(cfg) = existing_config(swarm)? else {
-        // Nothing a live process could use: a root half made, or none.
-        let _ = std::fs::remove_dir_all(&root);
-        remove_prefixed_shm(swarm);
-        return Ok(());
-    };
-    let deadline = Instant::now() + Duration::from_millis(protocol::COORDINATOR_SILENCE_MS + 1_500);
-    loop {
-        let mut alive_agents = 0usize;
-        let mut coordinator: Option<(&'static str, u32)> = None;
-        let mut dead = Vec::new();
-        let listed = Node::<Ipc>::list(&cfg, |state| {
-            match state {
-                NodeState::Alive(view) => {
-                    let name = view
-                        .details()
-                        .as_ref()
-                        .map(|d| d.name().to_string())
-                        .unwrap_or_default();
-                    if let Some(owner) = owner_of(&name) {
-                        coordinator = Some((
-                            owner,
-                            view.id()
-                                .pid::<Ipc>()
-                                .map(|p| p.value() as u32)
-                                .unwrap_or(0),
-                        ));
-                    } else {
-                        alive_agents += 1;
-                    }
-                }
-                NodeState::Dead(view) => dead.push(view),
-                _ => {}
-            }
-            CallbackProgression::Continue
-        });
-        if listed.is_err() {
-            break;
-        }
-        for view in dead {
-            let _ = view.try_remove_stale_resources();
-        }
-        if let Some((owner, pid)) = coordinator {
-            return Err(RunError::AlreadyRunning {
-                swarm: swarm.to_string(),
-                owner,
-                pid,
-            });
-        }
-        if alive_agents == 0 || Instant::now() >= deadline {
-            break;
-        }
-        std::thread::sleep(Duration::from_millis(100));
-    }
-    // Nothing of this swarm is alive: whatever remains is stale.
-    let _ = std::fs::remove_dir_all(&root);
-    remove_prefixed_shm(swarm);
-    Ok(())
-}
-
-/// Removes this user's files of every run of the swarm from the shm base and
-/// from `/dev/shm` itself (iceoryx2 puts its shared memory there whatever the
-/// root, so with `GROUNDING_SWARM_SHM` set both hold files of the swarm): those
-/// whose names start with the swarm's prefix, and only if this user owns them.
-pub(crate) fn remove_prefixed_shm(swarm: &str) {
-    use std::os::unix::fs::MetadataExt;
-    let prefix = protocol::swarm_prefix(swarm);
-    let me = protocol::current_uid();
-    let mut dirs = vec![protocol::shm_base()];
-    if dirs[0] != protocol::SHM_BASE {
-        dirs.push(protocol::SHM_BASE.to_string());
-    }
-    for dir in dirs {
-        if let Ok(entries) = std::fs::read_dir(&dir) {
-            for e in entries.flatten() {
-                if e.file_name().to_string_lossy().starts_with(&prefix)
-                    && e.metadata().is_ok_and(|m| m.uid() == me)
-                {
-                    let _ = std::fs::remove_file(e.path());
-                }
-            }
-        }
-    }
-}
-
-/// Makes every file of this run in the shm base and in /dev/shm that this user
-/// owns readable and writable by this user alone (0600).
-pub(crate) fn restrict_shm(cfg: &iceoryx2::config::Config) {
-    use std::os::unix::fs::{MetadataExt, PermissionsExt};
-    let prefix = String::from_utf8_lossy(cfg.global.prefix.as_bytes()).into_owned();
-    let me = protocol::current_uid();
-    let mut dirs = vec![protocol::shm_base()];
-    if dirs[0] != protocol::SHM_BASE {
-        dirs.push(protocol::SHM_BASE.to_string());
-    }
-    for dir in dirs {
-        for e in std::fs::read_dir(&dir).into_iter().flatten().flatten() {
-            if e.file_name().to_string_lossy().starts_with(&prefix)
-                && let Ok(m) = e.metadata()
-                && m.uid() == me
-                && m.mode() & 0o077 != 0
-            {
-                let _ = std::fs::set_permissions(e.path(), std::fs::Permissions::from_mode(0o600));
-            }
-        }
-    }
-}
-
-/// CPU seconds process `pid` took, every thread of it counted (a thread that
-/// ended is no longer counted: for processes whose threads live as long as
-/// they do, as a bridge's).
-pub fn process_cpu_seconds(pid: u32) -> Option<f64> {
-    let tasks = std::fs::read_dir(format!("/proc/{pid}/task")).ok()?;
-    let mut ns = 0.0;
-    for t in tasks.flatten() {
-        let text = std::fs::read_to_string(t.path().join("schedstat")).unwrap_or_default();
-        ns += text
-            .split_whitespace()
-            .next()
-            .and_then(|v| v.parse::<f64>().ok())
-            .unwrap_or(0.0);
-    }
-    Some(ns * 1e-9)
-}
-
-fn cpu_seconds(pid: u32) -> Option<f64> {
-    let text = std::fs::read_to_string(format!("/proc/{pid}/schedstat")).ok()?;
-    let ns: f64 = text.split_whitespace().next()?.parse().ok()?;
-    Some(ns * 1e-9)
-}
-
-/// Waits until `deadline` for `child` (told to stop) to exit, kills it if it
-/// has not, and reaps it.
-fn reap_by(child: &mut Child, deadline: Instant) {
-    loop {
-        match child.try_wait() {
-            Ok(Some(_)) | Err(_) => return,
-            Ok(None) if Instant::now() >= deadline => {
-                let _ = child.kill();
-                let _ = child.wait();
-                return;
-            }
-            Ok(None) => std::thread::sleep(Duration::from_millis(5)),
-        }
-    }
-}
-
-/// Waits up to [`STOP_GRACE`] for every child (told to stop) to exit, kills
-/// those that have not, and reaps them all.
-pub fn reap(children: &mut Vec<(usize, Child)>) {
-    let deadline = Instant::now() + STOP_GRACE;
-    for (_, child) in children.iter_mut() {
-        reap_by(child, deadline);
-    }
-    children.clear();
-}
-
-/// Starts agent `id` of swarm `swarm` from `bin`, in its own process group (a
-/// terminal's Ctrl-C reaches the owner of the host's boards, which stops the
-/// agents in order), with stdout closed and stderr shared.
-pub fn spawn_agent(
-    bin: &std::path::Path,
-    swarm: &str,
-    id: usize,
-    join_timeout: Duration,
-) -> std::io::Result<Child> {
-    std::process::Command::new(bin)
-        .args([
-            "--swarm",
-            swarm,
-            "--id",
-            &id.to_string(),
-            "--join-timeout",
-            &join_timeout.as_secs_f64().to_string(),
-        ])
-        .stdin(Stdio::null())
-        .stdout(Stdio::null())
-        .stderr(Stdio::inherit())
-        .process_group(0)
-        .spawn()
-}
-
 impl<'a> Swarm<'a> {
     /// Cleans stale resources of the same swarm, creates every service (sized from N
     /// and d) and publishes the plan. Nothing is spawned yet.
@@ -682,7 +194,7 @@ impl<'a> Swarm<'a> {
             }
         }
         let plans: Vec<protocol::AgentPlan> = (0..plan.n())
-            .map(|i| plan.agent_plan(i, spin_us, pin))
+            .map(|i| agent_plan(plan, i, spin_us, pin))
             .collect();
         let local: Vec<bool> = (0..plan.n())
             .map(|i| opts.hosts.as_ref().is_none_or(|h| h.is_local(i)))
@@ -771,9 +283,9 @@ impl<'a> Swarm<'a> {
     }
 
     /// Hands the relayed orders to the recorder.
-    fn record_orders(&mut self, rec: &mut Recorder) -> std::io::Result<()> {
+    fn record_orders(&mut self, obs: &mut Observers<'_>) -> std::io::Result<()> {
         for a in self.received.drain(..) {
-            rec.attack(a)?;
+            obs.attack(a)?;
         }
         Ok(())
     }
@@ -1124,53 +636,48 @@ impl<'a> Swarm<'a> {
         Ok(())
     }
 
-    /// Pushes the states of step `k` to the recorder and the defender, and takes
-    /// the defender's control into the next tick. The defender's analysis
+    /// Pushes the states of step `k` to the observers, and takes the
+    /// defender's control into the next tick. The defender's analysis
     /// (spectra, a countermeasure: possibly seconds at large N) runs on another
     /// thread while this one keeps the heartbeat and supervision going, so the
     /// agents, which give up on a coordinator silent for
     /// [`protocol::COORDINATOR_SILENCE_MS`], wait for it; the clock does not move
     /// meanwhile, so the decision applies at the same step as in the reference.
-    fn observe(&mut self, rec: &mut Recorder, def: &mut Defender, k: u64) -> Result<(), RunError> {
-        self.record_orders(rec)?;
-        let plan: &'a Plan = self.plan;
+    fn observe(&mut self, obs: &mut Observers<'_>, k: u64) -> Result<(), RunError> {
+        self.record_orders(obs)?;
         let xs = std::mem::take(&mut self.xs);
-        // A failure seen while the analysis ran is reported after its events
-        // are recorded: the decision it made is in the summary too.
-        let mut failure = None;
-        let control = observe_step(rec, def, &plan.network, k, &xs, |def| {
+        let next = obs.step(k, &xs);
+        self.xs = xs;
+        if next? == Next::Analyse {
             let t = Instant::now();
-            let (events, seen) = self.analyse_alive(def, &plan.network, k)?;
+            let failure = self.analyse_alive(obs, k)?;
             tracing::info!(
                 step = k,
                 ms = t.elapsed().as_millis() as u64,
                 "defender's analysis"
             );
-            failure = seen;
-            Ok::<_, RunError>(events)
-        });
-        self.xs = xs;
-        let control = control?;
-        if let Some(e) = failure {
-            return Err(e);
+            // A failure seen while the analysis ran is reported after its
+            // events are recorded: the decision it made is in the summary too.
+            if let Some(e) = failure {
+                return Err(e);
+            }
         }
-        self.current = self.current.with_control(&control);
+        self.current = self.current.with_control(&obs.control());
         Ok(())
     }
 
     /// Runs the defender's analysis on another thread until it is done, keeping
-    /// the heartbeat and supervision going on this one. Returns its events, and
-    /// the first failure supervision saw meanwhile (a signal, a dead agent): the
-    /// analysis cannot be cut short, and the heartbeat goes on after such a
-    /// failure too, so that the agents are stopped in order, not by silence.
+    /// the heartbeat and supervision going on this one. Returns the first
+    /// failure supervision saw meanwhile (a signal, a dead agent): the analysis
+    /// cannot be cut short, and the heartbeat goes on after such a failure too,
+    /// so that the agents are stopped in order, not by silence.
     fn analyse_alive(
         &mut self,
-        def: &mut Defender,
-        net: &crate::plan::Network,
+        obs: &mut Observers<'_>,
         step: u64,
-    ) -> Result<(Vec<Event>, Option<RunError>), RunError> {
+    ) -> Result<Option<RunError>, RunError> {
         std::thread::scope(|s| {
-            let worker = s.spawn(|| def.analyse(net));
+            let worker = s.spawn(|| obs.analyse());
             let mut nap = Duration::from_micros(20);
             let mut failure = None;
             while !worker.is_finished() {
@@ -1183,8 +690,8 @@ impl<'a> Swarm<'a> {
                     self.publish_tick(t);
                 }
             }
-            let events = worker.join().map_err(|_| RunError::Analysis { step })?;
-            Ok((events, failure))
+            worker.join().map_err(|_| RunError::Analysis { step })??;
+            Ok(failure)
         })
     }
 
@@ -1202,16 +709,17 @@ impl<'a> Swarm<'a> {
 
     /// Joins, runs every step, records. Returns the run's measurements; on error the
     /// recording so far is flushed by the caller.
-    pub fn run(&mut self, rec: &mut Recorder, def: &mut Defender) -> Result<RunStats, RunError> {
-        let r = self.run_steps(rec, def);
+    pub fn run(&mut self, obs: &mut Observers<'_>) -> Result<RunStats, RunError> {
+        obs.begin()?;
+        let r = self.run_steps(obs);
         // Whatever ended the run, every order the agents received is recorded.
-        let recorded = self.record_orders(rec);
+        let recorded = self.record_orders(obs);
         let stats = r?;
         recorded?;
         Ok(stats)
     }
 
-    fn run_steps(&mut self, rec: &mut Recorder, def: &mut Defender) -> Result<RunStats, RunError> {
+    fn run_steps(&mut self, obs: &mut Observers<'_>) -> Result<RunStats, RunError> {
         let mut stats = RunStats::default();
         let t_join = Instant::now();
         if !self.opts.join {
@@ -1226,7 +734,7 @@ impl<'a> Swarm<'a> {
             join_ms = stats.join_time.as_millis() as u64,
             "all agents joined"
         );
-        self.observe(rec, def, 0)?;
+        self.observe(obs, 0)?;
         if !self.opts.hold.is_zero() {
             self.idle_until(Instant::now() + self.opts.hold, 0)?;
         }
@@ -1265,7 +773,7 @@ impl<'a> Swarm<'a> {
             }
             // A countermeasure decided on the states of k + 1 goes out with the
             // next tick: every agent applies it when computing x(k + 2).
-            self.observe(rec, def, k + 1)?;
+            self.observe(obs, k + 1)?;
             stats.steps = k + 1;
         }
         stats.loop_time = t_loop.elapsed();
@@ -1357,81 +865,5 @@ impl<'a> Swarm<'a> {
             CallbackProgression::Continue
         });
         (agents, others)
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn a_paced_swarm_is_packed_onto_one_cpu_while_its_steps_fit() {
-        use protocol::{PIN_BY_GROUP, PIN_NONE, PIN_PACKED};
-        assert_eq!(placement(true, None, 20), PIN_BY_GROUP);
-        assert_eq!(placement(true, Some(50.0), 20), PIN_PACKED);
-        // 200 agents at 50 µs fill 10 ms, half of 50 Hz's period; 201 do not.
-        assert_eq!(placement(true, Some(50.0), 200), PIN_PACKED);
-        assert_eq!(placement(true, Some(50.0), 201), PIN_BY_GROUP);
-        assert_eq!(placement(true, Some(1000.0), 20), PIN_BY_GROUP);
-        assert_eq!(placement(false, Some(50.0), 20), PIN_NONE);
-        assert_eq!(placement(false, None, 20), PIN_NONE);
-    }
-
-    #[test]
-    fn a_wait_first_sleeps_most_of_the_fastest_recent_step_then_backs_off() {
-        let mut clock = StepClock::default();
-        assert_eq!(clock.first_nap(), Duration::ZERO, "nothing known yet");
-        for us in [900, 800, 1000] {
-            clock.push(Duration::from_micros(us));
-        }
-        assert_eq!(clock.first_nap(), Duration::from_micros(700));
-        // The window forgets: eight slow steps later the fast one is gone.
-        for _ in 0..STEP_WINDOW {
-            clock.push(Duration::from_millis(2));
-        }
-        assert_eq!(clock.first_nap(), Duration::from_micros(1750));
-        // A stalled swarm never makes the first nap longer than the longest nap.
-        for _ in 0..STEP_WINDOW {
-            clock.push(Duration::from_secs(1));
-        }
-        assert_eq!(clock.first_nap(), MAX_NAP);
-
-        let first = Duration::from_micros(700);
-        assert_eq!(next_nap(Duration::ZERO, first), first);
-        assert_eq!(
-            next_nap(Duration::from_micros(300), first),
-            Duration::from_micros(400)
-        );
-        assert_eq!(
-            next_nap(Duration::from_micros(800), first),
-            Duration::from_micros(100)
-        );
-        assert_eq!(next_nap(Duration::from_micros(10), Duration::ZERO), MIN_NAP);
-        assert_eq!(next_nap(Duration::from_secs(10), first), MAX_NAP);
-    }
-
-    #[test]
-    fn the_default_spin_is_about_one_step_and_bounded() {
-        assert_eq!(default_spin_us(2, false), SPIN_US_RANGE.0);
-        assert_eq!(default_spin_us(100, false), 500);
-        assert_eq!(default_spin_us(200, false), SPIN_US_RANGE.1);
-        assert_eq!(
-            default_spin_us(protocol::MAX_AGENTS, false),
-            SPIN_US_RANGE.1
-        );
-        // Across hosts a step is longer by a round trip and the far host's turn.
-        assert_eq!(default_spin_us(20, true), 500);
-        assert_eq!(default_spin_us(100, true), 900);
-        assert_eq!(default_spin_us(200, true), SPIN_US_RANGE.1);
-        for across in [false, true] {
-            assert!(
-                (1..=protocol::MAX_AGENTS)
-                    .all(|n| default_spin_us(n, across) <= default_spin_us(n + 1, across))
-            );
-        }
-        assert!(
-            (1..=protocol::MAX_AGENTS)
-                .all(|n| default_spin_us(n, false) <= default_spin_us(n, true))
-        );
     }
 }

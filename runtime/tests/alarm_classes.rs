@@ -9,12 +9,12 @@
 //! measured rate, across the classes, modes and policies, is the predicted one.
 
 use law::Control;
+use law::disagreement;
 use rundir::scenario::parse;
 use rundir::summary::{Event, Rate};
 use runtime::defence::Defender;
 use runtime::defence::policy::loop_radius;
 use runtime::plan::Plan;
-use runtime::record::disagreement;
 use runtime::reference::run_steps;
 use std::path::Path;
 

@@ -1,7 +1,7 @@
 //! `coordinator plot` and `coordinator metrics` as library functions. The binary
 //! only parses flags and maps outcomes to exit codes.
 
-use crate::plot::PlotError;
+use crate::error::PlotError;
 use std::path::{Path, PathBuf};
 use thiserror::Error;
 

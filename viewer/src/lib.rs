@@ -10,6 +10,7 @@
 //! iceoryx2), so it runs wherever the files are.
 
 pub mod commands;
+pub mod error;
 pub mod plot;
 pub mod report;
 pub mod rundata;

@@ -5,6 +5,7 @@
 //! Text is rasterised from the bundled DejaVu Sans by ab_glyph, so PNGs need no
 //! system font; SVGs name the family and carry the text as text.
 
+use crate::error::PlotError;
 use crate::rundata::{Marker, MarkerKind, RunData};
 use plotters::coord::Shift;
 use plotters::prelude::*;
@@ -12,53 +13,12 @@ use plotters::style::text_anchor::{HPos, Pos, VPos};
 use rundir::files;
 use rundir::rates::settled_value;
 use std::path::{Path, PathBuf};
-use thiserror::Error;
 use topology::sweep::Sweep;
 
 /// The bundled font (DejaVu Sans, Bitstream Vera licence: `assets/fonts/`).
 const FONT: &[u8] = include_bytes!("../assets/fonts/DejaVuSans.ttf");
 /// The family every text style here asks for.
 const FAMILY: &str = "sans-serif";
-
-/// A figure could not be made.
-#[derive(Debug, Error)]
-pub enum PlotError {
-    /// A run directory or data file is missing or malformed.
-    #[error("{path}: {why}")]
-    Input {
-        /// The file.
-        path: String,
-        /// What is wrong.
-        why: String,
-    },
-    /// The drawing backend failed (e.g. the output directory is not writable).
-    #[error("drawing {path}: {why}")]
-    Draw {
-        /// The output file.
-        path: String,
-        /// The backend's message.
-        why: String,
-    },
-    /// The bundled font did not load.
-    #[error("the bundled font does not load")]
-    Font,
-}
-
-impl From<rundir::files::RunDirError> for PlotError {
-    fn from(e: rundir::files::RunDirError) -> PlotError {
-        PlotError::input(&e.path, e.why)
-    }
-}
-
-impl PlotError {
-    /// A missing or malformed input file, and what is wrong with it.
-    pub fn input(path: &Path, why: impl Into<String>) -> PlotError {
-        PlotError::Input {
-            path: path.display().to_string(),
-            why: why.into(),
-        }
-    }
-}
 
 fn register_font() -> Result<(), PlotError> {
     static DONE: std::sync::OnceLock<bool> = std::sync::OnceLock::new();

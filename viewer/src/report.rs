@@ -4,7 +4,7 @@
 //! numbers beside this run's when the scenario has a `[paper]` table, and the
 //! figures.
 
-use crate::plot::PlotError;
+use crate::error::PlotError;
 use crate::rundata::{MarkerKind, RunData};
 use nalgebra::DMatrix;
 use rundir::files;

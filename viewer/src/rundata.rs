@@ -3,7 +3,7 @@
 //! report and the scripts' checks are made from. The files are read with
 //! [`rundir::files`]' typed readers; the runtime writes them.
 
-use crate::plot::PlotError;
+use crate::error::PlotError;
 use law::{Effect, MAX_DIM};
 use rundir::files;
 use rundir::scenario::{self, Scenario};

@@ -7,9 +7,10 @@
 //! * [`policy`] — the countermeasures and the loop radii `topology` predicts;
 //! * [`rates`] — the measured rates, after the run.
 //!
-//! The runner pushes every step's states to [`Defender::observe`] (cheap: the
-//! alarm, the identification, the leader's relay), then, when it asks,
-//! runs [`Defender::analyse`] (spectra and countermeasures, which may take long:
+//! The defender is a [`StepObserver`]: the runner's [`crate::observers::Observers`]
+//! pushes every step to [`Defender::observe`] (cheap: the alarm, the
+//! identification, the leader's relay), then, when it asks, the runner has
+//! [`Defender::analyse`] run (spectra and countermeasures, which may take long:
 //! the swarm runs it on another thread while the clock thread keeps the
 //! heartbeat going), then sends [`Defender::control`] with the next tick.
 
@@ -18,8 +19,8 @@ pub mod identify;
 pub mod policy;
 pub mod rates;
 
+use crate::observe::{Step, StepObserver};
 use crate::plan::Network;
-use crate::record::disagreement;
 use alarm::Alarm;
 use identify::Identifier;
 use law::{Control, Law, MAX_DIM, State};
@@ -159,11 +160,11 @@ impl Defender {
         law
     }
 
-    /// Observes the states `xs` of step `k` (every step, in order, from 0):
-    /// identification, the alarm, the leader's relay, and whether a
-    /// countermeasure is due. Quick; what takes long waits for
-    /// [`Defender::analyse`]. Returns what it noticed.
-    pub fn observe(&mut self, net: &Network, k: u64, xs: &[State]) -> Vec<Event> {
+    /// Observes one step (every step, in order, from 0): identification, the
+    /// alarm, the leader's relay, and whether a countermeasure is due. Quick;
+    /// what takes long waits for [`Defender::analyse`]. Returns what it noticed.
+    pub fn observe(&mut self, step: &Step<'_>) -> Vec<Event> {
+        let (net, k, xs) = (step.network, step.k, step.states);
         let mut events = Vec::new();
         // The control in force for the step just observed: what was issued after
         // the previous observation.
@@ -209,8 +210,7 @@ impl Defender {
                 residuals: found.residuals,
             });
         }
-        let (d, _) = disagreement(xs, &net.offsets, net.dim());
-        self.record(net.dim(), xs, d);
+        self.record(net.dim(), xs, step.disagreement);
         self.collect(k as usize, xs, &net.offsets, net.dim());
         // Track the first identified agent: the leader a defensive grounding
         // follows; the control carries it once there is a grounding to follow it.
@@ -487,7 +487,7 @@ impl Defender {
     /// [`Defender::observe`] then, if asked, [`Defender::analyse`] on this thread:
     /// what the in-process runners do.
     pub fn observe_and_analyse(&mut self, net: &Network, k: u64, xs: &[State]) -> Vec<Event> {
-        let mut events = self.observe(net, k, xs);
+        let mut events = self.observe(&Step::new(net, k, xs));
         if self.needs_analysis() {
             events.extend(self.analyse(net));
         }
@@ -573,6 +573,13 @@ impl Defender {
             self.finish_window(net, &w, end);
         }
         rates::measure(&mut self.rates, &self.trace, &self.rate_kinds, &self.modal);
+    }
+}
+
+impl StepObserver for Defender {
+    fn step(&mut self, step: &Step<'_>, noticed: &mut Vec<Event>) -> std::io::Result<()> {
+        noticed.extend(self.observe(step));
+        Ok(())
     }
 }
 
@@ -793,7 +800,7 @@ mod tests {
         let mut steppers = plan.steppers();
         run_steps(&plan, &mut steppers, |k, xs| {
             events.extend(def.observe_and_analyse(&plan, k, xs));
-            Ok(def.control())
+            Ok::<_, std::io::Error>(def.control())
         })
         .unwrap();
         (plan, def, events)
