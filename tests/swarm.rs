@@ -4,6 +4,8 @@
 //! when it fails.
 
 use grounding_swarm::{KillOnDrop, wait_bounded, workspace_bin};
+use rundir::scenario::Policy;
+use rundir::summary::{AppliedAttack, Event, OrderSource, Outcome, RateAfter, Summary, Verdict};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
@@ -215,24 +217,50 @@ fn assert_bit_equal(a: &Path, b: &Path) {
     assert_eq!(applied_attacks(a, false), applied_attacks(b, false));
 }
 
-/// The records of `attacks.jsonl`, with or without the senders' pids.
-fn applied_attacks(dir: &Path, with_pid: bool) -> Vec<serde_json::Value> {
-    std::fs::read_to_string(dir.join("attacks.jsonl"))
-        .expect("attacks.jsonl")
-        .lines()
-        .map(|l| {
-            let mut v: serde_json::Value = serde_json::from_str(l).expect("json line");
-            if !with_pid {
-                v.as_object_mut().expect("object").remove("pid");
-            }
-            v
-        })
-        .collect()
+/// The records of `attacks.jsonl`, through `rundir`'s reader, with or without
+/// the senders' pids.
+fn applied_attacks(dir: &Path, with_pid: bool) -> Vec<AppliedAttack> {
+    let mut recorded = rundir::files::read_attacks(dir).expect("attacks.jsonl");
+    if !with_pid {
+        for a in &mut recorded {
+            a.pid = None;
+        }
+    }
+    recorded
 }
 
-fn summary(out: &Path) -> serde_json::Value {
-    serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).expect("summary.json"))
-        .expect("json")
+/// A run directory's `events.jsonl`, through `rundir`'s reader.
+fn events(dir: &Path) -> Vec<Event> {
+    rundir::files::read_events(dir).expect("events.jsonl")
+}
+
+/// A run directory's `summary.json`, through `rundir`'s reader.
+fn summary(out: &Path) -> Summary {
+    rundir::files::read_summary(out).expect("summary.json")
+}
+
+/// The agents a summary identified, with the step each was first seen.
+fn identified(s: &Summary) -> Vec<(usize, u64)> {
+    s.identified.iter().map(|n| (n.node, n.step)).collect()
+}
+
+/// The (predicted, measured) rate of the first regime `after` an event.
+fn rate_after(s: &Summary, after: RateAfter) -> (f64, f64) {
+    let rate = s
+        .rates
+        .iter()
+        .find(|r| r.after == after)
+        .unwrap_or_else(|| panic!("no {after:?} regime: {:?}", s.rates));
+    (rate.predicted, rate.measured.expect("measured"))
+}
+
+/// Asserts the run's regime after `after` decayed (`decays`) or grew, and was
+/// measured within `tol` of the predicted rate: the check every defended run
+/// makes.
+fn assert_rate(s: &Summary, after: RateAfter, decays: bool, tol: f64, tag: &str) {
+    let (p, m) = rate_after(s, after);
+    assert_eq!(p < 1.0, decays, "{tag}: predicted {p}, measured {m}");
+    assert!((p - m).abs() < tol, "{tag}: predicted {p}, measured {m}");
 }
 
 /// Runs scenario `sc` as a swarm into `run/` and in-process into `ref/`, and
@@ -244,18 +272,6 @@ fn run_against_reference(ts: &TestSwarm, sc: &Path) {
     assert_bit_equal(&ts.out("run"), &ts.out("ref"));
 }
 
-/// The (predicted, measured) rate after the countermeasure, from a summary.
-fn countermeasure_rate(s: &serde_json::Value) -> (f64, f64) {
-    let rate = s["rates"]
-        .as_array()
-        .and_then(|r| r.iter().find(|r| r["after"] == "countermeasure"))
-        .expect("countermeasure rate");
-    (
-        rate["predicted"].as_f64().expect("predicted"),
-        rate["measured"].as_f64().expect("measured"),
-    )
-}
-
 fn bit_equal_case(tag: &str, n: usize, steps: u64) {
     let ts = TestSwarm::new(tag);
     let sc = ts.scenario(n, 6, steps, "");
@@ -265,12 +281,12 @@ fn bit_equal_case(tag: &str, n: usize, steps: u64) {
     simulate(&ts, &sc, &reference);
     assert_bit_equal(&run, &reference);
     let s = summary(&run);
-    assert_eq!(s["outcome"], "completed");
-    assert_eq!(s["steps_completed"], steps);
-    assert_eq!(s["n_agents"], n);
+    assert_eq!(s.outcome, Outcome::Completed);
+    assert_eq!(s.steps_completed, steps);
+    assert_eq!(s.n_agents, n);
     // Nominal run: the defender raised nothing.
-    let events = std::fs::read_to_string(run.join("events.jsonl")).expect("events");
-    assert!(events.is_empty(), "false alarm: {events}");
+    let events = events(&run);
+    assert!(events.is_empty(), "false alarm: {events:?}");
     ts.assert_clean();
 }
 
@@ -422,7 +438,7 @@ fn killed_agent_is_named_and_everything_is_cleaned() {
     );
     assert!(err.contains("agent 7") && err.contains("step"), "{err}");
     let s = summary(&ts.out("run"));
-    assert_eq!(s["outcome"], "failed");
+    assert_eq!(s.outcome, Outcome::Failed);
     ts.assert_clean();
 }
 
@@ -466,8 +482,8 @@ fn signal_case(tag: &str, signal: &str, code: i32) {
     let err = stderr_of(&mut coord);
     assert_eq!(status.code(), Some(code), "{err}");
     let s = summary(&ts.out("run"));
-    assert_eq!(s["outcome"], "interrupted");
-    let done = s["steps_completed"].as_u64().expect("steps");
+    assert_eq!(s.outcome, Outcome::Interrupted);
+    let done = s.steps_completed;
     assert!(done > 0);
     // The recording so far is complete and valid: every step 0..=done, every agent.
     let traj = std::fs::read_to_string(ts.out("run").join("trajectories.csv")).expect("read");
@@ -677,34 +693,22 @@ fn every_grounding_mode_through_the_attacker_is_bit_equal_to_the_reference() {
         // 1.07^k, so only its direction is asserted).
         // (A hijack's first deviation reads as an added input: its grounded
         // regime begins one step later.)
-        let rates = summary(&ts.out("run"))["rates"].clone();
-        let rate = rates
-            .as_array()
-            .and_then(|r| r.iter().find(|r| r["after"] == "grounded"))
-            .unwrap_or_else(|| panic!("{tag}: no grounded regime: {rates}"));
-        let (p, m) = (
-            rate["predicted"].as_f64().expect("p"),
-            rate["measured"].as_f64().expect("m"),
-        );
+        let s = summary(&ts.out("run"));
+        let (p, m) = rate_after(&s, RateAfter::Grounded);
         assert!(p > 1.0 && m > 1.0, "{tag}: predicted {p}, measured {m}");
         if tag != "cut" {
-            assert!((p - m).abs() < 5e-3, "{tag}: predicted {p}, measured {m}");
+            assert_rate(&s, RateAfter::Grounded, false, 5e-3, tag);
         }
         // The defender, told nothing, names node 6 from its first deviating state
         // and raises the consensus-loss alarm after the attack.
-        let s = summary(&ts.out("run"));
-        assert_eq!(
-            s["identified"],
-            serde_json::json!([{"node": 6, "step": 41}]),
-            "{tag}"
-        );
-        let det = s["detection_step"]
-            .as_u64()
+        assert_eq!(identified(&s), [(6, 41)], "{tag}");
+        let det = s
+            .detection_step
             .unwrap_or_else(|| panic!("{tag}: not detected"));
         assert!((41..=80).contains(&det), "{tag}: detected at {det}");
         assert_eq!(
-            summary(&ts.out("ref"))["detection_step"],
-            det,
+            summary(&ts.out("ref")).detection_step,
+            Some(det),
             "{tag}: reference disagrees"
         );
         ts.assert_clean();
@@ -869,21 +873,16 @@ fn redesign_recovers_a_grounded_double_integrator_at_the_predicted_rate() {
     std::fs::write(&sc, text).expect("write");
     run_against_reference(&ts, &sc);
     let s = summary(&ts.out("run"));
-    assert_eq!(
-        s["identified"],
-        serde_json::json!([{"node": 6, "step": 41}])
-    );
-    assert_eq!(s["countermeasure_steps"].as_array().map(Vec::len), Some(1));
-    assert_eq!(s["recovered"], true);
-    let (p, m) = countermeasure_rate(&s);
+    assert_eq!(identified(&s), [(6, 41)]);
+    assert_eq!(s.countermeasure_steps.len(), 1);
+    assert_eq!(s.recovered, Some(true));
+    assert_rate(&s, RateAfter::Countermeasure, true, 5e-3, "redesign");
+    let events = events(&ts.out("run"));
     assert!(
-        p < 1.0 && (p - m).abs() < 5e-3,
-        "predicted {p}, measured {m}"
-    );
-    let events = std::fs::read_to_string(ts.out("run").join("events.jsonl")).expect("events");
-    assert!(
-        events.contains("\"event\":\"countermeasure\"") && events.contains("k_new"),
-        "{events}"
+        events
+            .iter()
+            .any(|e| matches!(e, Event::Countermeasure { policy: Policy::Redesign, k_new, .. } if !k_new.is_empty())),
+        "{events:?}"
     );
     ts.assert_clean();
 }
@@ -914,22 +913,17 @@ fn ground_more_regains_consensus_after_each_grounding_mode() {
         std::fs::write(&sc, text).expect("write");
         run_against_reference(&ts, &sc);
         let s = summary(&ts.out("run"));
-        assert_eq!(
-            s["identified"],
-            serde_json::json!([{"node": 6, "step": 51}]),
-            "{tag}"
-        );
-        assert_eq!(s["recovered"], true, "{tag}: {s}");
-        assert_eq!(s["verdict"]["verdict"], "consensus", "{tag}: {s}");
-        let (p, m) = countermeasure_rate(&s);
+        assert_eq!(identified(&s), [(6, 51)], "{tag}");
+        assert_eq!(s.recovered, Some(true), "{tag}: {s:?}");
         assert!(
-            p < 1.0 && (p - m).abs() < 5e-3,
-            "{tag}: predicted {p}, measured {m}"
+            matches!(s.verdict, Some(Verdict::Consensus { .. })),
+            "{tag}: {s:?}"
         );
-        let events = std::fs::read_to_string(ts.out("run").join("events.jsonl")).expect("events");
+        assert_rate(&s, RateAfter::Countermeasure, true, 5e-3, tag);
+        let events = events(&ts.out("run"));
         assert!(
-            events.contains("\"policy\":\"ground-more\"") && events.contains("\"added\""),
-            "{tag}: {events}"
+            events.iter().any(|e| matches!(e, Event::Countermeasure { policy: Policy::GroundMore, added, .. } if !added.is_empty())),
+            "{tag}: {events:?}"
         );
         ts.assert_clean();
     }
@@ -947,25 +941,22 @@ fn a_defence_outliving_its_attack_is_undone_bit_equal_to_the_reference() {
            mode = \"cut-input\"\n[[attack]]\nnode = 6\nat = 100\nmode = \"release\"\n";
     std::fs::write(&sc, text).expect("write");
     run_against_reference(&ts, &sc);
-    let events = std::fs::read_to_string(ts.out("run").join("events.jsonl")).expect("events");
+    let run_events = events(&ts.out("run"));
     assert!(
-        events.contains("\"event\":\"countermeasure-undone\""),
-        "{events}"
+        run_events
+            .iter()
+            .any(|e| matches!(e, Event::CountermeasureUndone { .. })),
+        "{run_events:?}"
     );
-    assert_eq!(
-        std::fs::read_to_string(ts.out("ref").join("events.jsonl")).expect("events"),
-        events
-    );
+    assert_eq!(events(&ts.out("ref")), run_events);
     let s = summary(&ts.out("run"));
-    let last = s["rates"].as_array().and_then(|r| r.last()).expect("rates");
-    assert_eq!(last["after"], "rejoined");
-    let floor = last["note"]
-        .as_str()
+    let last = s.rates.last().expect("rates");
+    assert_eq!(last.after, RateAfter::Rejoined);
+    let floor = last
+        .note
+        .as_deref()
         .is_some_and(|n| n.contains("round-off floor"));
-    assert!(
-        last["measured"].as_f64().is_some_and(|m| m < 1.0) || floor,
-        "{last}"
-    );
+    assert!(last.measured.is_some_and(|m| m < 1.0) || floor, "{last:?}");
     ts.assert_clean();
 }
 
@@ -982,25 +973,13 @@ fn robust_gain_survives_a_grounding_unchanged_or_is_refused() {
     std::fs::write(&sc, &text).expect("write");
     run_against_reference(&ts, &sc);
     let s = summary(&ts.out("run"));
-    assert_eq!(
-        s["countermeasure_steps"],
-        serde_json::json!([]),
+    assert!(
+        s.countermeasure_steps.is_empty(),
         "the passive K needs no action"
     );
     // The hijack reads as an added input at its first deviation, as a leader
     // from the next: the grounded regime is the one measured.
-    let rate = s["rates"]
-        .as_array()
-        .and_then(|r| r.iter().find(|r| r["after"] == "grounded"))
-        .unwrap_or_else(|| panic!("no grounded regime: {}", s["rates"]));
-    let (p, m) = (
-        rate["predicted"].as_f64().expect("p"),
-        rate["measured"].as_f64().expect("m"),
-    );
-    assert!(
-        p < 1.0 && (p - m).abs() < 5e-3,
-        "predicted {p}, measured {m}"
-    );
+    assert_rate(&s, RateAfter::Grounded, true, 5e-3, "robust");
     // On the section 6.2 network no robust K exists: refused with both numbers,
     // nothing started.
     let refused = text
@@ -1074,11 +1053,10 @@ fn a_countermeasure_longer_than_the_agents_patience_keeps_them_alive() {
         agent::protocol::COORDINATOR_SILENCE_MS
     );
     let s = summary(&out);
-    assert_eq!(s["outcome"], "completed");
-    assert_eq!(
-        s["countermeasures"][0]["added"].as_array().map(Vec::len),
-        Some(4),
-        "{s}"
+    assert_eq!(s.outcome, Outcome::Completed);
+    assert!(
+        matches!(s.countermeasures.first(), Some(Event::Countermeasure { added, .. }) if added.len() == 4),
+        "{s:?}"
     );
     simulate(&ts, &sc, &ts.out("ref"));
     assert_bit_equal(&out, &ts.out("ref"));
@@ -1243,9 +1221,9 @@ fn simulate_stops_on_a_signal_and_says_so() {
     assert_eq!(status.code(), Some(143), "{err}");
     assert!(err.contains("interrupted by signal 15"), "{err}");
     let s = summary(&out);
-    assert_eq!(s["outcome"], "interrupted", "{s}");
-    let done = s["steps_completed"].as_u64().expect("steps");
-    assert!(done > 0 && done < 50_000_000, "{s}");
+    assert_eq!(s.outcome, Outcome::Interrupted, "{s:?}");
+    let done = s.steps_completed;
+    assert!(done > 0 && done < 50_000_000, "{s:?}");
     // What was recorded is whole: D(k) for every step up to the last.
     assert_eq!(disagreement_series(&out).len() as u64, done + 1);
 }
@@ -1258,7 +1236,7 @@ fn a_closed_terminal_stops_the_run_in_order() {
     signal_pid("-HUP", coord.id());
     let status = wait_bounded(&mut coord, Duration::from_secs(10));
     assert_eq!(status.code(), Some(129), "{}", stderr_of(&mut coord));
-    assert_eq!(summary(&ts.out("run"))["outcome"], "interrupted");
+    assert_eq!(summary(&ts.out("run")).outcome, Outcome::Interrupted);
     ts.assert_clean();
 }
 
@@ -1270,10 +1248,9 @@ fn a_swarm_of_the_largest_size_starts_runs_and_equals_the_reference() {
     let ts = TestSwarm::new("max");
     let sc = ts.scenario(agent::protocol::MAX_AGENTS, 6, 20, "k = [0.0476, 0.2036]");
     run_against_reference(&ts, &sc);
-    let s = summary(&ts.out("run"));
     assert_eq!(
-        s["n_agents"].as_u64(),
-        Some(agent::protocol::MAX_AGENTS as u64)
+        summary(&ts.out("run")).n_agents,
+        agent::protocol::MAX_AGENTS
     );
     ts.assert_clean();
 }
@@ -1434,8 +1411,8 @@ fn a_state_that_leaves_f64_ends_the_run_with_the_step_named() {
     assert_bit_equal(&ts.out("run"), &ts.out("ref"));
     for dir in ["run", "ref"] {
         let s = summary(&ts.out(dir));
-        assert_eq!(s["outcome"], "failed", "{s}");
-        assert!(s["identified"].as_array().is_some_and(Vec::is_empty), "{s}");
+        assert_eq!(s.outcome, Outcome::Failed, "{s:?}");
+        assert!(s.identified.is_empty(), "{s:?}");
     }
     ts.assert_clean();
 }
@@ -1503,16 +1480,13 @@ fn a_late_order_for_several_nodes_applies_at_one_step_on_all_and_is_recorded() {
     let recorded = applied_attacks(&run, true);
     assert_eq!(recorded.len(), 1, "{recorded:?}");
     let r = &recorded[0];
-    assert_eq!(r["attack"]["nodes"], serde_json::json!([2, 5, 9]));
-    assert_eq!(r["attack"]["at"], 1);
-    assert_eq!(r["attack"]["mode"]["mode"], "freeze");
-    assert_eq!(r["applied"], applied);
-    assert_eq!(r["source"]["kind"], "attacker");
-    assert!(r["pid"].as_u64().is_some_and(|p| p > 0));
-    assert_eq!(
-        summary(&run)["applied_attacks"],
-        serde_json::json!(recorded)
-    );
+    assert_eq!(r.attack.nodes, [2, 5, 9]);
+    assert_eq!(r.attack.at, 1);
+    assert_eq!(r.attack.mode.name(), "freeze");
+    assert_eq!(r.applied, Some(applied as u64));
+    assert_eq!(r.source, OrderSource::Attacker);
+    assert!(r.pid.is_some_and(|p| p > 0));
+    assert_eq!(summary(&run).applied_attacks, recorded);
     ts.assert_clean();
 }
 
@@ -1593,12 +1567,12 @@ fn no_accepted_order_is_lost_and_a_full_port_is_refused() {
     let recorded = applied_attacks(&run, true);
     assert_eq!(recorded.len(), 2 * slots);
     for (i, r) in recorded.iter().enumerate() {
-        assert_eq!(r["sequence"], i as u64);
-        assert_eq!(r["applied"], r["attack"]["at"], "order {i}: {r}");
+        assert_eq!(r.sequence, i as u64);
+        assert_eq!(r.applied, Some(r.attack.at), "order {i}: {r:?}");
     }
     let frozen = recorded
         .iter()
-        .filter(|r| r["attack"]["mode"]["mode"] == "freeze")
+        .filter(|r| r.attack.mode.name() == "freeze")
         .count();
     assert_eq!(frozen, 1);
     let rows = node_rows(&run, 4);
@@ -1719,10 +1693,7 @@ fn a_forking_attacker_bin_cannot_hold_the_coordinator() {
     simulate(&ts, &sc, &ts.out("ref"));
     assert_bit_equal(&ts.out("run"), &ts.out("ref"));
     let rec = applied_attacks(&ts.out("run"), true);
-    assert_eq!(
-        rec[0]["source"],
-        serde_json::json!({"kind": "scenario", "index": 0})
-    );
+    assert_eq!(rec[0].source, OrderSource::Scenario { index: 0 });
     // …and its descendant is gone with its process group.
     let left: Vec<String> = std::fs::read_dir("/proc")
         .into_iter()

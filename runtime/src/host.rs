@@ -119,6 +119,45 @@ impl Host {
             .expect("the boards exist until they are released")
     }
 
+    /// An agent whose node died on this host (its process ended without
+    /// leaving), if any: how a coordinator notices an agent it did not spawn.
+    pub fn dead_agent(&self) -> Option<usize> {
+        let mut dead = None;
+        let _ = Node::<Ipc>::list(&self.cfg, |state| {
+            if let NodeState::Dead(view) = &state
+                && let Some(id) = view
+                    .details()
+                    .as_ref()
+                    .and_then(|d| protocol::agent_id_of_node(d.name().as_str()))
+            {
+                dead = Some(id);
+                return CallbackProgression::Stop;
+            }
+            CallbackProgression::Continue
+        });
+        dead
+    }
+
+    /// Alive agent nodes on this host, and the other processes attached
+    /// besides the coordinator (attackers, observers).
+    pub fn alive_nodes(&self) -> (usize, usize) {
+        let (mut agents, mut others) = (0, 0);
+        let _ = Node::<Ipc>::list(&self.cfg, |state| {
+            if let NodeState::Alive(view) = &state
+                && let Some(d) = view.details().as_ref()
+            {
+                let name = d.name().as_str();
+                if protocol::agent_id_of_node(name).is_some() {
+                    agents += 1;
+                } else if name != protocol::COORDINATOR_NODE {
+                    others += 1;
+                }
+            }
+            CallbackProgression::Continue
+        });
+        (agents, others)
+    }
+
     /// The swarm's iceoryx2 configuration on this host.
     pub fn config(&self) -> &iceoryx2::config::Config {
         &self.cfg

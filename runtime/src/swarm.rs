@@ -34,8 +34,6 @@ use crate::pace::{StepClock, default_spin_us, next_nap, placement};
 use crate::plan::Plan;
 use crate::relay::Relay;
 use agent::protocol::{self, Command, Tick};
-use iceoryx2::node::NodeView;
-use iceoryx2::prelude::*;
 use law::State;
 use rundir::summary::AppliedAttack;
 use std::os::unix::process::CommandExt;
@@ -43,8 +41,6 @@ use std::path::PathBuf;
 use std::process::{Child, Stdio};
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::{Duration, Instant};
-
-use agent::protocol::Ipc;
 
 /// How a run is driven.
 #[derive(Debug, Clone)]
@@ -435,27 +431,14 @@ impl<'a> Swarm<'a> {
                 });
             }
         }
-        if self.opts.join {
-            let mut dead = None;
-            let _ = Node::<Ipc>::list(self.host.config(), |state| {
-                if let NodeState::Dead(view) = &state
-                    && let Some(id) = view
-                        .details()
-                        .as_ref()
-                        .and_then(|d| protocol::agent_id_of_node(d.name().as_str()))
-                {
-                    dead = Some(id);
-                    return CallbackProgression::Stop;
-                }
-                CallbackProgression::Continue
+        if self.opts.join
+            && let Some(id) = self.host.dead_agent()
+        {
+            return Err(RunError::AgentDied {
+                id,
+                step,
+                status: "its node is dead".into(),
             });
-            if let Some(id) = dead {
-                return Err(RunError::AgentDied {
-                    id,
-                    step,
-                    status: "its node is dead".into(),
-                });
-            }
         }
         Ok(())
     }
@@ -824,11 +807,11 @@ impl<'a> Swarm<'a> {
         }
         // External agents exit on STOP, attached attackers when they see it:
         // give their nodes the same grace period.
-        while Instant::now() < deadline && self.alive_nodes() != (0, 0) {
+        while Instant::now() < deadline && self.host.alive_nodes() != (0, 0) {
             std::thread::sleep(Duration::from_millis(20));
         }
         self.host.release();
-        let (agents, others) = self.alive_nodes();
+        let (agents, others) = self.host.alive_nodes();
         if agents > 0 {
             tracing::warn!(
                 agents,
@@ -845,25 +828,5 @@ impl<'a> Swarm<'a> {
             }
             self.host.remove_files();
         }
-    }
-
-    /// Alive agent nodes, and the other processes attached besides the
-    /// coordinator (attackers, observers).
-    fn alive_nodes(&self) -> (usize, usize) {
-        let (mut agents, mut others) = (0, 0);
-        let _ = Node::<Ipc>::list(self.host.config(), |state| {
-            if let NodeState::Alive(view) = &state
-                && let Some(d) = view.details().as_ref()
-            {
-                let name = d.name().as_str();
-                if protocol::agent_id_of_node(name).is_some() {
-                    agents += 1;
-                } else if name != protocol::COORDINATOR_NODE {
-                    others += 1;
-                }
-            }
-            CallbackProgression::Continue
-        });
-        (agents, others)
     }
 }
