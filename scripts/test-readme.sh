@@ -1,8 +1,10 @@
 #!/usr/bin/env bash
-# The README as a newcomer pastes it: every ```sh block after the first (whose
-# two commands, the main job and the tests, CI runs itself), in order, in one
-# shell, in the committed tree and nothing else. A command that fails fails the
-# test, naming the block and the command. Swarms run under a private shm base,
+# The README and every page under docs/ as a newcomer pastes them: every ```sh
+# block of README.md after the first (whose two commands, the main job and the
+# tests, CI runs itself), then every ```sh block of each page of docs/ (in the
+# order of their names), in order, one shell per page, in the committed tree
+# and nothing else. A command that fails fails the test, naming the page, the
+# block and the command. Swarms run under a private shm base,
 # and everything the blocks make is removed at the end, pass or fail.
 #
 # Where the blocks run: this checkout itself when it holds the committed tree
@@ -48,32 +50,42 @@ else
 fi
 mkdir -p "$tmp/shm"
 
-# One script of all the blocks, each announced, each command checked.
-awk '
-  /^```sh/ { n++; if (n > 1) { inblock = 1; printf "block=%d; line=%d; echo \"== README block %d (line %d) at ${SECONDS}s\"\n", n, NR, n, NR } ; next }
-  /^```/ { inblock = 0; next }
-  inblock { print }
-' "$root/README.md" > "$tmp/blocks.sh"
-[ -s "$tmp/blocks.sh" ] || { echo "test-readme: no shell block found" >&2; exit 1; }
-
+# One script per page of all its blocks, each announced, each command checked
+# (README.md's first block skipped: CI runs its two commands itself).
+pages=(README.md)
+while IFS= read -r page; do pages+=("$page"); done < <(cd "$root" && git ls-files 'docs/*.md' | sort)
 cd "$repo"
-status=0
-env -u CARGO_TARGET_DIR GROUNDING_SWARM_SHM="$tmp/shm" setsid bash -c '
-  set -eE -o pipefail
-  trap '\''echo "test-readme: README block $block (from line $line) failed: $BASH_COMMAND" >&2'\'' ERR
-  source "$0"
-' "$tmp/blocks.sh" &
-runner=$!
-wait "$runner" || status=$?
-runner=""
-if [ "$status" -ne 0 ]; then
-  echo "test-readme: FAILED (exit $status)" >&2
-  exit 1
-fi
+for page in "${pages[@]}"; do
+  skip=0
+  [ "$page" = README.md ] && skip=1
+  awk -v page="$page" -v skip="$skip" '
+    /^```sh/ { n++; if (n > skip) { inblock = 1; printf "block=%d; line=%d; echo \"== %s block %d (line %d) at ${SECONDS}s\"\n", n, NR, page, n, NR } ; next }
+    /^```/ { inblock = 0; next }
+    inblock { print }
+  ' "$root/$page" > "$tmp/blocks.sh"
+  if [ "$page" = README.md ] && [ ! -s "$tmp/blocks.sh" ]; then
+    echo "test-readme: no shell block found in README.md" >&2
+    exit 1
+  fi
+  [ -s "$tmp/blocks.sh" ] || continue
+  status=0
+  env -u CARGO_TARGET_DIR GROUNDING_SWARM_SHM="$tmp/shm" PAGE="$page" setsid bash -c '
+    set -eE -o pipefail
+    trap '\''echo "test-readme: $PAGE block $block (from line $line) failed: $BASH_COMMAND" >&2'\'' ERR
+    source "$0"
+  ' "$tmp/blocks.sh" &
+  runner=$!
+  wait "$runner" || status=$?
+  runner=""
+  if [ "$status" -ne 0 ]; then
+    echo "test-readme: FAILED in $page (exit $status)" >&2
+    exit 1
+  fi
+done
 # Each user's swarms live in grounding-swarm-<uid> under the base.
 left="$(ls -A "$tmp/shm" 2>/dev/null || true)"
 if [ -n "$left" ]; then
   echo "test-readme: FAILED: swarms left behind: $left" >&2
   exit 1
 fi
-echo "test-readme: every README block ran as pasted (${SECONDS}s)"
+echo "test-readme: every block of README.md and docs/ ran as pasted (${SECONDS}s)"

@@ -7,7 +7,7 @@
 //! wake-up (set the timeout, receive, then switch the socket to non-blocking and
 //! back around a draining receive); here a wake-up is one `recv` and a
 //! notification one `send`. That is what a blocked swarm pays per agent-step
-//! (the README's Speed section has the two measured against each other).
+//! (docs/speed.md has the two measured against each other).
 //!
 //! Only sleepers are sent anything. Before it blocks for the tick of step k an
 //! agent writes k into its state board's [`ARMED_KEY`] entry, fences ([`arm`]),

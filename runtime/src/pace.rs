@@ -30,7 +30,7 @@ pub fn placement(pin: bool, rate_hz: Option<f64>, n: usize) -> u64 {
 /// Spin budget per agent (µs) of the default: about one running step's CPU per
 /// agent, so a wait of one step's length catches the next state without the
 /// wake-up a block costs (chosen with `coordinator bench` against fixed
-/// budgets; the README's Speed section).
+/// budgets; docs/speed.md).
 pub const SPIN_US_PER_AGENT: u64 = 5;
 /// Bounds of the default spin budget (µs).
 pub const SPIN_US_RANGE: (u64, u64) = (200, 1_000);

@@ -16,8 +16,7 @@
 //! costs next to nothing. With `spin_us = 0` nothing spins. A paced swarm's first
 //! nap is 7/8 of the shortest of the last steps ([`StepClock`]), so a step costs
 //! the coordinator about two wake-ups instead of one per nap from 20 µs up; not
-//! a free-running one, whose throughput that first, long nap cost (the README's
-//! Speed section). Every 100 ms of waiting refreshes the heartbeat and checks
+//! a free-running one, whose throughput that first, long nap cost (docs/speed.md). Every 100 ms of waiting refreshes the heartbeat and checks
 //! the agents' health.
 //!
 //! **Cleanup.** Stop the agents (STOP tick), reap the children (kill after a grace

@@ -146,7 +146,7 @@ struct GenerateArgs {
 
 #[derive(Args)]
 struct GraphArg {
-    /// Graph file in the JSON format ("-" reads stdin).
+    /// Graph file: the JSON format, networkx node-link JSON or an edge list, told apart by content ("-" reads stdin).
     #[arg(long)]
     graph: String,
     /// Spectrum method (auto: dense up to 500 nodes, Lanczos above).
@@ -328,7 +328,7 @@ fn render_sweep(s: &topology::sweep::Sweep) -> String {
 
 #[derive(Args)]
 struct CheegerArgs {
-    /// Graph file in the JSON format ("-" reads stdin).
+    /// Graph file: the JSON format, networkx node-link JSON or an edge list, told apart by content ("-" reads stdin).
     #[arg(long)]
     graph: String,
     /// Print JSON.

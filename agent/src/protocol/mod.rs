@@ -621,12 +621,12 @@ pub const PIN_NONE: u64 = 0;
 /// [`AgentPlan::pin`]: the agent runs on its wake group's CPU; groups round-robin
 /// over the CPUs, so a leader and the members it wakes share one, and a wake-up is
 /// a local one instead of an inter-processor interrupt, which is dear on a
-/// virtual machine (the README's Speed section: pinned against `--no-pin`).
+/// virtual machine (docs/speed.md: pinned against `--no-pin`).
 pub const PIN_BY_GROUP: u64 = 1;
 /// [`AgentPlan::pin`]: every agent, and the coordinator, runs on the first CPU —
 /// for a paced swarm whose steps fill a small part of the period: the whole
 /// step's cascade of wake-ups stays on one warm CPU and the other one sleeps
-/// (measured with `scripts/bench-idle.sh`; figures in the README).
+/// (measured with `scripts/bench-idle.sh`; figures in docs/speed.md).
 pub const PIN_PACKED: u64 = 2;
 
 /// The CPU (an index into the CPUs a process may run on, `cpus` of them) that an
