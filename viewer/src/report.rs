@@ -822,3 +822,108 @@ pub fn summary_text(s: &Summary) -> String {
     t += &format!("run directory: {}\n", s.run_dir);
     t
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rundir::files::RunWriter;
+    use rundir::summary::{GainSource, PlanFacts};
+
+    /// A small run written through `rundir`'s writer, as the runtime writes
+    /// one: N = 4 on a cycle, x⁺ = x + 0.3 Σ (x_j − x_i), node 2 identified at
+    /// step 3 (an event to render), 40 steps.
+    fn tiny_run(dir: &std::path::Path) -> RunData {
+        let k = 0.3;
+        let scenario = "name = \"tiny\"\nsteps = 40\n[graph]\nn = 4\nd = 2\n\
+                        [dynamics]\na = [[1.0]]\nb = [1.0]\nk = [0.3]\n[initial]\nstates = [[1.0], [-2.0], [0.5], [3.0]]\n";
+        let graph = topology::generate::cycle(4).expect("cycle");
+        let facts = PlanFacts {
+            name: "tiny".into(),
+            n_agents: 4,
+            dim: 1,
+            steps: 40,
+            k: vec![k],
+            gain_source: GainSource::Given,
+            policy: Default::default(),
+            trigger: Default::default(),
+        };
+        let mut w = RunWriter::create(dir, scenario, &graph.to_json(), &facts).expect("create");
+        let mut x: Vec<[f64; law::MAX_DIM]> = [1.0, -2.0, 0.5, 3.0]
+            .iter()
+            .map(|&v| {
+                let mut s = [0.0; law::MAX_DIM];
+                s[0] = v;
+                s
+            })
+            .collect();
+        let zero = vec![[0.0; law::MAX_DIM]; 4];
+        let mut d = 0.0;
+        for step in 0..=40u64 {
+            d = law::disagreement(&x, &zero, 1).0;
+            w.step(step, &x, d).expect("step");
+            let next: Vec<_> = (0..4)
+                .map(|i| {
+                    let mut s = x[i];
+                    s[0] += k * graph
+                        .neighbors(i)
+                        .iter()
+                        .map(|&j| x[j][0] - x[i][0])
+                        .sum::<f64>();
+                    s
+                })
+                .collect();
+            x = next;
+        }
+        w.event(&Event::Identified {
+            step: 3,
+            nodes: vec![2],
+            residuals: vec![0.25],
+        })
+        .expect("event");
+        let summary: Summary = serde_json::from_value(serde_json::json!({
+            "format": rundir::summary::FORMAT_VERSION, "name": "tiny", "mode": "reference",
+            "n_agents": 4, "dim": 1, "steps_requested": 40, "steps_completed": 40,
+            "final_disagreement": d, "converged": true, "wall_time_s": 0.0, "steps_per_s": 0.0,
+            "k": [k], "attacks": [], "applied_attacks": [], "detection_step": null,
+            "identified": [{"node": 2, "step": 3}], "rejoined": [], "policy": "none",
+            "countermeasure_steps": [], "countermeasures": [], "rates": [],
+            "verdict": {"verdict": "consensus", "radius": 0.4}, "outcome": "completed",
+            "run_dir": dir.display().to_string(),
+        }))
+        .expect("summary");
+        w.summary(&summary).expect("summary");
+        RunData::load(dir).expect("load")
+    }
+
+    #[test]
+    fn the_report_of_a_small_run_says_what_it_ran_and_what_happened() {
+        let dir = std::env::temp_dir().join(format!("gs-report-{}", std::process::id()));
+        let run = tiny_run(&dir);
+        let a = analyse(&run).expect("analysis");
+        let report = render(&run, &a);
+        let _ = std::fs::remove_dir_all(&dir);
+        // C4: λ2 = 2, λN = 4, so r = 1/2 and δ = 3; K = 0.3 gives the
+        // disagreement radius max |1 − 0.3 λ| over {2, 4} = 0.4.
+        assert!(
+            (a.laplacian.lambda2 - 2.0).abs() < 1e-12,
+            "{:?}",
+            a.laplacian
+        );
+        assert!((a.laplacian.lambda_max - 4.0).abs() < 1e-12);
+        for says in [
+            "# tiny\n",
+            "N = 4 agents (2-regular), state dimension 1, 40 of 40 steps, outcome **completed**",
+            "consensus (ρ = 0.40000)",
+            "| λ2, λN | 2.000000, 4.000000 |",
+            "| δ = (1 + r)/(1 − r) | 3.000000 |",
+            "| consensusable (M(A) < δ) | yes |",
+            "| ρ on the disagreement subspace | 0.400000 |",
+            "| 3 | identified | node 2 left the consensus law |",
+            "| K | [0.3] (given in the scenario) |",
+            "| attack orders received | none |",
+            "## Figures",
+        ] {
+            assert!(report.contains(says), "no {says:?} in:\n{report}");
+        }
+    }
+}
