@@ -29,6 +29,9 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Duration;
 use thiserror::Error;
 
+/// A send that takes this long is logged: the link backs up.
+const SLOW_SEND: Duration = Duration::from_millis(100);
+
 /// Silence after which a bridge gives up on the other side (the hub on a
 /// host, a host on the hub): the agents' own patience with a silent
 /// coordinator, so that a host's agents and its bridge stop together.
@@ -78,6 +81,36 @@ impl Context<'_> {
         let mut bytes = Vec::new();
         frame::encode(&f, &mut bytes);
         bytes
+    }
+
+    /// Sends a frame of `kind` to host `to`: the one send of both roles. A
+    /// send that blocked (a link that backs up) is logged with the host.
+    pub fn send(
+        &self,
+        link: &impl link::Link,
+        to: usize,
+        kind: Kind,
+        step: u64,
+        records: Vec<u8>,
+        states: Vec<(u32, law::State)>,
+    ) -> Result<(), BridgeError> {
+        let bytes = self.frame(kind, step, records, states);
+        let t = std::time::Instant::now();
+        link.send(to, &bytes)?;
+        if t.elapsed() >= SLOW_SEND {
+            tracing::warn!(
+                host = %self.layout.hosts[to].name,
+                ms = t.elapsed().as_millis() as u64,
+                "a send to the host blocked"
+            );
+        }
+        Ok(())
+    }
+
+    /// Says hello to host `to` at `step` (`protocol::NO_STEP` before the
+    /// plan): this host lives.
+    pub fn hello(&self, link: &impl link::Link, to: usize, step: u64) -> Result<(), BridgeError> {
+        self.send(link, to, Kind::Hello, step, Vec::new(), Vec::new())
     }
 
     /// What a frame from host `from` must be.

@@ -63,7 +63,7 @@ pub fn run(
             // The hub hears why (nothing of the swarm is left on this host).
             let e = BridgeError::from(e);
             let why = e.to_string().into_bytes();
-            let _ = send(cx, link, Kind::Fault, 0, why, Vec::new());
+            let _ = cx.send(link, cx.layout.coordinator, Kind::Fault, 0, why, Vec::new());
             return Err(e);
         }
     };
@@ -77,9 +77,9 @@ pub fn run(
     let result = side.serve(&mut host, link, agents, spin, signal);
     if let Err(e) = &result {
         // Tell the hub why, if it still listens.
-        let _ = send(
-            cx,
+        let _ = cx.send(
             link,
+            cx.layout.coordinator,
             Kind::Fault,
             side.tick.step,
             e.to_string().into_bytes(),
@@ -110,14 +110,7 @@ fn wait_for_plan(
                 waited: timeout.as_secs_f64(),
             });
         }
-        send(
-            cx,
-            link,
-            Kind::Hello,
-            protocol::NO_STEP,
-            Vec::new(),
-            Vec::new(),
-        )?;
+        cx.hello(link, hub, protocol::NO_STEP)?;
         if let Some(bytes) = link.recv(HELLO_PERIOD)? {
             let f = frame::decode(&bytes, &cx.expect(&[Kind::Plan, Kind::Fault], hub)).map_err(
                 |e| BridgeError::Frame {
@@ -192,18 +185,6 @@ fn plans_of(cx: &Context<'_>, records: &[u8]) -> Result<Vec<AgentPlan>, BridgeEr
         }
     }
     Ok(plans)
-}
-
-fn send(
-    cx: &Context<'_>,
-    link: &impl Link,
-    kind: Kind,
-    step: u64,
-    records: Vec<u8>,
-    states: Vec<(u32, law::State)>,
-) -> Result<(), BridgeError> {
-    let bytes = cx.frame(kind, step, records, states);
-    Ok(link.send(cx.layout.coordinator, &bytes)?)
 }
 
 /// This host's side of the run.
@@ -286,9 +267,9 @@ impl Side<'_> {
                         order: host.attack().order(s),
                     })
                     .collect();
-                send(
-                    cx,
+                cx.send(
                     link,
+                    cx.layout.coordinator,
                     Kind::Orders,
                     self.tick.step,
                     frame::order_records(&up),
@@ -315,7 +296,14 @@ impl Side<'_> {
                     if step > 0 {
                         turns.push(since.elapsed());
                     }
-                    send(cx, link, Kind::States, step, Vec::new(), states)?;
+                    cx.send(
+                        link,
+                        cx.layout.coordinator,
+                        Kind::States,
+                        step,
+                        Vec::new(),
+                        states,
+                    )?;
                     meter.answered();
                     sent = Instant::now();
                     awaiting = None;
@@ -452,14 +440,7 @@ impl Side<'_> {
             // Also while this host's agents join (or a step takes long): the
             // hub's proof that this host lives.
             if sent.elapsed() >= HELLO_PERIOD {
-                send(
-                    cx,
-                    link,
-                    Kind::Hello,
-                    self.tick.step,
-                    Vec::new(),
-                    Vec::new(),
-                )?;
+                cx.hello(link, cx.layout.coordinator, self.tick.step)?;
                 sent = Instant::now();
             }
             if scanned.elapsed() >= HELLO_PERIOD {
@@ -482,14 +463,8 @@ impl Side<'_> {
     /// a heartbeat of its own, tells the agents started first that their
     /// host's bridge does. (Agents only look for a heartbeat that changed.)
     fn keep_alive(&mut self, host: &Host, link: &impl Link) -> Result<(), BridgeError> {
-        send(
-            self.cx,
-            link,
-            Kind::Hello,
-            self.tick.step,
-            Vec::new(),
-            Vec::new(),
-        )?;
+        self.cx
+            .hello(link, self.cx.layout.coordinator, self.tick.step)?;
         self.tick.heartbeat = self.tick.heartbeat.wrapping_add(1);
         host.publish(self.tick);
         Ok(())

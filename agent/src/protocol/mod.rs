@@ -339,9 +339,12 @@ pub fn ipc<W: Into<String>, E: std::error::Error + Send + Sync + 'static>(
     move |e| IpcError::new(what, e)
 }
 
+/// A process's node in a swarm, as the boards are opened through it.
+pub type SwarmNode = Node<Ipc>;
+
 /// The iceoryx2 node `name` of a swarm, with iceoryx2's own signal handling off
 /// (each binary handles its signals).
-pub fn swarm_node(cfg: &Config, name: &str) -> Result<Node<Ipc>, IpcError> {
+pub fn swarm_node(cfg: &Config, name: &str) -> Result<SwarmNode, IpcError> {
     let node_name = NodeName::new(name).map_err(ipc(format!("node name {name:?}")))?;
     NodeBuilder::new()
         .name(&node_name)
