@@ -187,6 +187,15 @@ fn plans_of(cx: &Context<'_>, records: &[u8]) -> Result<Vec<AgentPlan>, BridgeEr
     Ok(plans)
 }
 
+/// What crossed this host's port and board, counted: deliveries written,
+/// this host's port's orders sent up and their receipts written.
+#[derive(Debug, Default)]
+struct Counts {
+    delivered: u64,
+    port_sent: u64,
+    receipted: u64,
+}
+
 /// This host's side of the run.
 struct Side<'a> {
     cx: &'a Context<'a>,
@@ -217,24 +226,7 @@ impl Side<'_> {
         // The tick before step 0, before the first agent can look for it
         // (the hub's heartbeats refresh it).
         host.publish(self.tick);
-        if let Some(bin) = &agents.bin {
-            let mut beat = Instant::now();
-            for id in self.local.clone() {
-                // Spawning many takes a while: the first agents, and the hub,
-                // must keep hearing this host meanwhile.
-                if beat.elapsed() >= HELLO_PERIOD {
-                    beat = Instant::now();
-                    self.keep_alive(host, link)?;
-                }
-                let child = runtime::children::spawn_agent(bin, cx.swarm, id, agents.join_timeout)
-                    .map_err(|err| BridgeError::Spawn {
-                        id,
-                        bin: bin.display().to_string(),
-                        err: err.to_string(),
-                    })?;
-                self.children.push((id, child));
-            }
-        }
+        self.spawn_agents(host, link, agents)?;
         let mut awaiting = Some(0u64);
         let joined_by = Instant::now() + agents.join_timeout;
         let (mut heard, mut sent, mut scanned) = (Instant::now(), Instant::now(), Instant::now());
@@ -243,9 +235,7 @@ impl Side<'_> {
         // How long this host's agents took of late (steps after 0): with
         // nothing spinning, the first nap of a wait for their states.
         let mut turns = runtime::pace::StepClock::default();
-        let mut delivered = 0u64;
-        // Orders of this host's port sent up, and receipts written.
-        let (mut port_sent, mut receipted) = (0u64, 0u64);
+        let mut counts = Counts::default();
         let mut ran: Option<u64> = None;
         loop {
             if let Some(s) = ended(signal) {
@@ -259,9 +249,9 @@ impl Side<'_> {
             let appended = host
                 .attack()
                 .count()
-                .min(receipted + protocol::ATTACK_SLOTS as u64);
-            if appended > port_sent {
-                let up: Vec<Delivered> = (port_sent..appended)
+                .min(counts.receipted + protocol::ATTACK_SLOTS as u64);
+            if appended > counts.port_sent {
+                let up: Vec<Delivered> = (counts.port_sent..appended)
                     .map(|s| Delivered {
                         sequence: s,
                         order: host.attack().order(s),
@@ -276,7 +266,7 @@ impl Side<'_> {
                     Vec::new(),
                 )?;
                 tracing::info!(orders = up.len(), "orders of this host's port sent up");
-                port_sent = appended;
+                counts.port_sent = appended;
                 busy = true;
             }
             if let Some(step) = awaiting {
@@ -357,61 +347,7 @@ impl Side<'_> {
                         why: String::from_utf8_lossy(&f.records).into_owned(),
                     });
                 }
-                let TickRecords {
-                    tick,
-                    orders,
-                    receipts,
-                } = TickRecords::from_bytes(&f.records).map_err(|err| BridgeError::Frame {
-                    from: hub_name.clone(),
-                    err,
-                })?;
-                if tick.step != f.step || tick.step < self.tick.step {
-                    return Err(BridgeError::Plan(format!(
-                        "a tick of step {} in a frame of step {} after step {}",
-                        tick.step, f.step, self.tick.step
-                    )));
-                }
-                // Each delivery once, in order, and all that the tick counts:
-                // an agent skips an order the tick counts but its board lacks.
-                for d in orders {
-                    if d.sequence != delivered {
-                        return Err(BridgeError::Plan(format!(
-                            "the hub sent delivery {} where delivery {delivered} was due",
-                            d.sequence
-                        )));
-                    }
-                    host.deliver(d);
-                    delivered += 1;
-                }
-                if tick.orders != delivered {
-                    return Err(BridgeError::Plan(format!(
-                        "the hub's tick of step {} counts {} deliveries, of which it sent {delivered}",
-                        tick.step, tick.orders
-                    )));
-                }
-                for r in receipts {
-                    if r.sequence != receipted || r.sequence >= port_sent {
-                        return Err(BridgeError::Plan(format!(
-                            "the hub sent the receipt of this host's order {} where order {} was \
-                             due ({port_sent} sent up)",
-                            r.sequence, receipted
-                        )));
-                    }
-                    host.receipt(r);
-                    receipted += 1;
-                }
-                for (agent, x) in &f.states {
-                    let at = remote.binary_search_by_key(&(*agent as usize), |(i, _)| *i);
-                    let Ok(at) = at else {
-                        return Err(BridgeError::Plan(format!(
-                            "the hub sent agent {agent}'s state, which runs on this host"
-                        )));
-                    };
-                    remote[at].1.publish(StateSample {
-                        step: f.step,
-                        x: *x,
-                    });
-                }
+                let tick = self.take_tick(host, &f, &remote, &mut counts, &hub_name)?;
                 self.tick = tick;
                 host.publish(tick);
                 host.wake(tick);
@@ -456,6 +392,106 @@ impl Side<'_> {
                 }
             }
         }
+    }
+
+    /// Applies a tick frame from the hub to this host's boards: the orders
+    /// delivered since (each once, in order, and all the tick counts), the
+    /// receipts of this host's port's orders, the boundary's states. Returns
+    /// the tick.
+    fn take_tick(
+        &self,
+        host: &mut Host,
+        f: &frame::Frame,
+        remote: &[(usize, protocol::StateWriter)],
+        counts: &mut Counts,
+        hub_name: &str,
+    ) -> Result<Tick, BridgeError> {
+        let TickRecords {
+            tick,
+            orders,
+            receipts,
+        } = TickRecords::from_bytes(&f.records).map_err(|err| BridgeError::Frame {
+            from: hub_name.to_string(),
+            err,
+        })?;
+        if tick.step != f.step || tick.step < self.tick.step {
+            return Err(BridgeError::Plan(format!(
+                "a tick of step {} in a frame of step {} after step {}",
+                tick.step, f.step, self.tick.step
+            )));
+        }
+        // Each delivery once, in order, and all that the tick counts:
+        // an agent skips an order the tick counts but its board lacks.
+        for d in orders {
+            if d.sequence != counts.delivered {
+                return Err(BridgeError::Plan(format!(
+                    "the hub sent delivery {} where delivery {} was due",
+                    d.sequence, counts.delivered
+                )));
+            }
+            host.deliver(d);
+            counts.delivered += 1;
+        }
+        if tick.orders != counts.delivered {
+            return Err(BridgeError::Plan(format!(
+                "the hub's tick of step {} counts {} deliveries, of which it sent {}",
+                tick.step, tick.orders, counts.delivered
+            )));
+        }
+        for r in receipts {
+            if r.sequence != counts.receipted || r.sequence >= counts.port_sent {
+                return Err(BridgeError::Plan(format!(
+                    "the hub sent the receipt of this host's order {} where order {} was \
+                     due ({} sent up)",
+                    r.sequence, counts.receipted, counts.port_sent
+                )));
+            }
+            host.receipt(r);
+            counts.receipted += 1;
+        }
+        for (agent, x) in &f.states {
+            let at = remote.binary_search_by_key(&(*agent as usize), |(i, _)| *i);
+            let Ok(at) = at else {
+                return Err(BridgeError::Plan(format!(
+                    "the hub sent agent {agent}'s state, which runs on this host"
+                )));
+            };
+            remote[at].1.publish(StateSample {
+                step: f.step,
+                x: *x,
+            });
+        }
+        Ok(tick)
+    }
+
+    /// Starts this host's agents (unless they are started by hand), keeping
+    /// the hub and the agents started first hearing this host meanwhile.
+    fn spawn_agents(
+        &mut self,
+        host: &Host,
+        link: &impl Link,
+        agents: &Agents,
+    ) -> Result<(), BridgeError> {
+        let Some(bin) = &agents.bin else {
+            return Ok(());
+        };
+        let mut beat = Instant::now();
+        for id in self.local.clone() {
+            // Spawning many takes a while: the first agents, and the hub,
+            // must keep hearing this host meanwhile.
+            if beat.elapsed() >= HELLO_PERIOD {
+                beat = Instant::now();
+                self.keep_alive(host, link)?;
+            }
+            let child = runtime::children::spawn_agent(bin, self.cx.swarm, id, agents.join_timeout)
+                .map_err(|err| BridgeError::Spawn {
+                    id,
+                    bin: bin.display().to_string(),
+                    err: err.to_string(),
+                })?;
+            self.children.push((id, child));
+        }
+        Ok(())
     }
 
     /// While the bridge spawns this host's agents (and reads no frame): a
