@@ -100,20 +100,18 @@ pub fn simulate(
     let mut obs = Observers::new(&plan.network, Defender::for_plan(plan))
         .witness(rec)
         .with(extra);
-    let result = reference::simulate_into(plan, &mut obs, signal);
+    let result = match reference::simulate_into(plan, &mut obs, signal) {
+        // The directory cannot be written: no summary is attempted.
+        Err(RunError::Io(err)) => return Err(io(err)),
+        other => other,
+    };
     let wall = t.elapsed();
     let end = ending(RunMode::Reference, wall, wall, None, result.as_ref().err());
     let (s, written) = obs.finish(plan, &out.display().to_string(), end);
+    written.map_err(io)?;
     match result {
-        Ok(()) => {
-            written.map_err(io)?;
-            Ok(s)
-        }
-        Err(RunError::Io(err)) => Err(io(err)),
-        Err(e) => {
-            written.map_err(io)?;
-            Err(e.into())
-        }
+        Ok(()) => Ok(s),
+        Err(e) => Err(e.into()),
     }
 }
 

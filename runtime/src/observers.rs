@@ -138,12 +138,14 @@ impl<'n> Observers<'n> {
     /// defender observe them, and what they noticed is handed to all.
     pub fn step(&mut self, k: u64, xs: &[State]) -> Result<Next, ObserveError> {
         let step = Step::new(self.network, k, xs);
-        self.last = Some((k, step.disagreement, step.mean_norm));
         let mut noticed = std::mem::take(&mut self.noticed);
         noticed.clear();
         for w in &mut self.witnesses {
             w.step(&step, &mut noticed)?;
         }
+        // The last step is the last one recorded: a step the recorder could
+        // not write is not in the summary either.
+        self.last = Some((k, step.disagreement, step.mean_norm));
         let overflowed = step.overflowed();
         if !overflowed.is_empty() {
             return Err(ObserveError::Overflow {
