@@ -13,6 +13,7 @@ use runtime::swarm::{Hosts, RunOptions};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
+use std::sync::atomic::AtomicUsize;
 use tracing_subscriber::layer::SubscriberExt;
 use tracing_subscriber::util::SubscriberInitExt;
 use viewer::commands::ViewError;
@@ -437,216 +438,239 @@ fn main() -> ExitCode {
     };
     let _ = rlimit::increase_nofile_limit(u64::MAX);
     match cli.cmd {
-        Cmd::Check(a) => match commands::load_plan(a.scenario.as_deref()) {
-            Ok((_, plan)) => {
-                if a.json {
-                    out(&json(&plan.facts()));
-                } else {
-                    out(&format!("{} {}\n", plan.name, plan.n()));
-                }
-                ExitCode::SUCCESS
+        Cmd::Check(a) => check(a),
+        Cmd::Plot(a) => plot(a),
+        Cmd::Metrics(a) => metrics(a),
+        Cmd::Simulate(a) => simulate(a, &signal),
+        Cmd::Run(a) => run(a, &signal),
+        Cmd::Bench(a) => bench(a, &signal),
+    }
+}
+
+/// `coordinator check`: the plan's facts, or why the scenario is refused.
+fn check(a: CheckArgs) -> ExitCode {
+    match commands::load_plan(a.scenario.as_deref()) {
+        Ok((_, plan)) => {
+            if a.json {
+                out(&json(&plan.facts()));
+            } else {
+                out(&format!("{} {}\n", plan.name, plan.n()));
             }
-            Err(e) => fail(&e),
-        },
-        Cmd::Plot(a) => match viewer::commands::plot(
-            &a.runs,
-            a.out.as_deref(),
-            &a.labels,
-            a.component,
-            a.title.as_deref(),
-            a.sweep.as_deref(),
-        ) {
-            Ok(files) => {
-                for f in files {
-                    out(&format!("{}\n", f.display()));
-                }
-                ExitCode::SUCCESS
-            }
-            Err(e) => fail_view(&e),
-        },
-        Cmd::Metrics(a) => match viewer::commands::metrics(&a.run) {
-            Ok(m) => {
-                if a.json {
-                    let obj: serde_json::Map<String, serde_json::Value> = m.into_iter().collect();
-                    out(&format!("{}\n", serde_json::Value::Object(obj)));
-                } else {
-                    let mut t = String::new();
-                    for (k, v) in m {
-                        t += &format!("{k} {}\n", viewer::commands::metric_text(&v));
-                    }
-                    out(&t);
-                }
-                ExitCode::SUCCESS
-            }
-            Err(e) => fail_view(&e),
-        },
-        Cmd::Simulate(a) => {
-            let (ls, plan, dir) = match prepare(&a.common, false) {
-                Ok(x) => x,
-                Err(code) => return code,
-            };
-            tracing::info!(
-                agents = plan.n(),
-                steps = plan.steps,
-                "reference simulation"
-            );
-            match commands::simulate(&ls, &plan, &dir, Extra::default(), &signal) {
-                Ok(s) => {
-                    out(&if a.common.json {
-                        json(&s)
-                    } else {
-                        summary_text(&s)
-                    });
-                    ExitCode::SUCCESS
-                }
-                Err(e) => fail(&e),
-            }
+            ExitCode::SUCCESS
         }
-        Cmd::Run(a) => {
-            let opts = match options(&a.runtime, a.join, a.rate, a.hold) {
-                Ok(o) => o,
-                Err(e) => {
-                    eprintln!("coordinator: error: {e}");
-                    return ExitCode::from(2);
-                }
-            };
-            let (ls, plan, dir) = match prepare(&a.common, true) {
-                Ok(x) => x,
-                Err(code) => return code,
-            };
-            let opts = match hosts(&a, &plan) {
-                Ok(hosts) => RunOptions { hosts, ..opts },
-                Err(e) => {
-                    eprintln!("coordinator: error: {e}");
-                    return ExitCode::from(2);
-                }
-            };
-            match commands::run(&ls, &plan, &dir, opts, Extra::default(), &signal) {
-                Ok((s, _)) => {
-                    out(&if a.common.json {
-                        json(&s)
-                    } else {
-                        summary_text(&s)
-                    });
-                    ExitCode::SUCCESS
-                }
-                Err(b) => {
-                    let (s, e) = *b;
-                    out(&if a.common.json {
-                        json(&s)
-                    } else {
-                        summary_text(&s)
-                    });
-                    fail(&e)
-                }
+        Err(e) => fail(&e),
+    }
+}
+
+/// `coordinator plot`: figures and reports of run directories.
+fn plot(a: PlotArgs) -> ExitCode {
+    match viewer::commands::plot(
+        &a.runs,
+        a.out.as_deref(),
+        &a.labels,
+        a.component,
+        a.title.as_deref(),
+        a.sweep.as_deref(),
+    ) {
+        Ok(files) => {
+            for f in files {
+                out(&format!("{}\n", f.display()));
             }
+            ExitCode::SUCCESS
         }
-        Cmd::Bench(a) => {
-            let ns: Result<Vec<usize>, _> =
-                a.n.split(',').map(|s| s.trim().parse::<usize>()).collect();
-            let Ok(ns) = ns else {
-                eprintln!("coordinator: error: --n {:?} is not a list of sizes", a.n);
-                return ExitCode::from(2);
-            };
-            if (a.print_scenario || a.hosts.is_some()) && ns.len() != 1 {
-                eprintln!(
-                    "coordinator: error: --{} takes one size (--n {:?} gives {})",
-                    if a.print_scenario {
-                        "print-scenario"
-                    } else {
-                        "hosts"
-                    },
-                    a.n,
-                    ns.len()
-                );
-                return ExitCode::from(2);
+        Err(e) => fail_view(&e),
+    }
+}
+
+/// `coordinator metrics`: a run's numbers as `key value` lines or one JSON object.
+fn metrics(a: MetricsArgs) -> ExitCode {
+    match viewer::commands::metrics(&a.run) {
+        Ok(m) => {
+            if a.json {
+                let obj: serde_json::Map<String, serde_json::Value> = m.into_iter().collect();
+                out(&format!("{}\n", serde_json::Value::Object(obj)));
+            } else {
+                let mut t = String::new();
+                for (k, v) in m {
+                    t += &format!("{k} {}\n", viewer::commands::metric_text(&v));
+                }
+                out(&t);
             }
+            ExitCode::SUCCESS
+        }
+        Err(e) => fail_view(&e),
+    }
+}
+
+/// `coordinator simulate`: the in-process reference.
+fn simulate(a: SimArgs, signal: &AtomicUsize) -> ExitCode {
+    let (ls, plan, dir) = match prepare(&a.common, false) {
+        Ok(x) => x,
+        Err(code) => return code,
+    };
+    tracing::info!(
+        agents = plan.n(),
+        steps = plan.steps,
+        "reference simulation"
+    );
+    match commands::simulate(&ls, &plan, &dir, Extra::default(), signal) {
+        Ok(s) => {
+            out(&if a.common.json {
+                json(&s)
+            } else {
+                summary_text(&s)
+            });
+            ExitCode::SUCCESS
+        }
+        Err(e) => fail(&e),
+    }
+}
+
+/// `coordinator run`: the real swarm; its summary is printed whatever happened.
+fn run(a: RunArgs, signal: &AtomicUsize) -> ExitCode {
+    let opts = match options(&a.runtime, a.join, a.rate, a.hold) {
+        Ok(o) => o,
+        Err(e) => {
+            eprintln!("coordinator: error: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    let (ls, plan, dir) = match prepare(&a.common, true) {
+        Ok(x) => x,
+        Err(code) => return code,
+    };
+    let opts = match hosts(&a, &plan) {
+        Ok(hosts) => RunOptions { hosts, ..opts },
+        Err(e) => {
+            eprintln!("coordinator: error: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    match commands::run(&ls, &plan, &dir, opts, Extra::default(), signal) {
+        Ok((s, _)) => {
+            out(&if a.common.json {
+                json(&s)
+            } else {
+                summary_text(&s)
+            });
+            ExitCode::SUCCESS
+        }
+        Err(b) => {
+            let (s, e) = *b;
+            out(&if a.common.json {
+                json(&s)
+            } else {
+                summary_text(&s)
+            });
+            fail(&e)
+        }
+    }
+}
+
+/// `coordinator bench`: real swarms of each size against the reference.
+fn bench(a: BenchArgs, signal: &AtomicUsize) -> ExitCode {
+    let ns: Result<Vec<usize>, _> = a.n.split(',').map(|s| s.trim().parse::<usize>()).collect();
+    let Ok(ns) = ns else {
+        eprintln!("coordinator: error: --n {:?} is not a list of sizes", a.n);
+        return ExitCode::from(2);
+    };
+    if (a.print_scenario || a.hosts.is_some()) && ns.len() != 1 {
+        eprintln!(
+            "coordinator: error: --{} takes one size (--n {:?} gives {})",
             if a.print_scenario {
-                let n = ns[0];
-                out(&commands::bench_scenario(
-                    &commands::bench_name(n, true),
-                    n,
-                    a.d,
-                    a.steps,
-                ));
-                return ExitCode::SUCCESS;
-            }
-            let opts = match options(&a.runtime, false, a.rate, 0.0) {
-                Ok(o) => o,
-                Err(e) => {
-                    eprintln!("coordinator: error: {e}");
-                    return ExitCode::from(2);
-                }
-            };
-            let hosts = match &a.hosts {
-                Some(file) => match bench_hosts(file, a.bridge_bin.as_deref(), ns[0]) {
-                    Ok(h) => Some(h),
-                    Err(e) => {
-                        eprintln!("coordinator: error: {e}");
-                        return ExitCode::from(2);
-                    }
-                },
-                None => None,
-            };
-            init_logging(None);
-            let scratch = std::env::temp_dir().join(format!("gs-bench-{}", std::process::id()));
-            let rows = commands::bench(&ns, a.d, a.steps, &opts, hosts.as_ref(), &scratch, &signal);
-            let _ = std::fs::remove_dir_all(&scratch);
-            match rows {
-                Ok(rows) => {
-                    if a.json {
-                        out(&json(&rows));
-                    } else {
-                        out(&format!(
-                            "mode: {}, {}\n{:>6} {:>10} {:>9} {:>9} {:>14} {:>8} {:>8} {:>12}\n",
-                            match opts.spin_us {
-                                Some(0) => "blocking".to_string(),
-                                Some(us) => format!("spin {us} µs then block"),
-                                None => format!(
-                                    "spin about one step ({} µs per agent{} within {}–{} µs) then block",
-                                    SPIN_US_PER_AGENT,
-                                    if hosts.is_some() {
-                                        format!(", {SPIN_US_ACROSS_HOSTS} µs more across hosts")
-                                    } else {
-                                        String::new()
-                                    },
-                                    SPIN_US_RANGE.0,
-                                    SPIN_US_RANGE.1
-                                ),
-                            },
-                            if opts.pin {
-                                "agents pinned by wake group"
-                            } else {
-                                "agents unpinned"
-                            },
-                            "N",
-                            "steps/s",
-                            "p50 µs",
-                            "p99 µs",
-                            "CPU µs/ag-st",
-                            "coord %",
-                            "join s",
-                            "ref steps/s"
-                        ));
-                        for r in rows {
-                            out(&format!(
-                                "{:>6} {:>10.0} {:>9.1} {:>9.1} {:>14.2} {:>8.1} {:>8.3} {:>12.0}\n",
-                                r.n,
-                                r.steps_per_s,
-                                r.p50_us,
-                                r.p99_us,
-                                r.cpu_us_per_agent_step,
-                                100.0 * r.coordinator_cpu_share,
-                                r.join_s,
-                                r.reference_steps_per_s
-                            ));
-                        }
-                    }
-                    ExitCode::SUCCESS
-                }
-                Err(e) => fail(&e),
-            }
+                "print-scenario"
+            } else {
+                "hosts"
+            },
+            a.n,
+            ns.len()
+        );
+        return ExitCode::from(2);
+    }
+    if a.print_scenario {
+        let n = ns[0];
+        out(&commands::bench_scenario(
+            &commands::bench_name(n, true),
+            n,
+            a.d,
+            a.steps,
+        ));
+        return ExitCode::SUCCESS;
+    }
+    let opts = match options(&a.runtime, false, a.rate, 0.0) {
+        Ok(o) => o,
+        Err(e) => {
+            eprintln!("coordinator: error: {e}");
+            return ExitCode::from(2);
         }
+    };
+    let hosts = match &a.hosts {
+        Some(file) => match bench_hosts(file, a.bridge_bin.as_deref(), ns[0]) {
+            Ok(h) => Some(h),
+            Err(e) => {
+                eprintln!("coordinator: error: {e}");
+                return ExitCode::from(2);
+            }
+        },
+        None => None,
+    };
+    init_logging(None);
+    let scratch = std::env::temp_dir().join(format!("gs-bench-{}", std::process::id()));
+    let rows = commands::bench(&ns, a.d, a.steps, &opts, hosts.as_ref(), &scratch, signal);
+    let _ = std::fs::remove_dir_all(&scratch);
+    match rows {
+        Ok(rows) => {
+            if a.json {
+                out(&json(&rows));
+            } else {
+                out(&format!(
+                    "mode: {}, {}\n{:>6} {:>10} {:>9} {:>9} {:>14} {:>8} {:>8} {:>12}\n",
+                    match opts.spin_us {
+                        Some(0) => "blocking".to_string(),
+                        Some(us) => format!("spin {us} µs then block"),
+                        None => format!(
+                            "spin about one step ({} µs per agent{} within {}–{} µs) then block",
+                            SPIN_US_PER_AGENT,
+                            if hosts.is_some() {
+                                format!(", {SPIN_US_ACROSS_HOSTS} µs more across hosts")
+                            } else {
+                                String::new()
+                            },
+                            SPIN_US_RANGE.0,
+                            SPIN_US_RANGE.1
+                        ),
+                    },
+                    if opts.pin {
+                        "agents pinned by wake group"
+                    } else {
+                        "agents unpinned"
+                    },
+                    "N",
+                    "steps/s",
+                    "p50 µs",
+                    "p99 µs",
+                    "CPU µs/ag-st",
+                    "coord %",
+                    "join s",
+                    "ref steps/s"
+                ));
+                for r in rows {
+                    out(&format!(
+                        "{:>6} {:>10.0} {:>9.1} {:>9.1} {:>14.2} {:>8.1} {:>8.3} {:>12.0}\n",
+                        r.n,
+                        r.steps_per_s,
+                        r.p50_us,
+                        r.p99_us,
+                        r.cpu_us_per_agent_step,
+                        100.0 * r.coordinator_cpu_share,
+                        r.join_s,
+                        r.reference_steps_per_s
+                    ));
+                }
+            }
+            ExitCode::SUCCESS
+        }
+        Err(e) => fail(&e),
     }
 }
 
