@@ -115,11 +115,6 @@ impl<'n> Observers<'n> {
         self
     }
 
-    /// The defender.
-    pub fn defender(&self) -> &Defender {
-        &self.defender
-    }
-
     /// The run begins: every observer is handed the network.
     pub fn begin(&mut self) -> std::io::Result<()> {
         let net = self.network;
@@ -199,11 +194,6 @@ impl<'n> Observers<'n> {
             }
         }
         Ok(())
-    }
-
-    /// The last step pushed, if any.
-    pub fn last_step(&self) -> Option<u64> {
-        self.last.map(|l| l.0)
     }
 
     /// The run ended: the defender measures its rates and concludes, the

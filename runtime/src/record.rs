@@ -21,11 +21,6 @@ impl Recorder {
         let files = RunWriter::create(dir, scenario_text, &plan.graph.to_json(), &plan.facts())?;
         Ok(Recorder { files })
     }
-
-    /// The run directory.
-    pub fn dir(&self) -> &Path {
-        self.files.dir()
-    }
 }
 
 impl StepObserver for Recorder {
