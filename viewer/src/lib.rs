@@ -9,6 +9,7 @@
 //! **Invariant:** no IPC: this crate reads files only (its dependency tree has no
 //! iceoryx2), so it runs wherever the files are.
 
+mod axis;
 pub mod commands;
 pub mod error;
 pub mod plot;

@@ -5,6 +5,7 @@
 //! Text is rasterised from the bundled DejaVu Sans by ab_glyph, so PNGs need no
 //! system font; SVGs name the family and carry the text as text.
 
+use crate::axis::{draw_line, linear_label, log_axis, log_label, padded};
 use crate::error::PlotError;
 use crate::rundata::{Marker, MarkerKind, RunData};
 use plotters::coord::Shift;
@@ -136,43 +137,6 @@ fn marker_color(k: MarkerKind) -> RGBColor {
     }
 }
 
-/// A data range with a margin; never empty.
-fn padded(lo: f64, hi: f64, log: bool) -> (f64, f64) {
-    // Axes stay within ±AXIS_LIMIT: a range that reaches f64's end (a run that
-    // overflowed) has no finite padding, and an infinite axis has no ticks.
-    const AXIS_LIMIT: f64 = f64::MAX / 8.0;
-    let clamp = |v: f64, floor: f64| {
-        if v.is_nan() {
-            floor
-        } else {
-            v.clamp(floor, AXIS_LIMIT)
-        }
-    };
-    if log {
-        let (lo, hi) = (clamp(lo, 1e-300), clamp(hi, 1e-300));
-        if hi <= lo {
-            return (lo / 10.0, clamp(lo * 10.0, 1e-300));
-        }
-        let m = (hi / lo).powf(0.05);
-        (clamp(lo / m, 1e-300), clamp(hi * m, 1e-300))
-    } else {
-        if hi.partial_cmp(&lo) != Some(std::cmp::Ordering::Greater) {
-            // Nothing (lo = ∞, hi = −∞) or a single value: one unit around it.
-            let c = if lo.is_finite() {
-                clamp(lo, -AXIS_LIMIT)
-            } else {
-                0.0
-            };
-            // One unit, unless a unit is lost in c's rounding (|c| ≫ 1).
-            let w = if c + 1.0 == c { 0.05 * c.abs() } else { 1.0 };
-            return (c - w, c + w);
-        }
-        let (lo, hi) = (clamp(lo, -AXIS_LIMIT), clamp(hi, -AXIS_LIMIT));
-        let m = 0.05 * (hi - lo);
-        (clamp(lo - m, -AXIS_LIMIT), clamp(hi + m, -AXIS_LIMIT))
-    }
-}
-
 /// Every agent's deviation e_i,c(k) − mean_j e_j,c(k) (e = x − h) over time, one
 /// panel per state component; attacked agents red, defensively grounded green;
 /// attack, alarm and countermeasure steps marked.
@@ -221,7 +185,8 @@ fn draw_states_panel<DB: DrawingBackend>(
             .map(|&(i, color, what)| Key::new(format!("node {i} ({what})"), color, 3)),
     );
     const Y_AREA: i32 = 70;
-    let frame = Frame::new(area.dim_in_pixel().0, Y_AREA, steps, &run.markers, keys);
+    let markers: Vec<Tagged> = run.markers.iter().map(|m| (m.clone(), vec![])).collect();
+    let frame = Frame::new(area.dim_in_pixel().0, Y_AREA, steps, &markers, keys);
     let body = Frame::captioned(area, caption, 20)?;
     let mut chart = frame
         .builder(&body, Y_AREA)
@@ -230,68 +195,20 @@ fn draw_states_panel<DB: DrawingBackend>(
     draw_mesh(&mut chart, &run.step_label(), &y_desc, (false, false))?;
     // Honest agents first, so the attacked and defended ones are drawn on top.
     for i in (0..n).filter(|i| special.iter().all(|s| s.0 != *i)) {
-        chart
-            .draw_series(LineSeries::new(
-                dev.iter().enumerate().map(|(k, row)| (k as f64, row[i])),
-                HONEST.mix(0.55).stroke_width(1),
-            ))
-            .map_err(de)?;
+        draw_line(
+            &mut chart,
+            dev.iter().enumerate().map(|(k, row)| (k as f64, row[i])),
+            HONEST.mix(0.55).stroke_width(1),
+        )?;
     }
     for &(i, color, _) in &special {
-        chart
-            .draw_series(LineSeries::new(
-                dev.iter().enumerate().map(|(k, row)| (k as f64, row[i])),
-                color.stroke_width(2),
-            ))
-            .map_err(de)?;
+        draw_line(
+            &mut chart,
+            dev.iter().enumerate().map(|(k, row)| (k as f64, row[i])),
+            color.stroke_width(2),
+        )?;
     }
     frame.draw(&body, &mut chart, lo, hi)
-}
-
-/// A linear axis's number, with as many decimals as the axis's span needs and
-/// none trailing ("1200", "0.25", "−50").
-fn linear_label(v: f64, span: f64) -> String {
-    let decimals = if span > 0.0 && span.is_finite() {
-        (1.0 - (span / 10.0).log10().floor()).clamp(0.0, 12.0) as usize
-    } else {
-        0
-    };
-    let mut t = format!("{v:.decimals$}");
-    if t.contains('.') {
-        t = t.trim_end_matches('0').trim_end_matches('.').to_string();
-    }
-    if t == "-0" {
-        t = "0".into();
-    }
-    t.replace('-', "−")
-}
-
-/// A log axis's number as a power of ten: "10⁻³", or "2×10⁻³" between powers.
-fn log_label(v: f64) -> String {
-    if !(v > 0.0 && v.is_finite()) {
-        return String::new();
-    }
-    let mut e = v.log10().floor() as i32;
-    let mut m = (v / 10f64.powi(e)).round();
-    if m >= 10.0 {
-        m = 1.0;
-        e += 1;
-    }
-    const SUP: [char; 10] = ['⁰', '¹', '²', '³', '⁴', '⁵', '⁶', '⁷', '⁸', '⁹'];
-    let mut exp: String = e
-        .unsigned_abs()
-        .to_string()
-        .chars()
-        .map(|c| SUP[c.to_digit(10).unwrap_or(0) as usize])
-        .collect();
-    if e < 0 {
-        exp.insert(0, '⁻');
-    }
-    if m == 1.0 {
-        format!("10{exp}")
-    } else {
-        format!("{m:.0}×10{exp}")
-    }
 }
 
 /// The width in pixels of `text` at `size` points in DejaVu Sans, near enough for
@@ -377,6 +294,9 @@ impl Key {
 const ROW: i32 = 18;
 /// Space around a chart.
 const MARGIN: i32 = 12;
+/// Space right of a time chart: half the last step's label sticks out past the
+/// plot's edge ("2500" is about 40 pixels wide).
+const MARGIN_RIGHT: i32 = MARGIN + 20;
 
 /// Places labels of widths `widths`, each starting at `starts[i]` (kept within
 /// `left..right`), in the first row where it clears the labels before it by
@@ -421,11 +341,36 @@ fn rows(placed: &[(usize, i32)]) -> i32 {
     placed.iter().map(|p| p.0 as i32 + 1).max().unwrap_or(0)
 }
 
+/// An event marker and the colours of the runs it belongs to (none: every run's,
+/// or the figure has one run).
+type Tagged = (Marker, Vec<RGBColor>);
+/// The width of one run's swatch before an event's label.
+const TAG: i32 = 16;
+
+/// `items` once per marker, each with the tags of all its copies, in the order
+/// they first appear.
+fn merge<T: PartialEq + Clone>(items: &[(Marker, Vec<T>)]) -> Vec<(Marker, Vec<T>)> {
+    let mut merged: Vec<(Marker, Vec<T>)> = Vec::new();
+    for (m, tags) in items {
+        match merged.iter_mut().find(|(n, _)| n == m) {
+            Some((_, have)) => {
+                for t in tags {
+                    if !have.contains(t) {
+                        have.push(t.clone());
+                    }
+                }
+            }
+            None => merged.push((m.clone(), tags.clone())),
+        }
+    }
+    merged
+}
+
 /// Where a time-axis chart's events and legend go: the events' labels in a band
 /// between the caption and the plot, the legend in rows below the x axis — never
 /// over the data.
 struct Frame {
-    markers: Vec<(Marker, String)>,
+    markers: Vec<(Tagged, String)>,
     labels: Vec<(usize, i32)>,
     keys: Vec<Key>,
     key_at: Vec<(usize, i32)>,
@@ -436,21 +381,23 @@ struct Frame {
 impl Frame {
     /// The frame of a chart `width` pixels wide whose y labels take `y_area`,
     /// over `steps` steps.
-    fn new(width: u32, y_area: i32, steps: f64, markers: &[Marker], keys: Vec<Key>) -> Frame {
-        let (left, right) = (MARGIN + y_area, width as i32 - MARGIN);
-        let mut markers: Vec<Marker> = markers.to_vec();
-        markers.sort_by_key(|m| m.step);
-        markers.dedup();
-        let markers: Vec<(Marker, String)> = markers
+    fn new(width: u32, y_area: i32, steps: f64, markers: &[Tagged], keys: Vec<Key>) -> Frame {
+        let (left, right) = (MARGIN + y_area, width as i32 - MARGIN_RIGHT);
+        let mut merged = merge(markers);
+        merged.sort_by_key(|(m, _)| m.step);
+        let markers: Vec<(Tagged, String)> = merged
             .into_iter()
-            .map(|m| {
-                let text = format!("{} (k = {})", m.label, m.step);
-                (m, text)
+            .map(|t| {
+                let text = format!("{} (k = {})", t.0.label, t.0.step);
+                (t, text)
             })
             .collect();
         let px = |k: u64| left + ((k as f64 / steps.max(1.0)) * (right - left) as f64) as i32;
-        let starts: Vec<i32> = markers.iter().map(|(m, _)| px(m.step) + 3).collect();
-        let widths: Vec<i32> = markers.iter().map(|(_, t)| label_width(t, 14)).collect();
+        let starts: Vec<i32> = markers.iter().map(|((m, _), _)| px(m.step) + 3).collect();
+        let widths: Vec<i32> = markers
+            .iter()
+            .map(|((_, tags), t)| TAG * tags.len() as i32 + label_width(t, 14))
+            .collect();
         let labels = place(&starts, &widths, left, right, 10);
         let key_widths: Vec<i32> = keys.iter().map(Key::pixels).collect();
         let key_at = flow(&key_widths, left, right, 18);
@@ -484,6 +431,7 @@ impl Frame {
     ) -> ChartBuilder<'a, 'b, DB> {
         let mut b = ChartBuilder::on(body);
         b.margin(MARGIN)
+            .margin_right(MARGIN_RIGHT)
             .margin_top(4 + self.band)
             .margin_bottom(MARGIN + self.legend)
             .x_label_area_size(40)
@@ -503,7 +451,7 @@ impl Frame {
     where
         Y: Ranged<ValueType = f64>,
     {
-        for (m, _) in &self.markers {
+        for ((m, _), _) in &self.markers {
             let x = m.step as f64;
             chart
                 .draw_series(std::iter::once(PathElement::new(
@@ -517,12 +465,21 @@ impl Frame {
         let top = plot.get_base_pixel().1 - origin.1;
         let (_, height) = plot.dim_in_pixel();
         let rows_above = rows(&self.labels);
-        for ((m, text), &(row, x)) in self.markers.iter().zip(&self.labels) {
+        for (((m, tags), text), &(row, x)) in self.markers.iter().zip(&self.labels) {
             // The x the layout chose (near the line, kept inside the figure).
             let y = top - 2 - (rows_above - row as i32) * ROW;
+            // The runs it belongs to, as swatches of their lines' colours.
+            for (t, color) in tags.iter().enumerate() {
+                let x0 = x + TAG * t as i32;
+                area.draw(&PathElement::new(
+                    vec![(x0, y + 8), (x0 + TAG - 4, y + 8)],
+                    color.stroke_width(4),
+                ))
+                .map_err(de)?;
+            }
             area.draw(&Text::new(
                 text.clone(),
-                (x, y),
+                (x + TAG * tags.len() as i32, y),
                 font(14).color(&marker_color(m.kind)),
             ))
             .map_err(de)?;
@@ -605,9 +562,29 @@ impl Figure for Disagreement<'_> {
             .iter()
             .map(|(r, _)| settled_value(&r.disagreement))
             .collect();
+        // A run that begins as an earlier one did (the same run up to its
+        // countermeasure) is drawn from where they part, not over it, and says so.
+        let shared: Vec<Option<(usize, usize)>> = (0..self.runs.len())
+            .map(|i| {
+                let d = &self.runs[i].0.disagreement;
+                (0..i)
+                    .map(|j| (j, common_prefix(d, &self.runs[j].0.disagreement)))
+                    .max_by_key(|&(j, len)| (len, std::cmp::Reverse(j)))
+                    .filter(|&(_, len)| len >= 2)
+            })
+            .collect();
         let mut keys = Vec::new();
         for (i, (_, label)) in self.runs.iter().enumerate() {
-            keys.push(Key::new(label.clone(), color_of(i), 3));
+            let key = match shared[i] {
+                Some((j, len)) if len >= self.runs[i].0.disagreement.len() => {
+                    format!("{label}: the same as {} throughout", self.runs[j].1)
+                }
+                Some((j, len)) => {
+                    format!("{label} (before k = {len}, the same as {})", self.runs[j].1)
+                }
+                None => label.clone(),
+            };
+            keys.push(Key::new(key, color_of(i), 3));
             if settled[i].is_some() {
                 keys.push(Key {
                     dashed: true,
@@ -619,18 +596,29 @@ impl Figure for Disagreement<'_> {
                 });
             }
         }
-        // Markers of every run, once per (kind, step).
-        let markers: Vec<Marker> = self
-            .runs
-            .iter()
-            .flat_map(|(r, _)| r.markers.iter().cloned())
+        // Markers of every run, once each; one that not every run has is tagged
+        // with the colours of the runs that have it.
+        let everyone = |tags: Vec<usize>| {
+            if tags.len() == self.runs.len() {
+                vec![]
+            } else {
+                tags
+            }
+        };
+        let mut markers: Vec<(Marker, Vec<usize>)> = Vec::new();
+        for (i, (r, _)) in self.runs.iter().enumerate() {
+            markers.extend(r.markers.iter().map(|m| (m.clone(), vec![i])));
+        }
+        let markers: Vec<Tagged> = merge(&markers)
+            .into_iter()
+            .map(|(m, runs)| (m, everyone(runs).into_iter().map(color_of).collect()))
             .collect();
         const Y_AREA: i32 = 80;
         let frame = Frame::new(area.dim_in_pixel().0, Y_AREA, steps, &markers, keys);
         let body = Frame::captioned(area, &self.title, 22)?;
         let mut chart = frame
             .builder(&body, Y_AREA)
-            .build_cartesian_2d(0f64..steps, (lo..hi).log_scale())
+            .build_cartesian_2d(0f64..steps, log_axis(lo, hi))
             .map_err(de)?;
         let step_label = self
             .runs
@@ -644,16 +632,17 @@ impl Figure for Disagreement<'_> {
         )?;
         for (i, (r, _)) in self.runs.iter().enumerate() {
             let color = color_of(i);
-            chart
-                .draw_series(LineSeries::new(
-                    r.disagreement
-                        .iter()
-                        .enumerate()
-                        .filter(|(_, d)| **d > 0.0 && d.is_finite())
-                        .map(|(k, &d)| (k as f64, d)),
-                    color.stroke_width(2),
-                ))
-                .map_err(de)?;
+            // A D of exactly 0 has no place on a log axis: a gap.
+            let from = shared[i].map_or(0, |(_, len)| len - 1);
+            draw_line(
+                &mut chart,
+                r.disagreement
+                    .iter()
+                    .enumerate()
+                    .skip(from)
+                    .map(|(k, &d)| (k as f64, if d > 0.0 { d } else { f64::NAN })),
+                color.stroke_width(2),
+            )?;
             if let Some(end) = settled[i] {
                 // From the last event on: before it the dynamics were others.
                 let from = r.markers.iter().map(|m| m.step as usize).max().unwrap_or(0);
@@ -677,6 +666,14 @@ impl Figure for Disagreement<'_> {
         }
         frame.draw(&body, &mut chart, lo, hi)
     }
+}
+
+/// How many leading values `a` and `b` share, bit for bit.
+fn common_prefix(a: &[f64], b: &[f64]) -> usize {
+    a.iter()
+        .zip(b)
+        .take_while(|(x, y)| x.to_bits() == y.to_bits())
+        .count()
 }
 
 /// The graph on a circle (node 0 at the top, ascending clockwise), like the
@@ -863,7 +860,7 @@ impl Figure for EigenratioFigure<'_> {
                 .margin(14)
                 .x_label_area_size(44)
                 .y_label_area_size(80)
-                .build_cartesian_2d((nlo..nhi).log_scale(), (ylo..yhi).log_scale())
+                .build_cartesian_2d(log_axis(nlo, nhi), log_axis(ylo, yhi))
                 .map_err(de)?;
             draw_mesh(&mut chart, "N (nodes)", ydesc, (true, true))?;
             for (i, (label, color, f)) in curves.iter().enumerate() {
@@ -1029,21 +1026,7 @@ pub fn plot_eigenratio(sweep_json: &Path, stem: &Path) -> Result<Vec<PathBuf>, P
 
 #[cfg(test)]
 mod tests {
-    use super::{flow, linear_label, log_label, padded, place};
-
-    #[test]
-    fn tick_labels_read_as_numbers_not_as_formats() {
-        assert_eq!(linear_label(1200.0, 2000.0), "1200");
-        assert_eq!(linear_label(-50.0, 300.0), "−50");
-        assert_eq!(linear_label(0.25, 0.5), "0.25");
-        assert_eq!(linear_label(0.30000000000000004, 1.0), "0.3");
-        assert_eq!(linear_label(-0.0, 1.0), "0");
-        assert_eq!(log_label(1e-3), "10⁻³");
-        assert_eq!(log_label(100.0), "10²");
-        assert_eq!(log_label(1.0), "10⁰");
-        assert_eq!(log_label(2e-3), "2×10⁻³");
-        assert_eq!(log_label(9.99e4), "10⁵");
-    }
+    use super::{flow, place};
 
     #[test]
     fn labels_of_close_events_go_in_rows_and_never_overlap() {
@@ -1066,27 +1049,5 @@ mod tests {
         // A legend wraps.
         let f = flow(&[400, 400, 400], 80, 1000, 18);
         assert_eq!(f, vec![(0, 80), (0, 498), (1, 80)]);
-    }
-
-    #[test]
-    fn axes_stay_finite_and_ordered_whatever_the_data() {
-        for log in [false, true] {
-            for (lo, hi) in [
-                (1.0, 2.0),
-                (-1e308, 1e308),
-                (f64::MAX, f64::MAX),
-                (f64::INFINITY, f64::NEG_INFINITY),
-                (1e-320, 1e308),
-                (3.0, 3.0),
-            ] {
-                let (a, b) = padded(lo, hi, log);
-                assert!(
-                    a.is_finite() && b.is_finite() && a < b,
-                    "{lo}, {hi}, log {log}: {a}, {b}"
-                );
-            }
-        }
-        // Ordinary ranges are padded by 5 % as ever.
-        assert_eq!(padded(0.0, 10.0, false), (-0.5, 10.5));
     }
 }
