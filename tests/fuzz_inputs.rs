@@ -124,7 +124,7 @@ fn mutated_scenarios_are_planned_or_refused_by_field() {
             let t = Instant::now();
             let outcome = catch_unwind(AssertUnwindSafe(|| {
                 let ls = parse(Path::new(file), case.clone())?;
-                Plan::build(&ls).map(|_| ())
+                Plan::build(&ls, &runtime::host::LIMITS).map(|_| ())
             }));
             let took = t.elapsed();
             assert!(

@@ -82,7 +82,7 @@ fn one_observer_sees_the_same_run_in_the_swarm_and_in_the_reference() {
         .replacen("name = \"", &format!("name = \"{name}"), 1)
         + "\n[defence]\npolicy = \"ground-more\"\n[[attack]]\nnode = 0\nat = 40\nmode = \"freeze\"\n";
     let ls = parse(Path::new("observer.toml"), text).expect("scenario");
-    let plan = Plan::build(&ls).expect("plan");
+    let plan = Plan::build(&ls, &runtime::host::LIMITS).expect("plan");
     let signal = AtomicUsize::new(0);
 
     let (extra, reference) = tallied();

@@ -27,7 +27,7 @@ fn a_run_reads_back_and_bad_files_are_named_with_the_line() {
     let dir = guard.0.clone();
     let text = NETWORK_SCENARIO.replace("steps = 300", "steps = 20");
     let ls = parse(Path::new("t.toml"), text).unwrap();
-    let plan = Plan::build(&ls).unwrap();
+    let plan = Plan::build(&ls, &runtime::host::LIMITS).unwrap();
     runtime::commands::simulate(&ls, &plan, &dir, Default::default(), &AtomicUsize::new(0))
         .unwrap();
     let run = RunData::load(&dir).unwrap();
@@ -66,7 +66,7 @@ impl Run {
     fn of(file: &str, text: &str) -> (Run, RunData, Analysis) {
         let dir = std::env::temp_dir().join(format!("gs-report-{}-{file}", std::process::id()));
         let ls = parse(Path::new(file), text.to_string()).expect("a reference run");
-        let plan = Plan::build(&ls).expect("a reference run");
+        let plan = Plan::build(&ls, &runtime::host::LIMITS).expect("a reference run");
         runtime::commands::simulate(&ls, &plan, &dir, Default::default(), &AtomicUsize::new(0))
             .expect("a reference run");
         let run = RunData::load(&dir).expect("a reference run");
@@ -149,7 +149,7 @@ fn a_defended_attacked_run_reads_back_to_the_byte() {
         rundir::scenario::DEFAULT_SCENARIO.to_string(),
     )
     .unwrap();
-    let plan = Plan::build(&ls).unwrap();
+    let plan = Plan::build(&ls, &runtime::host::LIMITS).unwrap();
     let written =
         runtime::commands::simulate(&ls, &plan, &dir, Default::default(), &AtomicUsize::new(0))
             .unwrap();
@@ -202,7 +202,7 @@ fn a_newer_format_or_a_renamed_field_is_refused_by_name() {
         NETWORK_SCENARIO.replace("steps = 300", "steps = 5"),
     )
     .unwrap();
-    let plan = Plan::build(&ls).unwrap();
+    let plan = Plan::build(&ls, &runtime::host::LIMITS).unwrap();
     runtime::commands::simulate(&ls, &plan, &dir, Default::default(), &AtomicUsize::new(0))
         .unwrap();
     let path = dir.join(files::SUMMARY);

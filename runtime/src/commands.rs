@@ -49,7 +49,7 @@ pub fn load_plan(path: Option<&Path>) -> Result<(LoadedScenario, Plan), CommandE
             scenario::DEFAULT_SCENARIO.to_string(),
         )?,
     };
-    let plan = Plan::build(&ls)?;
+    let plan = Plan::build(&ls, &crate::host::LIMITS)?;
     Ok((ls, plan))
 }
 
@@ -281,7 +281,7 @@ pub fn bench(
             None => None,
         };
         let ls = scenario::parse(Path::new("<bench>"), text)?;
-        let plan = Plan::build(&ls)?;
+        let plan = Plan::build(&ls, &crate::host::LIMITS)?;
         let opts = RunOptions {
             keep_latencies: true,
             join: false,

@@ -18,7 +18,7 @@
 //! alone.
 
 use crate::error::RunError;
-use crate::plan::Network;
+use crate::plan::{Limits, Network};
 use agent::protocol::{
     self, AgentPlan, AttackBoard, ClockBoard, Delivered, Ipc, OrderBoard, OrderReceipt, PlanBoard,
     StateBoard, StateSample, Tick,
@@ -28,6 +28,14 @@ use iceoryx2::node::NodeView;
 use iceoryx2::prelude::*;
 use law::MAX_DIM;
 use std::time::{Duration, Instant};
+
+/// What the shared-memory boards carry: every plan a swarm runs on them is
+/// built within these ([`crate::plan::Plan::build`]).
+pub const LIMITS: Limits = Limits {
+    max_degree: protocol::MAX_DEGREE,
+    max_attacks: protocol::ATTACK_BUFFER,
+    check_name: |name| protocol::check_swarm_name(name).map_err(|e| e.to_string()),
+};
 
 /// The boards of one host, as its owner created them, and its sleepers' wake
 /// sockets.
@@ -320,18 +328,9 @@ pub fn ensure_not_running(swarm: &str) -> Result<(), RunError> {
     let mut owner = None;
     let _ = Node::<Ipc>::list(&cfg, |state| {
         if let NodeState::Alive(view) = &state
-            && let Some(what) = view
-                .details()
-                .as_ref()
-                .and_then(|d| owner_of(d.name().as_str()))
+            && let Some(found) = owner_and_pid(view)
         {
-            owner = Some((
-                what,
-                view.id()
-                    .pid::<Ipc>()
-                    .map(|p| p.value() as u32)
-                    .unwrap_or(0),
-            ));
+            owner = Some(found);
             return CallbackProgression::Stop;
         }
         CallbackProgression::Continue
@@ -354,6 +353,21 @@ fn owner_of(node: &str) -> Option<&'static str> {
         protocol::BRIDGE_NODE => Some("bridge"),
         _ => None,
     }
+}
+
+/// What an alive node that owns a host's boards is called, and its pid (0 when
+/// the platform does not say); None for every other node.
+fn owner_and_pid<V: NodeView>(view: &V) -> Option<(&'static str, u32)> {
+    let what = view
+        .details()
+        .as_ref()
+        .and_then(|d| owner_of(d.name().as_str()))?;
+    let pid = view
+        .id()
+        .pid::<Ipc>()
+        .map(|p| p.value() as u32)
+        .unwrap_or(0);
+    Some((what, pid))
 }
 
 /// The configuration of the swarm's existing root, if there is one with a run
@@ -385,24 +399,10 @@ pub fn clean_stale(swarm: &str) -> Result<(), RunError> {
         let mut dead = Vec::new();
         let listed = Node::<Ipc>::list(&cfg, |state| {
             match state {
-                NodeState::Alive(view) => {
-                    let name = view
-                        .details()
-                        .as_ref()
-                        .map(|d| d.name().to_string())
-                        .unwrap_or_default();
-                    if let Some(owner) = owner_of(&name) {
-                        coordinator = Some((
-                            owner,
-                            view.id()
-                                .pid::<Ipc>()
-                                .map(|p| p.value() as u32)
-                                .unwrap_or(0),
-                        ));
-                    } else {
-                        alive_agents += 1;
-                    }
-                }
+                NodeState::Alive(view) => match owner_and_pid(&view) {
+                    Some(found) => coordinator = Some(found),
+                    None => alive_agents += 1,
+                },
                 NodeState::Dead(view) => dead.push(view),
                 _ => {}
             }
@@ -491,7 +491,7 @@ mod tests {
             rundir::scenario::NETWORK_SCENARIO.to_string(),
         )
         .expect("scenario");
-        let p = crate::plan::Plan::build(&ls).expect("plan");
+        let p = crate::plan::Plan::build(&ls, &crate::host::LIMITS).expect("plan");
         let ap = agent_plan(&p, 3, 200, protocol::PIN_BY_GROUP);
         assert_eq!(ap.degree, 6);
         assert_eq!((ap.spin_us, ap.pin), (200, protocol::PIN_BY_GROUP));

@@ -323,7 +323,7 @@ mod tests {
         let text = NETWORK_SCENARIO.replace("steps = 300", "steps = 90")
             + "\n[defence]\npolicy = \"ground-more\"\n[[attack]]\nnode = 3\nat = 30\nmode = \"freeze\"\n";
         let ls = parse(Path::new("t.toml"), text).expect("scenario");
-        let plan = Plan::build(&ls).expect("plan");
+        let plan = Plan::build(&ls, &crate::host::LIMITS).expect("plan");
         let rec = Recorder::create(&dir, &plan, &ls.text).expect("recorder");
         let count = Arc::new(Mutex::new((0, 0, Vec::new())));
         let mut obs = Observers::new(&plan.network, Defender::for_plan(&plan))

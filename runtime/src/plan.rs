@@ -1,13 +1,25 @@
 //! The plan: a validated scenario turned into exactly what the swarm runs — the
 //! graph's edge list, A, B, K, x(0), offsets — and each agent's share of it.
 
-use agent::protocol::{self, MAX_DEGREE};
 use law::{AgentStepper, Attack, AttackMode, Law, State};
 use law::{MAX_AGENTS, MAX_DIM};
 use rundir::scenario::{LoadedScenario, Policy, ScenarioError, Trigger};
 use rundir::summary::{AppliedAttack, GainSource, OrderSource, PlanFacts};
 use topology::generate::{self, RegularMethod};
 use topology::{Dynamics, Graph, Method, synthesis};
+
+/// What a transport can carry, which every plan it runs must fit. The plan is
+/// the model and knows no wire: whoever builds a plan to run passes its
+/// transport's limits (the shared-memory boards' are `host::LIMITS`).
+#[derive(Debug, Clone, Copy)]
+pub struct Limits {
+    /// Neighbours a state message holds.
+    pub max_degree: usize,
+    /// Attacks a scenario may schedule (the attack board's slots).
+    pub max_attacks: usize,
+    /// Whether a swarm name can name the transport's services: why not, if not.
+    pub check_name: fn(&str) -> Result<(), String>,
+}
 
 /// The network as the defender knows it: everything the swarm runs except the
 /// scenario's attacks. The defender is handed this, never a [`Plan`], so "the
@@ -84,7 +96,7 @@ fn rows(
     Ok(out)
 }
 
-fn build_graph(ls: &LoadedScenario) -> Result<Graph, ScenarioError> {
+fn build_graph(ls: &LoadedScenario, max_degree: usize) -> Result<Graph, ScenarioError> {
     let g = &ls.scenario.graph;
     let graph = match (&g.file, g.n, g.d) {
         (Some(file), None, None) => {
@@ -104,10 +116,10 @@ fn build_graph(ls: &LoadedScenario) -> Result<Graph, ScenarioError> {
                     format!("{n} nodes; the runtime takes 2..={MAX_AGENTS}"),
                 ));
             }
-            if d > MAX_DEGREE {
+            if d > max_degree {
                 return Err(ls.error(
                     "graph.d",
-                    format!("degree {d}; messages hold at most {MAX_DEGREE} neighbours"),
+                    format!("degree {d}; messages hold at most {max_degree} neighbours"),
                 ));
             }
             generate::random_regular(n, d, g.seed.unwrap_or(1), RegularMethod::Auto)
@@ -125,11 +137,11 @@ fn build_graph(ls: &LoadedScenario) -> Result<Graph, ScenarioError> {
             ),
         ));
     }
-    if graph.max_degree() > MAX_DEGREE {
+    if graph.max_degree() > max_degree {
         return Err(ls.error(
             "graph",
             format!(
-                "has degree {}; messages hold at most {MAX_DEGREE} neighbours",
+                "has degree {}; messages hold at most {max_degree} neighbours",
                 graph.max_degree()
             ),
         ));
@@ -158,14 +170,15 @@ fn attack_of(spec: &rundir::scenario::AttackSpec) -> Result<Attack, String> {
 }
 
 impl Plan {
-    /// Validates a scenario and builds its plan. Nothing is created or spawned here.
-    pub fn build(ls: &LoadedScenario) -> Result<Plan, ScenarioError> {
+    /// Validates a scenario, against the model and the `limits` of the transport
+    /// that will run it, and builds its plan. Nothing is created or spawned here.
+    pub fn build(ls: &LoadedScenario, limits: &Limits) -> Result<Plan, ScenarioError> {
         let s = &ls.scenario;
-        protocol::check_swarm_name(&s.name).map_err(|e| ls.error("name", e.to_string()))?;
+        (limits.check_name)(&s.name).map_err(|e| ls.error("name", e))?;
         if s.steps == 0 {
             return Err(ls.error("steps", "must be at least 1"));
         }
-        let graph = build_graph(ls)?;
+        let graph = build_graph(ls, limits.max_degree)?;
         let n_agents = graph.n();
 
         let dim = s.dynamics.a.len();
@@ -345,13 +358,13 @@ impl Plan {
             trigger,
         };
         let mut attacks = Vec::with_capacity(s.attacks.len());
-        if s.attacks.len() > protocol::ATTACK_BUFFER {
+        if s.attacks.len() > limits.max_attacks {
             return Err(ls.error(
                 "attack",
                 format!(
                     "{} attacks; at most {} per scenario",
                     s.attacks.len(),
-                    protocol::ATTACK_BUFFER
+                    limits.max_attacks
                 ),
             ));
         }
@@ -464,7 +477,10 @@ mod tests {
     use std::path::Path;
 
     fn plan(text: &str) -> Result<Plan, ScenarioError> {
-        Plan::build(&parse(Path::new("t.toml"), text.to_string()).unwrap())
+        Plan::build(
+            &parse(Path::new("t.toml"), text.to_string()).unwrap(),
+            &crate::host::LIMITS,
+        )
     }
 
     #[test]

@@ -85,7 +85,11 @@ mod tests {
     /// D(k) of the default scenario (section 6.2) with node 0 attacked at step 40.
     fn run(what: Grounding, steps: u64) -> (Plan, Vec<f64>) {
         let text = NETWORK_SCENARIO.replace("steps = 300", &format!("steps = {steps}"));
-        let plan = Plan::build(&parse(Path::new("t.toml"), text).unwrap()).unwrap();
+        let plan = Plan::build(
+            &parse(Path::new("t.toml"), text).unwrap(),
+            &crate::host::LIMITS,
+        )
+        .unwrap();
         let mut steppers = plan.network.honest_steppers();
         steppers[0].push(Order { at: 40, what });
         let mut d = Vec::new();
@@ -181,7 +185,11 @@ mod tests {
     #[test]
     fn unattacked_schedule_path_is_the_plain_law() {
         let text = NETWORK_SCENARIO.replace("steps = 300", "steps = 50");
-        let plan = Plan::build(&parse(Path::new("t.toml"), text).unwrap()).unwrap();
+        let plan = Plan::build(
+            &parse(Path::new("t.toml"), text).unwrap(),
+            &crate::host::LIMITS,
+        )
+        .unwrap();
         let mut plain = Vec::new();
         simulate(&plan, &mut |_, xs| {
             plain.push(xs.to_vec());

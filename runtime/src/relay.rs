@@ -168,7 +168,11 @@ mod tests {
     use std::path::Path;
 
     fn plan() -> Plan {
-        Plan::build(&parse(Path::new("t.toml"), NETWORK_SCENARIO.to_string()).unwrap()).unwrap()
+        Plan::build(
+            &parse(Path::new("t.toml"), NETWORK_SCENARIO.to_string()).unwrap(),
+            &crate::host::LIMITS,
+        )
+        .unwrap()
     }
 
     fn freeze(nodes: &[usize], at: u64) -> AttackOrder {

@@ -161,7 +161,11 @@ fn watch(plan: &Plan) -> (Vec<Event>, Vec<f64>) {
 fn build(text: &str) -> Option<Plan> {
     // A K that topology cannot design for this class and graph is refused:
     // that case is not a run.
-    Plan::build(&parse(Path::new("t.toml"), text.to_string()).ok()?).ok()
+    Plan::build(
+        &parse(Path::new("t.toml"), text.to_string()).ok()?,
+        &runtime::host::LIMITS,
+    )
+    .ok()
 }
 
 #[test]

@@ -598,7 +598,11 @@ mod tests {
     use std::path::Path;
 
     fn watch(text: &str) -> (Defender, Vec<Event>) {
-        let plan = Plan::build(&parse(Path::new("t.toml"), text.to_string()).unwrap()).unwrap();
+        let plan = Plan::build(
+            &parse(Path::new("t.toml"), text.to_string()).unwrap(),
+            &crate::host::LIMITS,
+        )
+        .unwrap();
         let mut def = Defender::for_plan(&plan);
         let mut events = Vec::new();
         simulate(&plan, &mut |k, xs| {
@@ -719,7 +723,11 @@ mod tests {
             .unwrap_or_else(|| panic!("no disturbed regime: {:?}", def.rates));
         assert_eq!(forced.step, 41);
         // The leaderless radius: what the plan's K gives the network with nobody grounded.
-        let plan = Plan::build(&parse(Path::new("t.toml"), text.clone()).unwrap()).unwrap();
+        let plan = Plan::build(
+            &parse(Path::new("t.toml"), text.clone()).unwrap(),
+            &crate::host::LIMITS,
+        )
+        .unwrap();
         let leaderless = policy::loop_radius(&plan, &plan.law.k[..2], &[]).expect("radius");
         assert_eq!(forced.predicted, leaderless, "{forced:?}");
         assert!(nominal.is_none() || forced.predicted < 1.0);
@@ -794,7 +802,11 @@ mod tests {
     /// `text` run in-process with its scenario's defence acting, as the swarm
     /// runs it: the plan, the defender afterwards, and its events.
     fn defended(text: &str) -> (Plan, Defender, Vec<Event>) {
-        let plan = Plan::build(&parse(Path::new("t.toml"), text.to_string()).unwrap()).unwrap();
+        let plan = Plan::build(
+            &parse(Path::new("t.toml"), text.to_string()).unwrap(),
+            &crate::host::LIMITS,
+        )
+        .unwrap();
         let mut def = Defender::for_plan(&plan);
         let mut events = Vec::new();
         let mut steppers = plan.steppers();
