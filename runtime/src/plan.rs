@@ -169,6 +169,226 @@ fn attack_of(spec: &rundir::scenario::AttackSpec) -> Result<Attack, String> {
     })
 }
 
+/// `[dynamics]` a and b checked: the state dimension, A's rows, and (A, B).
+fn dynamics_of(ls: &LoadedScenario) -> Result<(usize, Vec<State>, Dynamics), ScenarioError> {
+    let s = &ls.scenario;
+    let dim = s.dynamics.a.len();
+    if dim == 0 || dim > MAX_DIM {
+        return Err(ls.error(
+            "dynamics.a",
+            format!("has {dim} rows; the state dimension must be 1..={MAX_DIM}"),
+        ));
+    }
+    let a_rows = rows(ls, "dynamics.a", &s.dynamics.a, dim, dim)?;
+    if s.dynamics.b.len() != dim {
+        return Err(ls.error(
+            "dynamics.b",
+            format!(
+                "has {} entries; B must be {dim}×1 for a {dim}×{dim} A",
+                s.dynamics.b.len()
+            ),
+        ));
+    }
+    finite(ls, "dynamics.b", &s.dynamics.b)?;
+    let a_mat = nalgebra::DMatrix::from_fn(dim, dim, |i, j| a_rows[i][j]);
+    let b_mat = nalgebra::DMatrix::from_column_slice(dim, 1, &s.dynamics.b);
+    let dynamics = Dynamics::new(a_mat, b_mat).map_err(|e| ls.error("dynamics", e.to_string()))?;
+    Ok((dim, a_rows, dynamics))
+}
+
+/// K: the scenario's, checked, or designed by `topology` (for the leaderless
+/// network, or one K for every single grounding under policy robust).
+fn gain_of(
+    ls: &LoadedScenario,
+    graph: &Graph,
+    dynamics: &Dynamics,
+    policy: Policy,
+    dim: usize,
+) -> Result<(Vec<f64>, GainSource), ScenarioError> {
+    let s = &ls.scenario;
+    let gain = match &s.dynamics.k {
+        Some(_) if policy == Policy::Robust => {
+            return Err(ls.error(
+                "dynamics.k",
+                "policy \"robust\" designs the passive K itself: omit k",
+            ));
+        }
+        Some(k) => {
+            if k.len() != dim {
+                return Err(ls.error(
+                    "dynamics.k",
+                    format!("has {} entries; K must be 1×{dim}", k.len()),
+                ));
+            }
+            finite(ls, "dynamics.k", k)?;
+            if s.dynamics.zeta.is_some() {
+                return Err(ls.error("dynamics.zeta", "only applies when k is designed (omit k)"));
+            }
+            (k.clone(), GainSource::Given)
+        }
+        None => {
+            if let Some(z) = s.dynamics.zeta {
+                finite(ls, "dynamics.zeta", &[z])?;
+            }
+            let design = if policy == Policy::Robust {
+                // The passive countermeasure: one K for the leaderless network
+                // and every single grounding, or a refusal with the numbers.
+                synthesis::robust(graph, dynamics, s.dynamics.zeta, Method::Auto)
+                    .map_err(|e| ls.error("defence.policy", format!("robust: {e}")))?
+            } else {
+                synthesis::leaderless(graph, dynamics, s.dynamics.zeta, Method::Auto).map_err(
+                    |e| {
+                        ls.error(
+                            "dynamics.k",
+                            format!("omitted, and no gain can be designed: {e}"),
+                        )
+                    },
+                )?
+            };
+            (design.k, GainSource::Designed)
+        }
+    };
+    Ok(gain)
+}
+
+/// x_i(0): the scenario's states, or a seeded uniform draw around a centre.
+fn initial_states(
+    ls: &LoadedScenario,
+    n_agents: usize,
+    dim: usize,
+) -> Result<Vec<State>, ScenarioError> {
+    let s = &ls.scenario;
+    let centre = match &s.initial.centre {
+        None => vec![0.0; dim],
+        Some(_) if s.initial.states.is_some() => {
+            return Err(ls.error("initial.centre", "centres a random draw: not with states"));
+        }
+        Some(c) if c.len() != dim => {
+            return Err(ls.error(
+                "initial.centre",
+                format!("has {} entries; the state has {dim}", c.len()),
+            ));
+        }
+        Some(c) => {
+            finite(ls, "initial.centre", c)?;
+            c.clone()
+        }
+    };
+    let x0 = match (&s.initial.states, s.initial.seed, s.initial.scale) {
+        (Some(states), None, None) => rows(ls, "initial.states", states, n_agents, dim)?,
+        (None, seed, scale) => {
+            let scale = scale.unwrap_or(1.0);
+            if !(scale.is_finite() && scale >= 0.0) {
+                return Err(ls.error(
+                    "initial.scale",
+                    format!("{scale} is not a finite non-negative number"),
+                ));
+            }
+            let mut rng = topology::rng::Rng::new(seed.unwrap_or(1));
+            (0..n_agents)
+                .map(|_| {
+                    let mut x = [0.0; MAX_DIM];
+                    for (v, c) in x.iter_mut().zip(&centre) {
+                        *v = c + scale * (2.0 * rng.unit() - 1.0);
+                    }
+                    x
+                })
+                .collect()
+        }
+        (Some(_), _, _) => {
+            return Err(ls.error("initial", "give either states or seed/scale, not both"));
+        }
+    };
+    Ok(x0)
+}
+
+/// h_i: the formation's offsets (each difference an equilibrium of A), or none.
+fn formation_offsets(
+    ls: &LoadedScenario,
+    n_agents: usize,
+    dim: usize,
+    a_rows: &[State],
+) -> Result<Vec<State>, ScenarioError> {
+    let s = &ls.scenario;
+    let offsets = match &s.formation {
+        Some(f) => rows(ls, "formation.offsets", &f.offsets, n_agents, dim)?,
+        None => vec![[0.0; MAX_DIM]; n_agents],
+    };
+    // Consensus on x − h needs every difference of offsets to be an
+    // equilibrium of A: (A − I)(h_i − h_j) = 0 (else x_i − h_i cannot stay
+    // equal to x_j − h_j once reached).
+    if s.formation.is_some() {
+        let scale = a_rows.iter().flatten().fold(1.0f64, |m, v| m.max(v.abs()));
+        for (i, h) in offsets.iter().enumerate().skip(1) {
+            let diff: Vec<f64> = (0..dim).map(|c| h[c] - offsets[0][c]).collect();
+            let size = diff.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            let image: Vec<f64> = (0..dim)
+                .map(|r| {
+                    (0..dim)
+                        .map(|c| (a_rows[r][c] - if r == c { 1.0 } else { 0.0 }) * diff[c])
+                        .sum()
+                })
+                .collect();
+            let off = image.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            if off > 1e-12 * scale * size.max(1.0) {
+                return Err(ls.error(
+                    "formation.offsets",
+                    format!(
+                        "row {i}: (A − I)(h_{i} − h_0) = {image:?} ≠ 0, so consensus on x − h is impossible: \
+                         every offset difference must be an equilibrium of A (e.g. a position offset for a double integrator)"
+                    ),
+                ));
+            }
+        }
+    }
+    Ok(offsets)
+}
+
+/// The step law's fixed-size matrices.
+fn law_of(dim: usize, a_rows: &[State], b_col: &[f64], k: &[f64]) -> Law {
+    let mut a = [0.0; MAX_DIM * MAX_DIM];
+    for r in 0..dim {
+        for c in 0..dim {
+            a[r * MAX_DIM + c] = a_rows[r][c];
+        }
+    }
+    let mut b = [0.0; MAX_DIM];
+    b[..dim].copy_from_slice(b_col);
+    let mut kk = [0.0; MAX_DIM];
+    kk[..dim].copy_from_slice(k);
+    Law { dim, a, b, k: kk }
+}
+
+/// The scenario's attacks, each resolved against the network (nodes, neighbours,
+/// sizes), within the transport's limit.
+fn attacks_of(
+    ls: &LoadedScenario,
+    network: &Network,
+    limits: &Limits,
+) -> Result<Vec<Attack>, ScenarioError> {
+    let s = &ls.scenario;
+    let mut attacks = Vec::with_capacity(s.attacks.len());
+    if s.attacks.len() > limits.max_attacks {
+        return Err(ls.error(
+            "attack",
+            format!(
+                "{} attacks; at most {} per scenario",
+                s.attacks.len(),
+                limits.max_attacks
+            ),
+        ));
+    }
+    for (i, spec) in s.attacks.iter().enumerate() {
+        let field = format!("attack[{i}]");
+        let attack = attack_of(spec).map_err(|why| ls.error(&field, why))?;
+        attack
+            .resolve(network.n(), network.graph.max_degree(), &network.law)
+            .map_err(|e| ls.error(&field, e.to_string()))?;
+        attacks.push(attack);
+    }
+    Ok(attacks)
+}
+
 impl Plan {
     /// Validates a scenario, against the model and the `limits` of the transport
     /// that will run it, and builds its plan. Nothing is created or spawned here.
@@ -181,28 +401,7 @@ impl Plan {
         let graph = build_graph(ls, limits.max_degree)?;
         let n_agents = graph.n();
 
-        let dim = s.dynamics.a.len();
-        if dim == 0 || dim > MAX_DIM {
-            return Err(ls.error(
-                "dynamics.a",
-                format!("has {dim} rows; the state dimension must be 1..={MAX_DIM}"),
-            ));
-        }
-        let a_rows = rows(ls, "dynamics.a", &s.dynamics.a, dim, dim)?;
-        if s.dynamics.b.len() != dim {
-            return Err(ls.error(
-                "dynamics.b",
-                format!(
-                    "has {} entries; B must be {dim}×1 for a {dim}×{dim} A",
-                    s.dynamics.b.len()
-                ),
-            ));
-        }
-        finite(ls, "dynamics.b", &s.dynamics.b)?;
-        let a_mat = nalgebra::DMatrix::from_fn(dim, dim, |i, j| a_rows[i][j]);
-        let b_mat = nalgebra::DMatrix::from_column_slice(dim, 1, &s.dynamics.b);
-        let dynamics =
-            Dynamics::new(a_mat, b_mat).map_err(|e| ls.error("dynamics", e.to_string()))?;
+        let (dim, a_rows, dynamics) = dynamics_of(ls)?;
         let policy = s.defence.as_ref().map(|d| d.policy).unwrap_or_default();
         let trigger = Trigger {
             at: s.defence.as_ref().and_then(|d| d.at),
@@ -211,122 +410,9 @@ impl Plan {
         trigger
             .check(policy, s.steps, graph.n())
             .map_err(|(field, why)| ls.error(field, why))?;
-        let (k, gain_source) = match &s.dynamics.k {
-            Some(_) if policy == Policy::Robust => {
-                return Err(ls.error(
-                    "dynamics.k",
-                    "policy \"robust\" designs the passive K itself: omit k",
-                ));
-            }
-            Some(k) => {
-                if k.len() != dim {
-                    return Err(ls.error(
-                        "dynamics.k",
-                        format!("has {} entries; K must be 1×{dim}", k.len()),
-                    ));
-                }
-                finite(ls, "dynamics.k", k)?;
-                if s.dynamics.zeta.is_some() {
-                    return Err(
-                        ls.error("dynamics.zeta", "only applies when k is designed (omit k)")
-                    );
-                }
-                (k.clone(), GainSource::Given)
-            }
-            None => {
-                if let Some(z) = s.dynamics.zeta {
-                    finite(ls, "dynamics.zeta", &[z])?;
-                }
-                let design = if policy == Policy::Robust {
-                    // The passive countermeasure: one K for the leaderless network
-                    // and every single grounding, or a refusal with the numbers.
-                    synthesis::robust(&graph, &dynamics, s.dynamics.zeta, Method::Auto)
-                        .map_err(|e| ls.error("defence.policy", format!("robust: {e}")))?
-                } else {
-                    synthesis::leaderless(&graph, &dynamics, s.dynamics.zeta, Method::Auto)
-                        .map_err(|e| {
-                            ls.error(
-                                "dynamics.k",
-                                format!("omitted, and no gain can be designed: {e}"),
-                            )
-                        })?
-                };
-                (design.k, GainSource::Designed)
-            }
-        };
-
-        let centre = match &s.initial.centre {
-            None => vec![0.0; dim],
-            Some(_) if s.initial.states.is_some() => {
-                return Err(ls.error("initial.centre", "centres a random draw: not with states"));
-            }
-            Some(c) if c.len() != dim => {
-                return Err(ls.error(
-                    "initial.centre",
-                    format!("has {} entries; the state has {dim}", c.len()),
-                ));
-            }
-            Some(c) => {
-                finite(ls, "initial.centre", c)?;
-                c.clone()
-            }
-        };
-        let x0 = match (&s.initial.states, s.initial.seed, s.initial.scale) {
-            (Some(states), None, None) => rows(ls, "initial.states", states, n_agents, dim)?,
-            (None, seed, scale) => {
-                let scale = scale.unwrap_or(1.0);
-                if !(scale.is_finite() && scale >= 0.0) {
-                    return Err(ls.error(
-                        "initial.scale",
-                        format!("{scale} is not a finite non-negative number"),
-                    ));
-                }
-                let mut rng = topology::rng::Rng::new(seed.unwrap_or(1));
-                (0..n_agents)
-                    .map(|_| {
-                        let mut x = [0.0; MAX_DIM];
-                        for (v, c) in x.iter_mut().zip(&centre) {
-                            *v = c + scale * (2.0 * rng.unit() - 1.0);
-                        }
-                        x
-                    })
-                    .collect()
-            }
-            (Some(_), _, _) => {
-                return Err(ls.error("initial", "give either states or seed/scale, not both"));
-            }
-        };
-        let offsets = match &s.formation {
-            Some(f) => rows(ls, "formation.offsets", &f.offsets, n_agents, dim)?,
-            None => vec![[0.0; MAX_DIM]; n_agents],
-        };
-        // Consensus on x − h needs every difference of offsets to be an
-        // equilibrium of A: (A − I)(h_i − h_j) = 0 (else x_i − h_i cannot stay
-        // equal to x_j − h_j once reached).
-        if s.formation.is_some() {
-            let scale = a_rows.iter().flatten().fold(1.0f64, |m, v| m.max(v.abs()));
-            for (i, h) in offsets.iter().enumerate().skip(1) {
-                let diff: Vec<f64> = (0..dim).map(|c| h[c] - offsets[0][c]).collect();
-                let size = diff.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-                let image: Vec<f64> = (0..dim)
-                    .map(|r| {
-                        (0..dim)
-                            .map(|c| (a_rows[r][c] - if r == c { 1.0 } else { 0.0 }) * diff[c])
-                            .sum()
-                    })
-                    .collect();
-                let off = image.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-                if off > 1e-12 * scale * size.max(1.0) {
-                    return Err(ls.error(
-                        "formation.offsets",
-                        format!(
-                            "row {i}: (A − I)(h_{i} − h_0) = {image:?} ≠ 0, so consensus on x − h is impossible: \
-                             every offset difference must be an equilibrium of A (e.g. a position offset for a double integrator)"
-                        ),
-                    ));
-                }
-            }
-        }
+        let (k, gain_source) = gain_of(ls, &graph, &dynamics, policy, dim)?;
+        let x0 = initial_states(ls, n_agents, dim)?;
+        let offsets = formation_offsets(ls, n_agents, dim, &a_rows)?;
         if let Some(names) = s.plot.as_ref().and_then(|p| p.states.as_ref())
             && names.len() != dim
         {
@@ -336,46 +422,19 @@ impl Plan {
             ));
         }
 
-        let mut a = [0.0; MAX_DIM * MAX_DIM];
-        for r in 0..dim {
-            for c in 0..dim {
-                a[r * MAX_DIM + c] = a_rows[r][c];
-            }
-        }
-        let mut b = [0.0; MAX_DIM];
-        b[..dim].copy_from_slice(&s.dynamics.b);
-        let mut kk = [0.0; MAX_DIM];
-        kk[..dim].copy_from_slice(&k);
+        let law = law_of(dim, &a_rows, &s.dynamics.b, &k);
         let network = Network {
             name: s.name.clone(),
             steps: s.steps,
             graph,
-            law: Law { dim, a, b, k: kk },
+            law,
             gain_source,
             x0,
             offsets,
             policy,
             trigger,
         };
-        let mut attacks = Vec::with_capacity(s.attacks.len());
-        if s.attacks.len() > limits.max_attacks {
-            return Err(ls.error(
-                "attack",
-                format!(
-                    "{} attacks; at most {} per scenario",
-                    s.attacks.len(),
-                    limits.max_attacks
-                ),
-            ));
-        }
-        for (i, spec) in s.attacks.iter().enumerate() {
-            let field = format!("attack[{i}]");
-            let attack = attack_of(spec).map_err(|why| ls.error(&field, why))?;
-            attack
-                .resolve(network.n(), network.graph.max_degree(), &network.law)
-                .map_err(|e| ls.error(&field, e.to_string()))?;
-            attacks.push(attack);
-        }
+        let attacks = attacks_of(ls, &network, limits)?;
         Ok(Plan { network, attacks })
     }
 

@@ -408,6 +408,18 @@ pub fn render(run: &RunData, a: &Analysis) -> String {
         verdict_text(s)
     );
 
+    network_section(&mut t, a);
+    events_section(&mut t, run);
+    rates_section(&mut t, s);
+    paper_section(&mut t, run, a);
+    settling_section(&mut t, run);
+    reproduce(&mut t, run);
+    figures_section(&mut t);
+    t
+}
+
+/// The network's spectra, the dynamics' instability and the gain, as a table.
+fn network_section(t: &mut String, a: &Analysis) {
     let _ = writeln!(t, "## The network and the gain\n");
     let _ = writeln!(t, "| quantity | value |\n|---|---|");
     let l = &a.laplacian;
@@ -455,9 +467,25 @@ pub fn render(run: &RunData, a: &Analysis) -> String {
             let _ = writeln!(t, "| ρ̄ on the grounded loop | {} |", f6(r));
         }
     }
+}
 
+/// Every event in step order: attacks, disturbances, identifications, the alarm,
+/// each countermeasure with its numbers.
+fn events_section(t: &mut String, run: &RunData) {
     let _ = writeln!(t, "\n## Events\n");
     let _ = writeln!(t, "| step | event | details |\n|---|---|---|");
+    let rows = event_rows(run);
+    if rows.is_empty() {
+        let _ = writeln!(t, "| – | none | |");
+    }
+    for (k, e, d) in rows {
+        let _ = writeln!(t, "| {k} | {e} | {d} |");
+    }
+}
+
+/// The events table's rows (step, event, details), in step order.
+fn event_rows(run: &RunData) -> Vec<(u64, String, String)> {
+    let s = &run.summary;
     let mut rows: Vec<(u64, String, String)> = Vec::new();
     for m in &run.markers {
         match m.kind {
@@ -549,13 +577,11 @@ pub fn render(run: &RunData, a: &Analysis) -> String {
         }
     }
     rows.sort_by_key(|r| r.0);
-    if rows.is_empty() {
-        let _ = writeln!(t, "| – | none | |");
-    }
-    for (k, e, d) in rows {
-        let _ = writeln!(t, "| {k} | {e} | {d} |");
-    }
+    rows
+}
 
+/// The measured rates of the disagreement after each event, beside the predicted.
+fn rates_section(t: &mut String, s: &Summary) {
     if !s.rates.is_empty() {
         let _ = writeln!(t, "\n## Rates of the disagreement\n");
         let _ = writeln!(
@@ -592,7 +618,11 @@ pub fn render(run: &RunData, a: &Analysis) -> String {
             );
         }
     }
+}
 
+/// The paper's numbers beside this run's, when the scenario cites a section.
+fn paper_section(t: &mut String, run: &RunData, a: &Analysis) {
+    let s = &run.summary;
     if let Some(p) = &run.scenario.paper {
         let _ = writeln!(t, "\n## Against the paper (section {})\n", p.section);
         let _ = writeln!(
@@ -651,7 +681,11 @@ pub fn render(run: &RunData, a: &Analysis) -> String {
             let _ = writeln!(t, "\n{note}");
         }
     }
+}
 
+/// The settling time of each component, and of the slowest mode.
+fn settling_section(t: &mut String, run: &RunData) {
+    let s = &run.summary;
     let from = settling_from(run);
     let _ = writeln!(
         t,
@@ -677,7 +711,10 @@ pub fn render(run: &RunData, a: &Analysis) -> String {
             SETTLING_BAND
         );
     }
-    reproduce(&mut t, run);
+}
+
+/// Links to the figures.
+fn figures_section(t: &mut String) {
     let _ = writeln!(t, "\n## Figures\n");
     let [states, disagreement, network] = rundir::files::FIGURES;
     for (f, what) in [
@@ -693,7 +730,6 @@ pub fn render(run: &RunData, a: &Analysis) -> String {
     ] {
         let _ = writeln!(t, "- {what}: [{f}.svg]({f}.svg)\n\n  ![{f}]({f}.png)");
     }
-    t
 }
 
 /// The summary as `coordinator run` and `simulate` print it: one line, then one

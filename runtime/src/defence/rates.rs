@@ -189,61 +189,7 @@ pub fn fit_modes(
             "every agent is a leader: nothing follows".into(),
         ));
     }
-    // The followers' deviation from the first leader (all leaders share its
-    // state when they move), or from the mean.
-    let signal = |k: usize| -> Result<Vec<f64>, NoModes> {
-        let e = w.at(k);
-        let base: &[f64] = match leaders.first() {
-            Some(&l) => &e[l * dim..(l + 1) * dim],
-            None => &[0.0; law::MAX_DIM][..dim],
-        };
-        if !still {
-            let scale = trace.norm.get(k).copied().unwrap_or(0.0);
-            for &l in leaders.iter().skip(1) {
-                let apart = (0..dim)
-                    .map(|c| (e[l * dim + c] - base[c]).powi(2))
-                    .sum::<f64>()
-                    .sqrt();
-                if apart > SHARED * scale.max(f64::MIN_POSITIVE) {
-                    return Err(NoModes::Nonlinear(format!(
-                        "leaders {} and {l} move on different trajectories (step {k}): they \
-                         drive the followers from outside",
-                        leaders[0]
-                    )));
-                }
-            }
-        }
-        Ok(followers
-            .iter()
-            .flat_map(|&v| (0..dim).map(move |c| e[v * dim + c] - base[c]))
-            .collect())
-    };
-    // Per step, the signal as a followers × n matrix (row-major).
-    let mut steps: Vec<DMatrix<f64>> = Vec::with_capacity(to + 1 - from);
-    let mut previous = if increments {
-        Some(signal(from - 1)?)
-    } else {
-        None
-    };
-    let mut last = from;
-    for k in from..=to {
-        let now = signal(k)?;
-        let v: Vec<f64> = match &previous {
-            Some(p) => now.iter().zip(p).map(|(a, b)| a - b).collect(),
-            None => now.clone(),
-        };
-        let size = v.iter().map(|x| x * x).sum::<f64>().sqrt();
-        let norm = trace.norm.get(k).copied().unwrap_or(0.0);
-        // At or below the floor, NaN or ∞: past what the fit may use.
-        if !size.is_finite() || size <= ROUND_OFF * norm.max(f64::MIN_POSITIVE) {
-            break;
-        }
-        steps.push(DMatrix::from_row_slice(followers.len(), dim, &v));
-        last = k;
-        if increments {
-            previous = Some(now);
-        }
-    }
+    let (steps, last) = followers_series(w, trace, kind, &followers, dim, (from, to), still)?;
     if steps.len() <= RATE_FIT_MIN {
         return Err(NoModes::Short(format!(
             "the deviation reached the round-off floor ({ROUND_OFF:e}·‖x‖) {} steps into the window",
@@ -338,6 +284,80 @@ pub fn fit_modes(
         series,
         excited,
     })
+}
+
+/// The followers' deviation over steps `from..=to` of the window, each step as
+/// a followers × dim matrix, up to the last step above the round-off floor (that
+/// step is returned too): from the first leader's state (all leaders share it
+/// when they move; Nonlinear when they part), or from 0 without leaders — or its
+/// increments, when the leaders stood `still` or listening agents are forced.
+fn followers_series(
+    w: &Window,
+    trace: &Trace,
+    kind: &RegimeKind,
+    followers: &[usize],
+    dim: usize,
+    (from, to): (usize, usize),
+    still: bool,
+) -> Result<(Vec<DMatrix<f64>>, usize), NoModes> {
+    let leaders = &kind.leaders;
+    let increments = still || kind.forced;
+    // The followers' deviation from the first leader (all leaders share its
+    // state when they move), or from the mean.
+    let signal = |k: usize| -> Result<Vec<f64>, NoModes> {
+        let e = w.at(k);
+        let base: &[f64] = match leaders.first() {
+            Some(&l) => &e[l * dim..(l + 1) * dim],
+            None => &[0.0; law::MAX_DIM][..dim],
+        };
+        if !still {
+            let scale = trace.norm.get(k).copied().unwrap_or(0.0);
+            for &l in leaders.iter().skip(1) {
+                let apart = (0..dim)
+                    .map(|c| (e[l * dim + c] - base[c]).powi(2))
+                    .sum::<f64>()
+                    .sqrt();
+                if apart > SHARED * scale.max(f64::MIN_POSITIVE) {
+                    return Err(NoModes::Nonlinear(format!(
+                        "leaders {} and {l} move on different trajectories (step {k}): they \
+                         drive the followers from outside",
+                        leaders[0]
+                    )));
+                }
+            }
+        }
+        Ok(followers
+            .iter()
+            .flat_map(|&v| (0..dim).map(move |c| e[v * dim + c] - base[c]))
+            .collect())
+    };
+    // Per step, the signal as a followers × n matrix (row-major).
+    let mut steps: Vec<DMatrix<f64>> = Vec::with_capacity(to + 1 - from);
+    let mut previous = if increments {
+        Some(signal(from - 1)?)
+    } else {
+        None
+    };
+    let mut last = from;
+    for k in from..=to {
+        let now = signal(k)?;
+        let v: Vec<f64> = match &previous {
+            Some(p) => now.iter().zip(p).map(|(a, b)| a - b).collect(),
+            None => now.clone(),
+        };
+        let size = v.iter().map(|x| x * x).sum::<f64>().sqrt();
+        let norm = trace.norm.get(k).copied().unwrap_or(0.0);
+        // At or below the floor, NaN or ∞: past what the fit may use.
+        if !size.is_finite() || size <= ROUND_OFF * norm.max(f64::MIN_POSITIVE) {
+            break;
+        }
+        steps.push(DMatrix::from_row_slice(followers.len(), dim, &v));
+        last = k;
+        if increments {
+            previous = Some(now);
+        }
+    }
+    Ok((steps, last))
 }
 
 /// How much faster than the slowest predicted mode the modes a run carried
