@@ -952,11 +952,19 @@ fn a_defence_outliving_its_attack_is_undone_bit_equal_to_the_reference() {
     let s = summary(&ts.out("run"));
     let last = s.rates.last().expect("rates");
     assert_eq!(last.after, RateAfter::Rejoined);
+    // The relay is exact from its first step, so at the rejoin the deviation
+    // may already sit at round-off beside the grown ‖x‖: no fit then, and the
+    // note says why.
     let floor = last
         .note
         .as_deref()
-        .is_some_and(|n| n.contains("round-off floor"));
+        .is_some_and(|n| n.contains("round-off floor") || n.contains("no graph mode stayed above"));
     assert!(last.measured.is_some_and(|m| m < 1.0) || floor, "{last:?}");
+    assert!(
+        matches!(s.verdict, Some(Verdict::Consensus { .. })),
+        "{:?}",
+        s.verdict
+    );
     ts.assert_clean();
 }
 

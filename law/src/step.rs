@@ -54,6 +54,31 @@ impl Law {
     pub fn advance(&self, x: &State, u: f64) -> State {
         affine(&self.a, &self.b, x, u, self.dim)
     }
+
+    /// A bound, component by component, on how far [`Law::advance`]`(x, u)`
+    /// as computed can be from A x + B u in exact arithmetic: each component is
+    /// a sum of dim + 1 products, so its error is at most γ_{dim+1} (Σ_c |a_rc|
+    /// |x_c| + |b_r| |u|), γ_m = m·u/(1 − m·u) with u = 2⁻⁵³ the unit round-off
+    /// (Higham, *Accuracy and Stability of Numerical Algorithms*, §3.1). What
+    /// two evaluations at the same x can differ by beyond B·(their inputs'
+    /// difference) is at most the sum of their bounds.
+    pub fn advance_error(&self, x: &State, u: f64) -> State {
+        let n = self.dim;
+        let unit = f64::EPSILON / 2.0;
+        let m = (n + 1) as f64;
+        let gamma = m * unit / (1.0 - m * unit);
+        let mut out = [0.0f64; MAX_DIM];
+        for r in 0..n {
+            let mut acc = 0.0;
+            for c in 0..n {
+                acc += (self.a[r * MAX_DIM + c] * x[c]).abs();
+            }
+            // The bound itself rounded up a little (it is computed in floating
+            // point too).
+            out[r] = gamma * (acc + (self.b[r] * u).abs()) * (1.0 + 4.0 * f64::EPSILON);
+        }
+        out
+    }
 }
 
 /// One consensus step of agent i: eqs. (1), (2).
@@ -112,6 +137,61 @@ pub(crate) mod tests {
         let mut x = [0.0; MAX_DIM];
         x[..v.len()].copy_from_slice(v);
         x
+    }
+
+    /// Σ a_i b_i to about 2⁻¹⁰⁶ relative: error-free products (fused
+    /// multiply-add) and sums (Knuth's TwoSum), carried in two doubles.
+    fn exact_dot(terms: &[(f64, f64)]) -> f64 {
+        let (mut hi, mut lo) = (0.0f64, 0.0f64);
+        for &(a, b) in terms {
+            let p = a * b;
+            let pe = a.mul_add(b, -p);
+            let s = hi + p;
+            let bb = s - hi;
+            let se = (hi - (s - bb)) + (p - bb);
+            hi = s;
+            lo += se + pe;
+        }
+        hi + lo
+    }
+
+    #[test]
+    fn the_advance_error_bounds_the_round_off_at_every_scale() {
+        // Seeded states from 1 to 10¹⁸, with inputs small beside them and large.
+        let mut seed = 0x2545_F491_4F6C_DD1Du64;
+        let mut unit = || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        };
+        let law = law_with(1.07, [0.0476, 0.2036]);
+        let mut tight = 0.0f64;
+        for case in 0..20_000 {
+            let scale = 10f64.powi(case % 19);
+            let x = s(&[scale * unit(), scale * 1e-3 * unit()]);
+            let u = unit() * 10f64.powi(case % 7 - 3);
+            let got = law.advance(&x, u);
+            let bound = law.advance_error(&x, u);
+            for r in 0..2 {
+                let terms: Vec<(f64, f64)> = (0..2)
+                    .map(|c| (law.a[r * MAX_DIM + c], x[c]))
+                    .chain(std::iter::once((law.b[r], u)))
+                    .collect();
+                let err = (got[r] - exact_dot(&terms)).abs();
+                assert!(
+                    err <= bound[r],
+                    "x = {x:?}, u = {u}, row {r}: {err} > {}",
+                    bound[r]
+                );
+                if bound[r] > 0.0 {
+                    tight = tight.max(err / bound[r]);
+                }
+            }
+        }
+        // Not a bound so loose it says nothing: the worst case comes within a
+        // factor of ten of it.
+        assert!(tight > 0.1, "the worst error was {tight} of its bound");
     }
 
     #[test]

@@ -141,9 +141,22 @@ impl AgentStepper {
         self.schedule.push(order);
     }
 
+    /// The consensus input u_i the law computes from x_i = `x` and the
+    /// neighbours' states from `state_of`, summed as [`AgentStepper::step`] sums
+    /// them under the gain in force: the same bits.
+    pub fn law_input<'a>(&self, x: &State, state_of: impl Fn(Neighbor) -> &'a State) -> f64 {
+        let nb = self
+            .neighbors
+            .iter()
+            .zip(&self.neighbor_h)
+            .enumerate()
+            .map(|(slot, (&id, h))| (state_of(Neighbor { slot, id }), h));
+        self.law.input(x, &self.h, nb)
+    }
+
     /// x_i(k+1) from x_i(k) = `x` under `control`: switch to the control's gain on
     /// a new epoch, take the mode from the schedule, follow the relay if the
-    /// defender grounds this agent, and apply the law with the neighbours'
+    /// defender grounds this agent and no attack holds it, and apply the law with the neighbours'
     /// step-k states from `state_of`, summed in ascending id order.
     pub fn step<'a>(
         &mut self,
@@ -157,8 +170,11 @@ impl AgentStepper {
             self.law.k = control.gain;
         }
         let mut mode = self.schedule.mode_at(&self.law, k, x);
-        if control.grounded.contains(self.id) {
-            // Grounded by the defender (countermeasure 2b): follow the leader.
+        if control.grounded.contains(self.id) && matches!(mode, Mode::Law) {
+            // Grounded by the defender (countermeasure 2b): follow the leader —
+            // unless an attack holds the agent, which then acts as it would
+            // anywhere (an attacker that seizes an agent is not stopped by the
+            // coordinator's relay; the defender sees it leave the relay at once).
             mode = Mode::Freeze { c: control.relay };
         }
         let nb = self
@@ -221,7 +237,7 @@ mod tests {
     }
 
     #[test]
-    fn a_new_epoch_switches_the_gain_and_the_relay_overrides_the_law() {
+    fn a_new_epoch_switches_the_gain_and_the_relay_overrides_the_law_not_an_attack() {
         let (mut st, xs, hs) = middle();
         let mut control = Control::INITIAL;
         control.gain_epoch = 1;
@@ -237,19 +253,19 @@ mod tests {
         );
         assert_eq!(got, want);
         assert_eq!((st.gain_epoch(), st.law().k), (1, control.gain));
-        // Grounded by the defender: the relay, whatever the law or the schedule says.
+        // Grounded by the defender: the relay, where the agent would follow the law.
+        control.grounded = AgentSet::from_ids(&[1]).unwrap();
+        control.relay = s(&[9.0, -9.0]);
+        assert_eq!(st.step(6, &xs[1], &control, |n| &xs[n.id]), control.relay);
+        // An attack on the grounded agent takes it over: the attack's law, not
+        // the relay (the defender then sees it leave the relay).
         st.push(Order {
-            at: 0,
+            at: 7,
             what: Grounding::Hijack {
                 k1: s(&[1.0, 1.0]),
                 c1: 3.0,
             },
         });
-        control.grounded = AgentSet::from_ids(&[1]).unwrap();
-        control.relay = s(&[9.0, -9.0]);
-        assert_eq!(st.step(6, &xs[1], &control, |n| &xs[n.id]), control.relay);
-        // Released by the defender: the schedule's hijack is in force.
-        control.grounded = AgentSet::EMPTY;
         let hijacked = st.step(7, &xs[1], &control, |n| &xs[n.id]);
         let want = step_mode(
             &switched,
@@ -261,6 +277,11 @@ mod tests {
             &hs[1],
             std::iter::empty(),
         );
+        assert_eq!(hijacked, want);
+        assert_ne!(hijacked, control.relay);
+        // Released by the defender: the hijack still in force.
+        control.grounded = AgentSet::EMPTY;
+        assert_eq!(st.step(8, &xs[1], &control, |n| &xs[n.id]), want);
         assert_eq!(hijacked, want);
     }
 

@@ -99,6 +99,10 @@ pub struct DefenceSpec {
     pub at: Option<u64>,
     /// ground-more: ground exactly this many more nodes.
     pub add: Option<usize>,
+    /// redesign and ground-more: the ζ of the gains designed at run time
+    /// (absent: the midpoint of the admissible range, searched outwards when it
+    /// certifies none).
+    pub zeta: Option<f64>,
 }
 
 /// `[[attack]]`: the targets, the first step, and the mode with its parameters,

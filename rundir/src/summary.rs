@@ -103,7 +103,8 @@ pub struct Summary {
     /// (see [`crate::rates`]).
     #[serde(default)]
     pub rates: Vec<Rate>,
-    /// After a countermeasure: whether the run ends in consensus ([`Verdict::Consensus`]).
+    /// After a countermeasure: whether the run ends in consensus ([`Verdict::Consensus`]);
+    /// absent while that is not known ([`Verdict::Undetermined`]).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub recovered: Option<bool>,
     /// What the run's end says about consensus, from the theory and the data:
@@ -172,18 +173,19 @@ pub struct AppliedAttack {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "verdict", rename_all = "kebab-case", deny_unknown_fields)]
 pub enum Verdict {
-    /// ρ < 1 and D fell a millionfold in the last regime (absolutely, or
-    /// relative to ‖x‖ on a growing common trajectory): the
+    /// ρ < 1, the followers' limit is agreement (or the leaders move), and D
+    /// fell a millionfold in the last regime (absolutely, or relative to ‖x‖ on
+    /// a growing common trajectory) or to the round-off floor: the
     /// agents agree (a leader's followers reach its state when A fixes it, e.g.
     /// a state of 0; a leader that keeps its own dynamics is tracked).
     Consensus {
         /// ρ of the last regime.
         radius: f64,
     },
-    /// ρ < 1 and the followers came to rest, but apart (what they still have to
-    /// travel is under 10⁻³ of D): the leaders hold them at a fixed point that
-    /// is not agreement (a frozen state c with (A − I)c ≠ 0). D settles at
-    /// `disagreement`.
+    /// ρ < 1 and the leaders stand still at a state A does not fix ((A − I)c ≠
+    /// 0): the model's limit of the followers is a fixed point apart, D* above
+    /// what the arithmetic can tell from zero at that scale, and the followers
+    /// are within 10⁻³·D* of it. D settles at `disagreement`.
     Held {
         /// ρ of the last regime.
         radius: f64,
@@ -193,11 +195,13 @@ pub enum Verdict {
         #[serde(default, skip_serializing_if = "Option::is_none")]
         at_alarm: Option<f64>,
     },
-    /// ρ ≥ 1: the last regime cannot reach consensus.
+    /// ρ ≥ 1 − 10⁻⁹ (the alarm's threshold: round-off in ρ itself): the last
+    /// regime cannot reach consensus.
     Diverging {
         /// ρ of the last regime.
         radius: f64,
-        /// Whether D grew over the last steps (it may not yet have, from a
+        /// Whether D grows: its envelope over the regime's last quarter (up to
+        /// 200 steps) above that over its first (it may not yet, from a
         /// converged start).
         growing: bool,
     },
@@ -490,4 +494,7 @@ pub struct PlanFacts {
     pub steps: u64,
     /// When (and for ground-more how many) the defender acts.
     pub trigger: Trigger,
+    /// The ζ of the defender's designs, when the scenario fixes it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub defence_zeta: Option<f64>,
 }

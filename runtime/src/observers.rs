@@ -209,7 +209,7 @@ impl<'n> Observers<'n> {
         self.defender.measure_rates(self.network);
         let mut s = planned_summary(plan, ending.mode, run_dir);
         let def = &self.defender;
-        let verdict = def.conclude();
+        let verdict = def.conclude(self.network);
         let (steps, d, m) = self.last.unwrap_or((0, f64::NAN, f64::NAN));
         s.steps_completed = steps;
         s.final_disagreement = d;
@@ -232,8 +232,10 @@ impl<'n> Observers<'n> {
         s.countermeasures = def.decisions.clone();
         s.rates = def.rates.clone();
         // One verdict for everything that says how the run ended.
-        s.recovered = (!def.countermeasure_steps.is_empty())
-            .then_some(matches!(verdict, Some(Verdict::Consensus { .. })));
+        // Not known while the verdict is not (the run ended first).
+        s.recovered = (!def.countermeasure_steps.is_empty()
+            && !matches!(verdict, Some(Verdict::Undetermined { .. })))
+        .then_some(matches!(verdict, Some(Verdict::Consensus { .. })));
         s.verdict = verdict;
         s.outcome = ending.outcome;
         s.error = ending.error;

@@ -44,6 +44,8 @@ pub struct Network {
     pub policy: Policy,
     /// When (and for ground-more how many) the defender acts.
     pub trigger: Trigger,
+    /// The ζ of the gains the defender designs (None: searched).
+    pub defence_zeta: Option<f64>,
 }
 
 /// What the swarm runs: the network and the scenario's attacks. A plan reads as
@@ -410,6 +412,29 @@ impl Plan {
         trigger
             .check(policy, s.steps, graph.n())
             .map_err(|(field, why)| ls.error(field, why))?;
+        let defence_zeta = s.defence.as_ref().and_then(|d| d.zeta);
+        if let Some(z) = defence_zeta {
+            if !matches!(policy, Policy::Redesign | Policy::GroundMore) {
+                return Err(ls.error(
+                    "defence.zeta",
+                    format!(
+                        "policy {} designs no gain at run time{}",
+                        policy.name(),
+                        if policy == Policy::Robust {
+                            " (the robust K's ζ is dynamics.zeta)"
+                        } else {
+                            ""
+                        }
+                    ),
+                ));
+            }
+            if !(z.is_finite() && z > 0.0 && z <= 1.0) {
+                return Err(ls.error(
+                    "defence.zeta",
+                    format!("{z} is not in (0, 1]: ζ lies in [(1−ρ)/(1+ρ), 1/M(A))"),
+                ));
+            }
+        }
         let (k, gain_source) = gain_of(ls, &graph, &dynamics, policy, dim)?;
         let x0 = initial_states(ls, n_agents, dim)?;
         let offsets = formation_offsets(ls, n_agents, dim, &a_rows)?;
@@ -433,6 +458,7 @@ impl Plan {
             offsets,
             policy,
             trigger,
+            defence_zeta,
         };
         let attacks = attacks_of(ls, &network, limits)?;
         Ok(Plan { network, attacks })
@@ -508,6 +534,7 @@ impl Network {
             gain_source: self.gain_source,
             policy: self.policy,
             trigger: self.trigger,
+            defence_zeta: self.defence_zeta,
         }
     }
 

@@ -249,7 +249,11 @@ pub fn analyze(g: &Graph, opts: &AnalyzeOptions) -> Result<Analysis> {
             Some(k) => (Some(k.clone()), "given", None),
             None => match synthesis::leaderless_for(&full, d, opts.zeta) {
                 Ok(des) => (Some(d.gain(&des.k)?), "designed", Some(des)),
-                Err(e @ (Error::NotConsensusable { .. } | Error::MariFailed { .. })) => {
+                Err(
+                    e @ (Error::NotConsensusable { .. }
+                    | Error::MariFailed { .. }
+                    | Error::NoZetaCertifies { .. }),
+                ) => {
                     out.gain_error = Some(e.to_string());
                     (None, "designed", None)
                 }
@@ -276,12 +280,17 @@ pub fn analyze(g: &Graph, opts: &AnalyzeOptions) -> Result<Analysis> {
             .target
             .or(opts.dynamics.as_ref().map(Dynamics::unstable_product));
         if let Some(target) = target {
-            let dynamics = opts.dynamics.as_ref().map(|d| (d, current_k.as_ref()));
+            let gains = opts.dynamics.as_ref().map(|d| countermeasure::Gains {
+                dynamics: d,
+                current: current_k.as_ref(),
+                // The leaderless ζ need not be admissible for a grounded set.
+                zeta: None,
+            });
             out.countermeasure = Some(countermeasure::ground_more(
                 g,
                 set,
                 target,
-                dynamics,
+                gains,
                 opts.method,
                 0,
                 opts.max_added,

@@ -153,7 +153,11 @@ pub fn countermeasure(
         g,
         set,
         target,
-        Some((d, k.as_ref())),
+        Some(countermeasure::Gains {
+            dynamics: d,
+            current: k.as_ref(),
+            zeta: None,
+        }),
         method,
         min_added,
         max_added.max(min_added),

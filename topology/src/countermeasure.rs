@@ -62,6 +62,19 @@ pub struct Countermeasure {
     pub redesign_failed: Option<String>,
 }
 
+/// What ground-more checks gains with: the dynamics, the gain in force (if
+/// any) and the ζ a design for the grounded set must use (None: searched, as
+/// [`synthesis::ZETA_SEARCH`] does).
+#[derive(Debug, Clone, Copy)]
+pub struct Gains<'a> {
+    /// (A, B).
+    pub dynamics: &'a Dynamics,
+    /// The gain in force, if any.
+    pub current: Option<&'a DMatrix<f64>>,
+    /// The ζ of a design.
+    pub zeta: Option<f64>,
+}
+
 /// Grows `initial` greedily until `target` < δ̄(S) and at least `min_added` nodes
 /// are added, adding at most `max_added` (`min_added` = `max_added` = m grounds
 /// exactly m more: the paper's "two more nodes" converge faster than one). With
@@ -73,7 +86,7 @@ pub fn ground_more(
     g: &Graph,
     initial: &GroundSet,
     target: f64,
-    dynamics: Option<(&Dynamics, Option<&DMatrix<f64>>)>,
+    gains: Option<Gains<'_>>,
     method: Method,
     min_added: usize,
     max_added: usize,
@@ -104,17 +117,23 @@ pub fn ground_more(
     // With dynamics, δ̄ > M(A) is necessary, not enough: at a thin margin no
     // gain may be certified. Keep adding (within the budget) until the gain in
     // use stabilises the grounded loop or one can be designed for it.
+    // A design that suffices is preferred to grounding another node.
     let gain_exists = |set: &GroundSet, spec: &Spectrum| -> Result<bool> {
-        let Some((dynamics, k)) = dynamics else {
+        let Some(Gains {
+            dynamics,
+            current,
+            zeta,
+        }) = gains
+        else {
             return Ok(true);
         };
-        if let Some(k) = k {
+        if let Some(k) = current {
             let modes = full_modes(g, set, spec, method)?;
             if synthesis::loop_radius(dynamics, k, &modes, false).radius < 1.0 {
                 return Ok(true);
             }
         }
-        Ok(synthesis::grounded_for(spec, set, dynamics, None).is_ok())
+        Ok(synthesis::grounded_for(spec, set, dynamics, zeta).is_ok())
     };
     loop {
         let enough = added.len() >= min_added && consensus::consensusable(target, spec.delta());
@@ -147,8 +166,13 @@ pub fn ground_more(
         redesigned: None,
         redesign_failed: None,
     };
-    if let Some((dynamics, k)) = dynamics {
-        let needs_design = match k {
+    if let Some(Gains {
+        dynamics,
+        current,
+        zeta,
+    }) = gains
+    {
+        let needs_design = match current {
             Some(k) => {
                 let r = synthesis::loop_radius(
                     dynamics,
@@ -163,7 +187,7 @@ pub fn ground_more(
             None => true,
         };
         if needs_design && achieved {
-            match synthesis::grounded_for(&spec, &set, dynamics, None) {
+            match synthesis::grounded_for(&spec, &set, dynamics, zeta) {
                 Ok(d) => cm.redesigned = Some(d),
                 Err(e) => cm.redesign_failed = Some(e.to_string()),
             }
@@ -301,7 +325,12 @@ mod tests {
             synthesis::grounded_for(&spec1, &set1, &dynamics, None).is_err(),
             "the margin is not thin enough to test anything"
         );
-        let cm = ground_more(&g, &s0, m, Some((&dynamics, None)), Method::Dense, 0, 8).unwrap();
+        let gains = Gains {
+            dynamics: &dynamics,
+            current: None,
+            zeta: None,
+        };
+        let cm = ground_more(&g, &s0, m, Some(gains), Method::Dense, 0, 8).unwrap();
         assert!(cm.added.len() >= 2, "{:?}", cm.added);
         assert_eq!(cm.added[0], one.added[0]);
         let design = cm.redesigned.expect("a gain for the final set");

@@ -134,6 +134,23 @@ pub enum Error {
         /// 1/M(A).
         inv_m: f64,
     },
+    /// Occurs when no ζ of the admissible range certifies a gain: the search
+    /// from the midpoint outwards ([`crate::synthesis::ZETA_SEARCH`]) found none.
+    #[error(
+        "no ζ certifies a gain for {what}: {tried} tried from the midpoint of [{lo:.6}, {hi:.6}) outwards; the last: {last}"
+    )]
+    NoZetaCertifies {
+        /// What the gain was for.
+        what: String,
+        /// How many ζ were tried.
+        tried: usize,
+        /// The range's lower end (1−ρ)/(1+ρ).
+        lo: f64,
+        /// Its upper end 1/M(A).
+        hi: f64,
+        /// Why the last one failed.
+        last: String,
+    },
     /// Occurs when a designed gain fails its own verification (should not happen; reported, not hidden).
     #[error("designed K does not stabilise λ = {lambda}: ρ(A − λBK) = {rho}")]
     VerificationFailed {
@@ -181,6 +198,7 @@ impl Error {
             self,
             Error::NotConsensusable { .. }
                 | Error::MariFailed { .. }
+                | Error::NoZetaCertifies { .. }
                 | Error::VerificationFailed { .. }
                 | Error::NoConvergence { .. }
                 | Error::GenerationFailed { .. }

@@ -205,7 +205,8 @@ struct DesignArgs {
     /// One K for the leaderless network and every single grounding.
     #[arg(long)]
     robust: bool,
-    /// ζ (default: the midpoint of the admissible interval).
+    /// ζ (default: the midpoint of the admissible interval, or, when it certifies
+    /// no gain, the first of a search from there towards either end).
     #[arg(long)]
     zeta: Option<f64>,
 }

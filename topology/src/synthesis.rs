@@ -3,7 +3,8 @@
 //! countermeasure, section 5 item 1).
 //!
 //! For an interval [λ_lo, λ_hi] of Laplacian eigenvalues with ρ = λ_lo/λ_hi, a ζ in
-//! [(1−ρ)/(1+ρ), 1/M(A)) is chosen, the modified algebraic Riccati inequality
+//! [(1−ρ)/(1+ρ), 1/M(A)) is chosen (the one asked for, or the first of a search
+//! from the midpoint outwards that certifies a gain), the modified algebraic Riccati inequality
 //! P − AᵀPA + (1−ζ²)AᵀPBBᵀPA/(BᵀPB) > 0 is solved by iterating its equation, and
 //! K = 2/(λ_lo+λ_hi) · BᵀPA/(BᵀPB). The proof of Lemma (eq. 14) then makes
 //! A − λBK Schur for every λ in the interval. Nothing is taken on trust: the
@@ -18,11 +19,21 @@ use serde::Serialize;
 
 /// Riccati iterations allowed before the certificate is tested anyway.
 pub const MARI_MAX_ITERATIONS: usize = 200_000;
+/// Riccati iterations after which a slow iteration (ζ near 1/M(A), where its
+/// rate tends to 1) is handed to Newton's method, continued from a ζ where the
+/// iteration is quick.
+pub const MARI_NEWTON_AFTER: usize = 10_000;
+/// Newton steps allowed at one ζ (each a Stein equation; it converges
+/// quadratically from a stabilising start).
+pub const MARI_NEWTON_STEPS: usize = 60;
+/// Newton solves allowed along the continuation towards the ζ asked for.
+pub const MARI_CONTINUATION_STEPS: usize = 400;
 /// The iteration stops early once ‖P_{k+1} − P_k‖ ≤ this × ‖P_k‖.
 pub const MARI_STEP_TOL: f64 = 1e-14;
-/// The residual must exceed this × ‖P‖ in its smallest eigenvalue: round-off in a
-/// residual of large P must not pass as positive definiteness.
-pub const MARI_PD_MARGIN: f64 = 1e-10;
+/// The residual's smallest eigenvalue must exceed this many times the bound on
+/// its round-off (n ε times the sizes of its terms, [`mari_round_off`]): round-off
+/// in the residual of a large P must not pass as positive definiteness.
+pub const MARI_PD_MARGIN: f64 = 1e3;
 /// Points of [λ_lo, λ_hi] at which the gain is checked when the eigenvalues inside
 /// are unknown (sparse path).
 pub const INTERVAL_GRID: usize = 257;
@@ -99,57 +110,198 @@ fn mari_residual(a: &DMatrix<f64>, b: &DMatrix<f64>, p: &DMatrix<f64>, gamma: f6
     0.5 * (&r + r.transpose())
 }
 
+/// Newton's method (policy iteration) on eq. (6)'s equation, from `p0`: with
+/// F = (BᵀPB)⁻¹BᵀPA the equation reads P = Q + γ(A − BF)ᵀP(A − BF) + (1 − γ)AᵀPA,
+/// so each step solves that Stein equation for P at the last F (a linear
+/// system in vec P of size n²) — quadratic convergence where the fixed-point
+/// iteration's rate tends to 1 as ζ nears 1/M(A). None when a step breaks down
+/// (singular, not finite); what it returns is still only a candidate: the
+/// certificate test decides.
+fn newton_mari(
+    a: &DMatrix<f64>,
+    b: &DMatrix<f64>,
+    q: &DMatrix<f64>,
+    gamma: f64,
+    p0: &DMatrix<f64>,
+) -> Option<(DMatrix<f64>, usize)> {
+    let n = a.nrows();
+    let at = a.transpose();
+    let eye = DMatrix::<f64>::identity(n * n, n * n);
+    let open = at.kronecker(&at) * (1.0 - gamma);
+    let vec_q = nalgebra::DVector::from_column_slice(q.as_slice());
+    let mut p = p0.clone();
+    let mut last = f64::INFINITY;
+    for step in 1..=MARI_NEWTON_STEPS {
+        let pb = &p * b;
+        let bpb = (b.transpose() * &pb)[(0, 0)];
+        if bpb.is_nan() || bpb <= 0.0 {
+            return None;
+        }
+        let f = (pb.transpose() * a) / bpb;
+        let closed_t = (a - b * f).transpose();
+        // vec(CᵀXC) = (Cᵀ ⊗ Cᵀ) vec X, column-major.
+        let m = &eye - closed_t.kronecker(&closed_t) * gamma - &open;
+        let v = m.lu().solve(&vec_q)?;
+        let mut next = DMatrix::from_column_slice(n, n, v.as_slice());
+        next = 0.5 * (&next + next.transpose());
+        if !next.iter().all(|v| v.is_finite()) {
+            return None;
+        }
+        let moved = (&next - &p).norm();
+        p = next;
+        // Converged — or at its round-off floor, where a large P's steps stop
+        // shrinking: the certificate test then judges it.
+        if moved <= MARI_STEP_TOL * p.norm() || (step > 2 && moved >= last) {
+            return Some((p, step));
+        }
+        last = moved;
+    }
+    None
+}
+
+/// The fixed-point iteration P ← AᵀPA − γAᵀPB(BᵀPB)⁻¹BᵀPA + Q from `p`, for
+/// at most `budget` steps: P, the steps run, whether it reached a fixed point.
+fn iterate_mari(
+    a: &DMatrix<f64>,
+    b: &DMatrix<f64>,
+    q: &DMatrix<f64>,
+    gamma: f64,
+    mut p: DMatrix<f64>,
+    budget: usize,
+) -> (DMatrix<f64>, usize, bool) {
+    let at = a.transpose();
+    for done in 1..=budget {
+        let pb = &p * b;
+        let bpb = (b.transpose() * &pb)[(0, 0)];
+        let apb = &at * &pb;
+        let mut next = &at * &p * a - (&apb * apb.transpose()) * (gamma / bpb) + q;
+        next = 0.5 * (&next + next.transpose());
+        let step = (&next - &p).norm();
+        let size = p.norm();
+        p = next;
+        if !p.iter().all(|v| v.is_finite()) {
+            return (p, done, false);
+        }
+        if step <= MARI_STEP_TOL * size {
+            return (p, done, true);
+        }
+    }
+    (p, budget, false)
+}
+
+/// Newton's method continued in γ = 1 − ζ² towards `gamma`, from halfway
+/// between γ = 1 (ζ = 0) and the critical γ_c = 1 − 1/M(A)² (`critical`), where
+/// the iteration converges quickly: each solve starts from the last P, whose
+/// gain stabilises the next γ when the step is small enough, so the step
+/// (the gap to γ_c halved) is shortened until it does. None when it
+/// cannot get there.
+fn continued_mari(
+    a: &DMatrix<f64>,
+    b: &DMatrix<f64>,
+    q: &DMatrix<f64>,
+    gamma: f64,
+    critical: f64,
+) -> Option<(DMatrix<f64>, usize)> {
+    let mut at = critical + 0.5 * (1.0 - critical);
+    if at.is_nan() || at <= gamma {
+        return None;
+    }
+    let (mut p, mut work, converged) = iterate_mari(a, b, q, at, q.clone(), MARI_NEWTON_AFTER);
+    if !converged {
+        return None;
+    }
+    let positive = |p: &DMatrix<f64>, g: f64| {
+        spectrum::sorted_eigenvalues(p.clone())[0] > 0.0
+            && spectrum::sorted_eigenvalues(mari_residual(a, b, p, g))[0] > 0.0
+    };
+    let mut solves = 0;
+    while at > gamma {
+        let mut shrink = 0.5;
+        loop {
+            solves += 1;
+            if solves > MARI_CONTINUATION_STEPS {
+                return None;
+            }
+            let next = (critical + (at - critical) * shrink).max(gamma);
+            match newton_mari(a, b, q, next, &p) {
+                Some((candidate, steps)) if positive(&candidate, next) => {
+                    (p, at) = (candidate, next);
+                    work += steps;
+                    break;
+                }
+                _ => {
+                    shrink = 0.5 * (1.0 + shrink);
+                    if shrink > 1.0 - 1e-6 {
+                        return None;
+                    }
+                }
+            }
+        }
+    }
+    Some((p, work))
+}
+
+/// A bound on the round-off in the computed residual of eq. (6) at P: each of
+/// its terms is a sum of a few n-term products, so its error is within n ε
+/// times their sizes (Frobenius norms, a few times over).
+fn mari_round_off(a: &DMatrix<f64>, b: &DMatrix<f64>, p: &DMatrix<f64>, gamma: f64) -> f64 {
+    let n = a.nrows() as f64;
+    let pb = p * b;
+    let bpb = (b.transpose() * &pb)[(0, 0)].abs();
+    let apb = a.transpose() * &pb;
+    let terms = p.norm() + a.norm() * a.norm() * p.norm() + gamma * apb.norm_squared() / bpb;
+    4.0 * n * f64::EPSILON * terms
+}
+
 /// Solves eq. (6) for ζ by iterating P ← AᵀPA − (1−ζ²)AᵀPB(BᵀPB)⁻¹BᵀPA + Q from
-/// P = Q = I (the iteration is monotone from there), then accepts P only if the
+/// P = Q = I (the iteration is monotone from there) — handing a slow iteration
+/// to Newton's method after [`MARI_NEWTON_AFTER`] steps, and going on iterating
+/// if Newton's answer is no certificate — then accepts P only if the
 /// residual is positive definite with a margin.
 pub fn solve_mari(dynamics: &Dynamics, zeta: f64) -> Result<MariSolution> {
     let (a, b) = (dynamics.a(), dynamics.b());
     let n = dynamics.n();
     let gamma = 1.0 - zeta * zeta;
     let q = DMatrix::<f64>::identity(n, n);
-    let mut p = q.clone();
-    let mut iterations = 0;
-    let mut converged = false;
-    let at = a.transpose();
-    while iterations < MARI_MAX_ITERATIONS {
-        let pb = &p * b;
-        let bpb = (b.transpose() * &pb)[(0, 0)];
-        let apb = &at * &pb;
-        let mut next = &at * &p * a - (&apb * apb.transpose()) * (gamma / bpb) + &q;
-        next = 0.5 * (&next + next.transpose());
-        iterations += 1;
-        let step = (&next - &p).norm();
-        let size = p.norm();
-        p = next;
+    let m = dynamics.unstable_product();
+    // Accepted only with the residual positive definite beyond its round-off,
+    // and P itself positive definite: the certificate, however P was found.
+    let certified = |p: &DMatrix<f64>| -> Option<f64> {
         if !p.iter().all(|v| v.is_finite()) {
-            break;
+            return None;
         }
-        if step <= MARI_STEP_TOL * size {
-            converged = true;
-            break;
-        }
+        let min_eig = spectrum::sorted_eigenvalues(mari_residual(a, b, p, gamma))[0];
+        let p_min = spectrum::sorted_eigenvalues(p.clone())[0];
+        (min_eig > MARI_PD_MARGIN * mari_round_off(a, b, p, gamma) && p_min > 0.0)
+            .then(|| min_eig / p.norm())
+    };
+    let solution = |p: DMatrix<f64>, iterations: usize, converged: bool| {
+        certified(&p).map(|residual_margin| MariSolution {
+            p,
+            iterations,
+            converged,
+            residual_margin,
+        })
+    };
+    let (p, mut iterations, converged) =
+        iterate_mari(a, b, &q, gamma, q.clone(), MARI_NEWTON_AFTER);
+    let mut found = if converged {
+        solution(p.clone(), iterations, true)
+    } else {
+        continued_mari(a, b, &q, gamma, 1.0 - 1.0 / (m * m))
+            .and_then(|(p, work)| solution(p, iterations + work, true))
+    };
+    if found.is_none() && !converged {
+        // Newton could not get there: the iteration has the rest of its budget.
+        let (p, more, converged) =
+            iterate_mari(a, b, &q, gamma, p, MARI_MAX_ITERATIONS - MARI_NEWTON_AFTER);
+        iterations += more;
+        found = solution(p, iterations, converged);
     }
-    let inv_m = 1.0 / dynamics.unstable_product();
-    let fail = || Error::MariFailed {
+    found.ok_or(Error::MariFailed {
         iterations,
         zeta,
-        inv_m,
-    };
-    if !p.iter().all(|v| v.is_finite()) {
-        return Err(fail());
-    }
-    let r = mari_residual(a, b, &p, gamma);
-    let pnorm = p.norm();
-    let min_eig = spectrum::sorted_eigenvalues(r)[0];
-    let p_min = spectrum::sorted_eigenvalues(p.clone())[0];
-    if min_eig <= MARI_PD_MARGIN * pnorm || p_min <= 0.0 {
-        return Err(fail());
-    }
-    Ok(MariSolution {
-        p,
-        iterations,
-        converged,
-        residual_margin: min_eig / pnorm,
+        inv_m: 1.0 / m,
     })
 }
 
@@ -250,8 +402,15 @@ pub struct Design {
     pub worst_grounding: Option<(usize, LoopRadius)>,
 }
 
-/// Designs K for the interval [lo, hi] and verifies it on `targets` (spectrum,
-/// leaderless flag) — every one must be Schur.
+/// Where ζ is tried in its admissible range when none is asked for, as
+/// fractions of the way from its lower end to its upper: the midpoint first
+/// (the documented default), then ever nearer either end. At a thin margin
+/// (δ̄ just above M(A)) the midpoint may certify nothing where another ζ does.
+pub const ZETA_SEARCH: [f64; 9] = [0.5, 0.25, 0.75, 0.1, 0.9, 0.03, 0.97, 0.01, 0.99];
+
+/// Designs K for the interval [lo, hi] at ζ = `zeta`, or, without one, at the
+/// first ζ of [`ZETA_SEARCH`] that certifies a gain; refused with the numbers
+/// when none does.
 fn design_interval(
     dynamics: &Dynamics,
     lo: f64,
@@ -260,8 +419,44 @@ fn design_interval(
     what: &str,
 ) -> Result<(DMatrix<f64>, f64, ZetaRange, MariSolution)> {
     let range = zeta_range(dynamics, lo, hi, what)?;
-    let zeta = zeta.unwrap_or_else(|| range.default_zeta());
-    range.check(zeta)?;
+    if let Some(z) = zeta {
+        range.check(z)?;
+        return design_at(dynamics, lo, hi, z, range);
+    }
+    let mut last = None;
+    for f in ZETA_SEARCH {
+        let z = range.lo + f * (range.hi - range.lo);
+        if range.check(z).is_err() {
+            continue;
+        }
+        match design_at(dynamics, lo, hi, z, range) {
+            Ok(parts) => return Ok(parts),
+            Err(e @ (Error::MariFailed { .. } | Error::VerificationFailed { .. })) => {
+                last = Some(e);
+            }
+            Err(e) => return Err(e),
+        }
+    }
+    Err(Error::NoZetaCertifies {
+        what: what.to_string(),
+        tried: ZETA_SEARCH.len(),
+        lo: range.lo,
+        hi: range.hi,
+        last: last.map_or_else(
+            || "no ζ of the range was admissible".into(),
+            |e| e.to_string(),
+        ),
+    })
+}
+
+/// K for [lo, hi] at one ζ, checked on the interval's ends and a grid between.
+fn design_at(
+    dynamics: &Dynamics,
+    lo: f64,
+    hi: f64,
+    zeta: f64,
+    range: ZetaRange,
+) -> Result<(DMatrix<f64>, f64, ZetaRange, MariSolution)> {
     let sol = solve_mari(dynamics, zeta)?;
     let k = gain_from_p(dynamics, &sol.p, lo, hi);
     // The interval ends and a grid between: the certificate promises all of them.
@@ -474,6 +669,40 @@ mod tests {
         assert!(d.mode_radius(&k, edge * (1.0 - 1e-9)) < 1.0);
         assert!(d.mode_radius(&k, edge * (1.0 + 1e-9)) > 1.0);
         assert!(d.mode_radius(&k, -1e-6) > 1.0);
+    }
+
+    #[test]
+    fn near_its_limit_the_mari_is_certified_by_newtons_method() {
+        // ζ within 10⁻⁵ of 1/M(A): the fixed-point iteration's rate is about
+        // (ζ M)² → 1, far too slow for its budget; Newton's method, from where it
+        // stands, solves the equation, and the certificate holds: the residual
+        // is Q = I to round-off and positive definite.
+        for (a, m) in [
+            ("1.2,1;0,1", 1.2),
+            ("1.07,1;0,1", 1.07),
+            ("1.1,0.3;0,0.95", 1.1),
+        ] {
+            let d = dyn_(a);
+            assert!((d.unstable_product() - m).abs() < 1e-12);
+            for gap in [1e-3, 1e-4, 1e-5] {
+                let zeta = (1.0 - gap) / m;
+                let sol =
+                    solve_mari(&d, zeta).unwrap_or_else(|e| panic!("A = {a}, ζ = {zeta}: {e}"));
+                let r = mari_residual(d.a(), d.b(), &sol.p, 1.0 - zeta * zeta);
+                let off = (&r - DMatrix::<f64>::identity(2, 2)).norm();
+                assert!(off < 1e-3, "A = {a}, ζ = {zeta}: R = {r}");
+                assert!(sol.residual_margin > 0.0, "{sol:?}");
+                if gap <= 1e-5 {
+                    assert!(
+                        (MARI_NEWTON_AFTER..2 * MARI_NEWTON_AFTER).contains(&sol.iterations),
+                        "A = {a}, ζ = {zeta}: {} iterations: Newton was not what solved it",
+                        sol.iterations
+                    );
+                }
+            }
+            // At 1/M(A) itself no P exists: still refused.
+            assert!(solve_mari(&d, 1.0 / m).is_err(), "A = {a}");
+        }
     }
 
     #[test]

@@ -350,17 +350,24 @@ fn a_device_or_a_huge_graph_is_refused_at_once() {
 fn a_question_with_no_answer_still_prints_what_was_computed_and_why() {
     let dir = tempdir::Dir::new("noanswer");
     let g = graph_file(&dir, "g.json", &["--n", "20", "--d", "6", "--seed", "1051"]);
-    // M(A) a hair below δ = 1.654054: no leaderless gain is certified.
-    let thin = ["--graph", &g, "--a", "1.654,1;0,1", "--b", "0;1"];
+    // M(A) a hair below δ = 1.654054 (4·10⁻⁶): no ζ of the range certifies a
+    // leaderless gain, not the midpoint nor any of the search (at 5.4·10⁻⁵ one
+    // does).
+    let thin = ["--graph", &g, "--a", "1.65405,1;0,1", "--b", "0;1"];
     let o = topology(&[&["design"][..], &thin].concat());
     assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
     assert!(
         stdout(&o)
-            .contains("no gain for [2.431836, 9.868030] (λ2, λN): δ = 1.654054, M(A) = 1.654000"),
+            .contains("no gain for [2.431836, 9.868030] (λ2, λN): δ = 1.654054, M(A) = 1.654050"),
         "{}",
         stdout(&o)
     );
     assert!(stderr(&o).contains("no certificate"), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("no ζ certifies a gain"),
+        "{}",
+        stderr(&o)
+    );
     let o = topology(&[&["design"][..], &thin, &["--json"]].concat());
     assert_eq!(o.status.code(), Some(1));
     let v: serde_json::Value = serde_json::from_str(&stdout(&o)).expect("json");

@@ -852,8 +852,12 @@ pub fn summary_text(s: &Summary) -> String {
             );
         }
     }
-    if let Some(rec) = s.recovered {
-        t += &format!("  recovered   {}\n", if rec { "yes" } else { "no" });
+    match s.recovered {
+        Some(rec) => t += &format!("  recovered   {}\n", if rec { "yes" } else { "no" }),
+        None if !s.countermeasure_steps.is_empty() => {
+            t += "  recovered   not yet known (the run ended before the verdict)\n";
+        }
+        None => {}
     }
     t += &format!("run directory: {}\n", s.run_dir);
     t
@@ -882,6 +886,7 @@ mod tests {
             gain_source: GainSource::Given,
             policy: Default::default(),
             trigger: Default::default(),
+            defence_zeta: None,
         };
         let mut w = RunWriter::create(dir, scenario, &graph.to_json(), &facts).expect("create");
         let mut x: Vec<[f64; law::MAX_DIM]> = [1.0, -2.0, 0.5, 3.0]

@@ -25,6 +25,12 @@ use rundir::summary::Event;
 /// called consensus.
 pub const RADIUS_TOLERANCE: f64 = 1e-9;
 
+/// Whether a regime of radius `radius` cannot reach consensus: the one
+/// threshold the alarm, the verdict and the docs use (ρ ≥ 1 − [`RADIUS_TOLERANCE`]).
+pub fn lost(radius: f64) -> bool {
+    radius >= 1.0 - RADIUS_TOLERANCE
+}
+
 /// The alarm's state over a run: the radius of the regime in force, and the
 /// step the alarm first went up.
 #[derive(Debug, Clone, Default)]
@@ -37,15 +43,31 @@ pub struct Alarm {
 impl Alarm {
     /// A regime begins at step `k` with leaders `nodes` and disagreement radius
     /// `radius` (`d`: D(0..=k) as observed): returns the alarm's event when
-    /// consensus is lost in it and was not in the regime before (so each loss is
-    /// raised once, when it begins).
+    /// consensus is lost in it — in every such regime, once, when it begins,
+    /// whether or not the regime before was lost too (another agent frozen
+    /// after a refused countermeasure is a new loss, which may be counterable).
     pub fn regime(&mut self, k: u64, radius: f64, nodes: &[usize], d: &[f64]) -> Option<Event> {
-        let lost = |r: f64| r >= 1.0 - RADIUS_TOLERANCE;
+        self.radius = Some(radius);
+        if !lost(radius) {
+            return None;
+        }
+        self.raise(k, radius, nodes, d)
+    }
+
+    /// A countermeasure takes effect at step `k`, leaving radius `radius`: the
+    /// alarm goes up only if the regime it countered was not lost (one decided
+    /// at a scripted step); a countermeasure that falls short of an alarm
+    /// already raised is not a new loss (its event says so).
+    pub fn countered(&mut self, k: u64, radius: f64, nodes: &[usize], d: &[f64]) -> Option<Event> {
         let was_lost = self.radius.is_some_and(lost);
         self.radius = Some(radius);
         if !lost(radius) || was_lost {
             return None;
         }
+        self.raise(k, radius, nodes, d)
+    }
+
+    fn raise(&mut self, k: u64, radius: f64, nodes: &[usize], d: &[f64]) -> Option<Event> {
         self.raised.get_or_insert(k);
         let d_now = d.get(k as usize).copied().unwrap_or(f64::NAN);
         let d_before = k
@@ -78,7 +100,7 @@ mod tests {
     use super::*;
 
     #[test]
-    fn it_goes_up_when_a_regime_loses_consensus_and_once_per_loss() {
+    fn it_goes_up_once_in_every_regime_that_loses_consensus() {
         let mut a = Alarm::default();
         let d = [4.0, 3.0, 2.0, 1.0, 1.5, 2.0];
         assert_eq!(a.regime(0, 0.97, &[], &d), None, "a consensus regime");
@@ -94,12 +116,17 @@ mod tests {
                 nodes: vec![0],
             }
         );
+        assert!(
+            a.regime(4, 1.02, &[0, 5], &d).is_some(),
+            "another agent out of the law in a lost regime: a new regime, a new alarm"
+        );
         assert_eq!(
-            a.regime(4, 1.02, &[0, 5], &d),
+            a.countered(4, 1.01, &[0, 5, 9], &d),
             None,
-            "still lost: not raised again"
+            "a countermeasure that falls short of a raised alarm is no new loss"
         );
         assert_eq!(a.regime(5, 0.98, &[0, 7], &d), None, "recovered");
+        assert_eq!(a.countered(5, 0.97, &[0, 7], &d), None, "countered, held");
         assert!(
             a.regime(5, 1.0, &[0], &d).is_some(),
             "lost again: ρ = 1 does not converge"

@@ -15,7 +15,10 @@
 //! listen with that input added. A deviation off range(B) (a state set from
 //! outside), exactly the law without its input (a cut), one too small to read
 //! above round-off, or a w that changes (a hijacked input follows the agent's
-//! own state, not its neighbours') makes it a leader, from that step on.
+//! own state, not its neighbours') makes it a leader, from that step on. "Above
+//! round-off" and "changes" are judged against the error bound of the step's
+//! own arithmetic at that state ([`Law::advance_error`]), component by
+//! component, never a fixed multiple of ε times the state's size.
 
 use crate::plan::Network;
 use law::attack::step_mode;
@@ -32,42 +35,80 @@ fn cut(law: &Law, x: &State) -> State {
     )
 }
 
-/// A w is read off a deviation only this far above the round-off of the step
-/// (in units of ε times the state's scale); below it, the agent is a leader.
-const INPUT_CLEAR: f64 = 1e6;
-/// Two w read off consecutive deviations are the same input within this many
-/// ε of the state's scale (each reading carries a few ε of round-off).
-const INPUT_SAME: f64 = 256.0;
+/// A w is read off a deviation only when it is this many times the bound on
+/// its error: below, the agent is a leader (the cautious side).
+const INPUT_CLEAR: f64 = 4.0;
+/// A deviation is B·w (off range(B) otherwise), and two readings of w are the
+/// same input, within this many times their error bounds: the bounds are worst
+/// cases of the arithmetic, so twice them is beyond doubt.
+const INPUT_SAME: f64 = 2.0;
 
 /// What one deviation x − expected says of the input the agent adds.
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum Reading {
-    /// B·w, with w clear of round-off; `scale` is the step's size in w's units.
-    Input { w: f64, scale: f64 },
-    /// In range(B), but too small against the state to read w from.
+    /// B·w, with w clear of round-off; `err` bounds the reading's error.
+    Input { w: f64, err: f64 },
+    /// In range(B), but too small against the step's round-off to read w from.
     Unreadable,
     /// Not B times anything: the state was set from outside.
     OffRange,
 }
 
-fn read_input(b: &[f64], x: &[f64], expected: &[f64]) -> Reading {
+/// Reads the input an agent added from its state `x` and the law's
+/// `expected` = advance(prev, u): an agent that listens with input w added
+/// computed advance(prev, u + w), so x − expected = B·w up to the round-off of
+/// the two evaluations ([`Law::advance_error`] at u and at u + w) and of u + w
+/// itself — the tolerance, at this state, of the arithmetic the law runs,
+/// component by component (a velocity small beside a position keeps its own
+/// precision), whatever the scale of the state.
+fn read_input(law: &Law, prev: &State, u: f64, x: &State, expected: &State) -> Reading {
+    let dim = law.dim;
+    let b = &law.b[..dim];
     let bb: f64 = b.iter().map(|v| v * v).sum();
     if bb == 0.0 {
         return Reading::OffRange;
     }
-    let r: Vec<f64> = x.iter().zip(expected).map(|(x, e)| x - e).collect();
+    let r: Vec<f64> = (0..dim).map(|c| x[c] - expected[c]).collect();
     let w = b.iter().zip(&r).map(|(b, r)| b * r).sum::<f64>() / bb;
-    let norm = |v: &[f64]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
-    let scale = (norm(x) + norm(expected)) / bb.sqrt();
-    let off: Vec<f64> = r.iter().zip(b).map(|(r, b)| r - b * w).collect();
-    let eps = f64::EPSILON * scale;
-    if norm(&off) > INPUT_SAME * eps * bb.sqrt() {
+    let (e_law, e_added) = (law.advance_error(prev, u), law.advance_error(prev, u + w));
+    let unit = f64::EPSILON / 2.0;
+    // What each component of x − expected may be beyond B·w.
+    let t: Vec<f64> = (0..dim)
+        .map(|c| e_law[c] + e_added[c] + (b[c] * (u + w)).abs() * unit)
+        .collect();
+    let err = b.iter().zip(&t).map(|(b, t)| b.abs() * t).sum::<f64>() / bb;
+    let off = (0..dim).any(|c| (r[c] - b[c] * w).abs() > INPUT_SAME * (t[c] + b[c].abs() * err));
+    if off {
         Reading::OffRange
-    } else if w.abs() > INPUT_CLEAR * eps {
-        Reading::Input { w, scale }
+    } else if w.abs() > INPUT_CLEAR * err {
+        Reading::Input { w, err }
     } else {
         Reading::Unreadable
     }
+}
+
+/// Whether the law's step from `prev` to `expected` is told apart, beyond the
+/// round-off of the step's arithmetic, from staying put and from moving by A
+/// alone: only then does following it show that the agent listens.
+fn decisive(law: &Law, prev: &State, expected: &State) -> bool {
+    let dim = law.dim;
+    // u recovered from the step itself (B·u = expected − A·prev): its size is
+    // what the bound needs.
+    let moved = cut(law, prev);
+    let bb: f64 = law.b[..dim].iter().map(|v| v * v).sum();
+    let u = if bb > 0.0 {
+        (0..dim)
+            .map(|c| law.b[c] * (expected[c] - moved[c]))
+            .sum::<f64>()
+            / bb
+    } else {
+        0.0
+    };
+    let (e_law, e_cut) = (law.advance_error(prev, u), law.advance_error(prev, 0.0));
+    let apart = |other: &State, e_other: &[f64]| {
+        (0..dim).any(|c| (expected[c] - other[c]).abs() > INPUT_SAME * (e_law[c] + e_other[c]))
+    };
+    apart(prev, &[0.0; MAX_DIM]) && apart(&moved, &e_cut)
 }
 
 /// What one observation found.
@@ -102,12 +143,15 @@ pub struct Identifier {
     /// Those of them that still listen, with the constant input they add,
     /// ascending by agent.
     added: Vec<(usize, f64)>,
+    /// The error bound of each `added` reading (index-aligned).
+    added_err: Vec<f64>,
     /// Identified agents, ascending, with the step each was first seen.
     pub identified: Vec<(usize, u64)>,
     /// Identified agents that followed the law again, with the step.
     pub rejoined: Vec<(usize, u64)>,
-    /// The leader's previous state, to predict its next one.
-    leader_last: Option<State>,
+    /// The first leader and its state the step before the last observed, to
+    /// predict its next one (from the step it is identified on).
+    leader_last: Option<(usize, State)>,
 }
 
 impl Identifier {
@@ -126,12 +170,14 @@ impl Identifier {
                 let dim = net.dim();
                 // What the deviation says, a cut (the law without its input,
                 // where the two differ) being a leader's.
+                let honest = &self.honest[i];
                 let reading = || {
                     let cut_now = cut(&net.law, &prev[i]);
                     if *x == cut_now && expected != cut_now {
                         Reading::OffRange
                     } else {
-                        read_input(&net.law.b[..dim], &x[..dim], &expected[..dim])
+                        let u = honest.law_input(&prev[i], |n| &prev[n.id]);
+                        read_input(honest.law(), &prev[i], u, x, &expected)
                     }
                 };
                 match (expected == *x, self.deviant.binary_search(&i)) {
@@ -143,9 +189,10 @@ impl Identifier {
                         found.nodes.push(i);
                         found.residuals.push(r);
                         self.deviant.insert(at, i);
-                        if let Reading::Input { w, .. } = reading() {
+                        if let Reading::Input { w, err } = reading() {
                             let at = self.added.partition_point(|&(v, _)| v < i);
                             self.added.insert(at, (i, w));
+                            self.added_err.insert(at, err);
                         }
                         if !self.identified.iter().any(|&(v, _)| v == i) {
                             self.identified.push((i, k));
@@ -155,29 +202,34 @@ impl Identifier {
                     // the state has grown too large to read w, nothing is learnt.)
                     (false, Ok(_)) => {
                         if let Ok(a) = self.added.binary_search_by_key(&i, |&(v, _)| v) {
-                            let w0 = self.added[a].1;
+                            let (w0, err0) = (self.added[a].1, self.added_err[a]);
                             let same = match reading() {
-                                Reading::Input { w, scale } => {
-                                    (w - w0).abs() <= INPUT_SAME * f64::EPSILON * scale
+                                Reading::Input { w, err } => {
+                                    (w - w0).abs() <= INPUT_SAME * (err + err0)
                                 }
                                 Reading::Unreadable => true,
                                 Reading::OffRange => false,
                             };
                             if !same {
                                 self.added.remove(a);
+                                self.added_err.remove(a);
                                 found.stopped_listening.push(i);
                             }
                         }
                     }
                     // Bit-equal to the law again: it listens to its neighbours —
                     // if that step tells the law apart from staying put (a
-                    // freeze) and from moving by A alone (a cut input): where
-                    // the law's input rounds to nothing, it cannot.
-                    (true, Ok(at))
-                        if expected != prev[i] && expected != cut(&net.law, &prev[i]) =>
-                    {
+                    // freeze, or a hijacker settled at its set point) and from
+                    // moving by A alone (a cut input) by more than the step's
+                    // round-off. Where it cannot (the law's input rounds to
+                    // nothing, the agent is at rest), the agent stays in its
+                    // class: no rejoin on a coincidence.
+                    (true, Ok(at)) if decisive(honest.law(), &prev[i], &expected) => {
                         self.deviant.remove(at);
-                        self.added.retain(|&(v, _)| v != i);
+                        if let Ok(a) = self.added.binary_search_by_key(&i, |&(v, _)| v) {
+                            self.added.remove(a);
+                            self.added_err.remove(a);
+                        }
                         self.rejoined.push((i, k));
                         found.back.push(i);
                     }
@@ -185,6 +237,9 @@ impl Identifier {
                 }
             }
             self.identified.sort_unstable();
+            // The first leader's state before this step: with this step's, it
+            // tells how the leader moves from its first deviating step on.
+            self.leader_last = self.leaders().first().map(|&l| (l, prev[l]));
         }
         match &mut self.prev {
             Some(p) => p.copy_from_slice(xs),
@@ -214,19 +269,20 @@ impl Identifier {
         &self.added
     }
 
-    /// The first leader's next state, predicted from its last two: the leader a
-    /// defensive grounding follows (None while no agent leads). A frozen
+    /// The first leader's next state, predicted from its last two (its state at
+    /// the step before it was identified included, so the first relayed step is
+    /// exact too): the leader a defensive grounding follows (None while no
+    /// agent leads). A frozen
     /// leader stays, a cut-input leader (Ā = A) advances by A — both checked to
     /// the bit, so the grounded set then moves exactly with it; any other law is
     /// followed one step behind (a hijacked leader settles, and so does the lag).
-    pub fn predict_leader(&mut self, law: &Law, xs: &[State]) -> Option<State> {
-        let now = xs[*self.leaders().first()?];
-        let next = match &self.leader_last {
-            Some(last) if *last == now => now,
-            Some(last) if cut(law, last) == now => cut(law, &now),
+    pub fn predict_leader(&self, law: &Law, xs: &[State]) -> Option<State> {
+        let leader = *self.leaders().first()?;
+        let now = xs[leader];
+        Some(match &self.leader_last {
+            Some((l, last)) if *l == leader && *last == now => now,
+            Some((l, last)) if *l == leader && cut(law, last) == now => cut(law, &now),
             _ => now,
-        };
-        self.leader_last = Some(now);
-        Some(next)
+        })
     }
 }

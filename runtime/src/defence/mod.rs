@@ -4,6 +4,7 @@
 //!
 //! * [`alarm`] — the consensus-loss alarm: the predicted radius of each regime;
 //! * [`identify`] — exact identification by recomputing every agent's step;
+//! * [`limit`] — where the followers of still leaders go (held or agreement);
 //! * [`policy`] — the countermeasures and the loop radii `topology` predicts;
 //! * [`rates`] — the measured rates, after the run.
 //!
@@ -16,6 +17,7 @@
 
 pub mod alarm;
 pub mod identify;
+pub mod limit;
 pub mod policy;
 pub mod rates;
 
@@ -40,11 +42,12 @@ enum Pending {
         /// Its leaders: the agents out of the law and those the defender grounded.
         leaders: Vec<usize>,
     },
-    /// Decide the countermeasure (the law boxed: it is the large one).
+    /// Decide the countermeasure for a regime's leaders (the law boxed: it is
+    /// the large one).
     Decide {
         step: u64,
         law: Box<Law>,
-        deviant: Vec<usize>,
+        leaders: Vec<usize>,
     },
     /// Identify the modes of a full fit window (boxed: it holds the states).
     Fit(Box<rates::Window>),
@@ -63,6 +66,8 @@ pub struct Defender {
     /// The identified leader's predicted next state (the control carries it
     /// once the defender grounds agents to follow it).
     relay: State,
+    /// Whether the scripted trigger's step acted (on the alarm, every alarm
+    /// gets a decision instead).
     acted: bool,
     pending: Vec<Pending>,
     /// Steps at which countermeasures were decided.
@@ -210,7 +215,7 @@ impl Defender {
                 residuals: found.residuals,
             });
         }
-        self.record(net.dim(), xs, step.disagreement);
+        self.record(&net.law, xs, step.disagreement);
         self.collect(k as usize, xs, &net.offsets, net.dim());
         // Track the first identified agent: the leader a defensive grounding
         // follows; the control carries it once there is a grounding to follow it.
@@ -231,7 +236,7 @@ impl Defender {
             self.pending.push(Pending::Decide {
                 step: k,
                 law: Box::new(law),
-                deviant: self.ident.leaders(),
+                leaders: self.leaders(&self.ident.leaders()),
             });
         }
         events
@@ -239,7 +244,8 @@ impl Defender {
 
     /// Records what the rates are later fitted from: D, ‖x‖, the increment and
     /// whether the regime's leaders stood still.
-    fn record(&mut self, dim: usize, xs: &[State], d: f64) {
+    fn record(&mut self, law: &Law, xs: &[State], d: f64) {
+        let dim = law.dim;
         let norm2: f64 = xs.iter().flat_map(|x| x[..dim].iter()).map(|v| v * v).sum();
         let (inc, still, dev) = if self.previous.len() == xs.len() {
             let inc2: f64 = xs
@@ -249,10 +255,15 @@ impl Defender {
                 .map(|v| v * v)
                 .sum();
             let leaders = self.leaders(&self.ident.leaders());
+            // Still to working precision: a leader held at a point by its own
+            // law (a hijacker at its set point) may dither in the last bits,
+            // within the round-off of one step of A at its state.
             let still = !leaders.is_empty()
-                && leaders
-                    .iter()
-                    .all(|&l| xs[l][..dim] == self.previous[l][..dim]);
+                && leaders.iter().all(|&l| {
+                    let (x, p) = (&xs[l], &self.previous[l]);
+                    let err = law.advance_error(p, 0.0);
+                    (0..dim).all(|c| (x[c] - p[c]).abs() <= 2.0 * err[c])
+                });
             // Δe_i = Δx_i − mean Δx (the offsets are constant): fitted only in
             // regimes forced by a disturbance, so computed only while one is.
             let dev = if self.ident.disturbed().is_empty() {
@@ -428,20 +439,19 @@ impl Defender {
                         continue;
                     };
                     events.push(alarm);
-                    // Acting on the alarm: decide now, for the step it went up.
-                    let deviant = self.ident.leaders();
-                    if self.trigger.at.is_none() && !self.acted && !deviant.is_empty() {
-                        self.acted = true;
+                    // Acting on the alarm: every alarm gets a decision, now, for
+                    // the step it went up (applied, or refused with the reason).
+                    if self.trigger.at.is_none() {
                         queue.push_front(Pending::Decide {
                             step,
                             law: Box::new(self.law_in_force(net)),
-                            deviant,
+                            leaders,
                         });
                     }
                 }
-                Pending::Decide { step, law, deviant } => {
+                Pending::Decide { step, law, leaders } => {
                     let Some(d) =
-                        policy::decide(self.policy, &self.trigger, net, &deviant, &law, step)
+                        policy::decide(self.policy, &self.trigger, net, &leaders, &law, step)
                     else {
                         continue;
                     };
@@ -452,14 +462,17 @@ impl Defender {
                         self.control.gain = gain;
                     }
                     if let Some(set) = d.grounded {
-                        self.control.grounded = set;
+                        // Added to those a countermeasure before grounded.
+                        for v in set.iter() {
+                            let _ = self.control.grounded.insert(v);
+                        }
                         self.control.relay = self.relay;
                     }
                     let mut after = None;
                     if let Some(predicted) = d.predicted {
                         self.countermeasure_steps.push(step);
                         // The countered regime: a loss if the defence leaves ρ ≥ 1.
-                        let leaders = self.leaders(&deviant);
+                        let leaders = self.leaders(&leaders);
                         self.regime_start = step;
                         self.push_rate(
                             net,
@@ -470,9 +483,12 @@ impl Defender {
                                 forced: !self.ident.disturbed().is_empty(),
                             },
                         );
-                        after =
-                            self.alarm
-                                .regime(step, predicted, &leaders, &self.trace.disagreement);
+                        after = self.alarm.countered(
+                            step,
+                            predicted,
+                            &leaders,
+                            &self.trace.disagreement,
+                        );
                     }
                     self.decisions.push(d.event.clone());
                     events.push(d.event);
@@ -494,24 +510,68 @@ impl Defender {
         events
     }
 
-    /// What the run's end says about consensus ([`Verdict`]): the last regime's
-    /// predicted radius decides divergence; otherwise the data decide whether
-    /// its deviation had decayed — D fell a millionfold, absolutely or relative
-    /// to ‖x‖ (consensus), or, with leaders that stood still, the followers came to rest
-    /// apart: what they still have to travel is under 10⁻³ of D (held) — or not
-    /// yet (undetermined, with about the steps it still needs at rate ρ).
-    pub fn conclude(&self) -> Option<Verdict> {
+    /// What the run's end says about consensus ([`Verdict`]), for the last
+    /// regime. Its predicted radius decides divergence (ρ ≥ 1 − 10⁻⁹, the
+    /// alarm's threshold; whether D is growing from its envelope over the
+    /// regime). Otherwise: with leaders standing still, the model's limit of the
+    /// followers ([`limit::still_leaders`]) decides — a limit apart (D* above
+    /// what the arithmetic can tell from zero) is `held` once the followers are
+    /// within 10⁻³ of D* of it, whatever D was when the regime began; a limit at
+    /// agreement, or moving leaders, is `consensus` once D fell a millionfold in
+    /// the regime (absolutely, or relative to ‖x‖ on a growing common
+    /// trajectory) or to the round-off floor. Not yet: `undetermined`, with
+    /// about the steps still needed at rate ρ.
+    pub fn conclude(&self, net: &Network) -> Option<Verdict> {
         /// How far a deviation must fall, relative to its size early in the regime.
         const DECAY: f64 = 1e-6;
+        /// How close to a limit apart the followers must be, relative to D*.
+        const HELD: f64 = 1e-3;
         let radius = self.alarm.radius()?;
         let t = &self.trace;
         let end = t.disagreement.len().checked_sub(1)?;
         let start = (self.regime_start as usize).min(end);
-        if radius >= 1.0 - alarm::RADIUS_TOLERANCE {
-            let back = end.saturating_sub(50).max(start);
+        if alarm::lost(radius) {
             return Some(Verdict::Diverging {
                 radius,
-                growing: t.disagreement[end] > t.disagreement[back],
+                growing: envelope_grows(&t.disagreement[start..=end]),
+            });
+        }
+        let more_steps = |now: f64, goal: f64| {
+            let more = ((goal / now).ln() / radius.ln()).ceil();
+            if more.is_finite() && more > 0.0 {
+                more as u64
+            } else {
+                1
+            }
+        };
+        // Leaders standing still over the last steps: where the model says the
+        // followers go. (In a regime's first step, agents the defender grounded
+        // move onto the relay, so one still step is not enough.)
+        let leaders = self.leaders(&self.ident.leaders());
+        let still = end >= start + 2 && t.leaders_still[end - 1..=end].iter().all(|&s| s);
+        if still
+            && let Some(lim) = limit::still_leaders(
+                net,
+                &self.law_in_force(net).k[..net.dim()],
+                &leaders,
+                &self.previous,
+            )
+            && lim.disagreement > lim.noise
+        {
+            let goal = (HELD * lim.disagreement).max(lim.noise);
+            if lim.gap <= goal {
+                return Some(Verdict::Held {
+                    radius,
+                    disagreement: t.disagreement[end],
+                    at_alarm: self
+                        .alarm
+                        .raised()
+                        .and_then(|k| t.disagreement.get(k as usize).copied()),
+                });
+            }
+            return Some(Verdict::Undetermined {
+                radius,
+                more_steps: more_steps(lim.gap, goal),
             });
         }
         let early = start..=(start + rundir::rates::RATE_FIT_SKIP).min(end);
@@ -526,41 +586,9 @@ impl Defender {
         if d(end) <= target || rel(end) <= (DECAY * peak(&rel)).max(floor) {
             return Some(Verdict::Consensus { radius });
         }
-        // Still from the regime's second step (in its first, agents the defender
-        // grounded move onto the relay).
-        let still = start + 2 <= end
-            && !self.leaders(&self.ident.leaders()).is_empty()
-            && t.leaders_still[start + 2..=end].iter().all(|&s| s);
-        // At rest apart: what the followers still have to travel, at most
-        // inc·ρ/(1 − ρ) (a geometric sum), is under HELD of how far apart they are.
-        const HELD: f64 = 1e-3;
-        let inc = |k: usize| t.increment[k];
-        let remaining = |k: usize| inc(k) * radius / (1.0 - radius);
-        let apart = t.disagreement[end];
-        if still && remaining(end) <= (HELD * apart).max(floor * t.norm[end]) {
-            return Some(Verdict::Held {
-                radius,
-                disagreement: t.disagreement[end],
-                at_alarm: self
-                    .alarm
-                    .raised()
-                    .and_then(|k| t.disagreement.get(k as usize).copied()),
-            });
-        }
-        // Not yet: at the regime's rate, when would it be?
-        let (now, goal) = if still {
-            (remaining(end), (HELD * apart).max(floor * t.norm[end]))
-        } else {
-            (d(end), target)
-        };
-        let more = ((goal / now).ln() / radius.ln()).ceil();
         Some(Verdict::Undetermined {
             radius,
-            more_steps: if more.is_finite() && more > 0.0 {
-                more as u64
-            } else {
-                1
-            },
+            more_steps: more_steps(d(end), target),
         })
     }
 
@@ -574,6 +602,20 @@ impl Defender {
         }
         rates::measure(&mut self.rates, &self.trace, &self.rate_kinds, &self.modal);
     }
+}
+
+/// Whether `d` (a regime's D) grows: its envelope over the regime's last
+/// quarter (up to 200 steps) above its envelope over the first — not two
+/// samples, which an oscillating mode can put either way.
+fn envelope_grows(d: &[f64]) -> bool {
+    let w = (d.len() / 4).clamp(1, 200);
+    let top = |s: &[f64]| {
+        s.iter()
+            .copied()
+            .filter(|v| !v.is_nan())
+            .fold(0.0f64, f64::max)
+    };
+    d.len() >= 2 && top(&d[d.len() - w..]) > top(&d[..w])
 }
 
 impl StepObserver for Defender {
@@ -910,11 +952,19 @@ mod tests {
         let last = def.rates.last().expect("a rate");
         assert_eq!((last.after, last.step), (RateAfter::Rejoined, back));
         assert!(last.predicted < 1.0, "{last:?}");
-        let floor = last
-            .note
-            .as_deref()
-            .is_some_and(|n| n.contains("round-off floor"));
+        // With the relay exact from its first step, the network tracks node 6
+        // so closely that at the rejoin its deviation may already sit at
+        // round-off beside the grown ‖x‖: then no fit can measure the rate,
+        // and the note says so.
+        let floor = last.note.as_deref().is_some_and(|n| {
+            n.contains("round-off floor") || n.contains("no graph mode stayed above")
+        });
         assert!(last.measured.is_some_and(|m| m < 1.0) || floor, "{last:?}");
+        assert!(
+            matches!(def.conclude(&plan), Some(Verdict::Consensus { .. })),
+            "{:?}",
+            def.conclude(&plan)
+        );
     }
 
     #[test]

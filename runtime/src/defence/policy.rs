@@ -47,21 +47,23 @@ pub fn loop_radius(net: &Network, k: &[f64], nodes: &[usize]) -> Option<f64> {
     Some(synthesis::loop_radius(&d, &d.gain(k).ok()?, &s, nodes.is_empty()).radius)
 }
 
-/// What `policy` decides at step `k` for the agents `deviant` out of the law,
-/// under `law` (the gain in force). None: the policy never acts at run time.
+/// What `policy` decides at step `k` for the agents `leaders` that no longer
+/// listen — those out of the law and those the defender already grounds —,
+/// under `law` (the gain in force). Ground-more grows that set; redesign designs
+/// for it. None: the policy never acts at run time; otherwise a decision, applied
+/// or refused with the reason.
 pub fn decide(
     policy: Policy,
     trigger: &Trigger,
     net: &Network,
-    deviant: &[usize],
+    leaders: &[usize],
     law: &Law,
     k: u64,
 ) -> Option<Decision> {
     if matches!(policy, Policy::None | Policy::Robust) {
         return None;
     }
-    let nodes = deviant.to_vec();
-    let dynamics = dynamics(net)?;
+    let nodes = leaders.to_vec();
     let refused = |reason: String| Decision {
         event: Event::CountermeasureRefused {
             step: k,
@@ -72,6 +74,18 @@ pub fn decide(
         grounded: None,
         predicted: None,
     };
+    if nodes.is_empty() {
+        return Some(refused(
+            "no agent is out of the law: the gain in force itself does not reach consensus, \
+             and grounding or a grounded redesign counters a grounding"
+                .into(),
+        ));
+    }
+    let Some(dynamics) = dynamics(net) else {
+        return Some(refused(
+            "the plan's (A, B) are not a system topology takes".into(),
+        ));
+    };
     let set = match GroundSet::new(net.n(), &nodes) {
         Ok(s) => s,
         Err(e) => return Some(refused(e.to_string())),
@@ -80,7 +94,7 @@ pub fn decide(
     match policy {
         Policy::None | Policy::Robust => None,
         Policy::Redesign => {
-            match synthesis::grounded(&net.graph, &set, &dynamics, None, Method::Auto) {
+            match synthesis::grounded(&net.graph, &set, &dynamics, net.defence_zeta, Method::Auto) {
                 Ok(design) => Some(Decision {
                     event: Event::Countermeasure {
                         step: k,
@@ -107,13 +121,20 @@ pub fn decide(
             }
         }
         Policy::GroundMore => {
-            let current = dynamics.gain(&k_old).ok()?;
+            let current = match dynamics.gain(&k_old) {
+                Ok(g) => g,
+                Err(e) => return Some(refused(format!("the gain in force: {e}"))),
+            };
             let m = dynamics.unstable_product();
             let cm = match topology::countermeasure::ground_more(
                 &net.graph,
                 &set,
                 m,
-                Some((&dynamics, Some(&current))),
+                Some(topology::countermeasure::Gains {
+                    dynamics: &dynamics,
+                    current: Some(&current),
+                    zeta: net.defence_zeta,
+                }),
                 Method::Auto,
                 trigger.add.unwrap_or(0),
                 trigger
