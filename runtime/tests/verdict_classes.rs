@@ -2,9 +2,12 @@
 //! second unconsensusable regime after a refused countermeasure (it raises its
 //! own alarm and gets its own decision), leaders standing still at a state A does
 //! not fix while the common state is large (held, not consensus, whatever D was
-//! when the regime began), a hijacker settled at its set point (held, not
-//! undetermined), and divergence whose D oscillates (growing, decided from the
-//! envelope, not from two samples).
+//! when the regime began), one to three hijackers settled at their set points
+//! (held, not undetermined; identified once, never rejoining), divergence whose
+//! D oscillates (growing, decided from the envelope, not from two samples), thin
+//! margins (a redesign found by the ζ search, no node grounded instead), and a
+//! constant disturbance along a common state growing to 10¹⁵ (one disturbance
+//! all the way).
 
 use rundir::scenario::parse;
 use rundir::summary::{Event, Outcome, RunMode, Summary, Verdict};
@@ -279,44 +282,79 @@ fn leaders_standing_still_apart_hold_the_network_at_any_scale() {
 }
 
 #[test]
-fn a_hijacker_at_its_set_point_holds_the_network() {
+fn hijackers_at_their_set_points_hold_the_network_and_do_not_flap() {
     let mut rng = Rng(31_2026_1222);
     let (mut cases, mut attempts) = (0, 0);
-    while cases < 4 {
+    while cases < 6 {
         attempts += 1;
         assert!(attempts < 1000, "too few cases of the class ({cases})");
         let (n, head) = graph_text(&mut rng, 3000);
-        let h = rng.pick(n);
-        let c1 = rng.range(0.5, 2.0);
+        // One to three hijackers, each with its own set point.
+        let count = 1 + cases % 3;
+        let mut hs: Vec<usize> = Vec::new();
+        while hs.len() < count {
+            let h = rng.pick(n);
+            if !hs.contains(&h) {
+                hs.push(h);
+            }
+        }
+        hs.sort_unstable();
         // A = [[0.9, 1], [0, 1.01]] with u = −K1 x + c1, K1 = [0.1, 0.8]: A − BK1
         // is Schur (eigenvalues 0.69, 0.42) and its set point c0 = (p, p/10),
         // p = c1/0.179, keeps an input −p/1000 ≠ 0: (A − I)c0 ≠ 0, A does not
-        // fix it. The hijacker settles there (to the bit), and its followers at
-        // a fixed point apart from it.
-        let text = head
+        // fix it. A hijacker settles there (to round-off: it may dither in the
+        // last bit), and its followers at a fixed point apart from it.
+        let mut text = head
             + &format!(
                 "[dynamics]\na = [[0.9, 1.0], [0.0, 1.01]]\nb = [0.0, 1.0]\n\
-                 [initial]\nseed = {}\nscale = 3.0\n\
-                 [[attack]]\nnode = {h}\nat = 20\nmode = \"hijack\"\nk1 = [0.1, 0.8]\nc1 = {c1}\n",
+                 [initial]\nseed = {}\nscale = 3.0\n",
                 rng.next() % 1000
             );
+        let mut c1s = Vec::new();
+        for &h in &hs {
+            let c1 = rng.range(0.5, 2.0);
+            c1s.push(c1);
+            text += &format!(
+                "[[attack]]\nnode = {h}\nat = {}\nmode = \"hijack\"\nk1 = [0.1, 0.8]\nc1 = {c1}\n",
+                20 + rng.pick(30)
+            );
+        }
         let Some(plan) = build(&text) else { continue };
         let k = plan.law.k[..2].to_vec();
-        if loop_radius(&plan, &k, &[h]).is_none_or(|r| r > 0.99) {
+        if loop_radius(&plan, &k, &hs).is_none_or(|r| r > 0.99) {
             continue;
         }
         cases += 1;
         let (s, events) = summary(&plan);
-        let what = format!("case {cases}: hijack {h}, c1 = {c1}");
+        let what = format!("case {cases}: hijackers {hs:?}, c1 = {c1s:?}");
         assert!(
             matches!(s.verdict, Some(Verdict::Held { .. })),
             "{what}: {:?} (D = {})",
             s.verdict,
             s.final_disagreement
         );
+        // Identified once each, never back: a hijacker's input is not the
+        // law's, and where the two cannot be told apart it stays a leader.
         assert!(
             !events.iter().any(|e| matches!(e, Event::Rejoined { .. })),
-            "{what}: the hijacker's input differs from the law's: it never rejoins"
+            "{what}: a hijacker rejoined"
+        );
+        let identified: Vec<usize> = events
+            .iter()
+            .filter_map(|e| match e {
+                Event::Identified { nodes, .. } => Some(nodes.clone()),
+                _ => None,
+            })
+            .flatten()
+            .collect();
+        let mut once = identified.clone();
+        once.sort_unstable();
+        once.dedup();
+        assert_eq!(once, hs, "{what}: {identified:?}");
+        assert_eq!(
+            identified.len(),
+            hs.len(),
+            "{what}: identified again: {identified:?}"
         );
     }
 }

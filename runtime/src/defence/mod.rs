@@ -922,6 +922,47 @@ mod tests {
     }
 
     #[test]
+    fn the_relay_is_exact_from_its_first_step() {
+        // Node 6's input cut at 40, ground-more grounds node 10 at the alarm
+        // (41): from the first state the relay sets, node 10 is where node 6 is,
+        // bit for bit — no step behind (D jumped 500-fold at that step when the
+        // first prediction had no earlier state of the leader to go on).
+        let text = NETWORK_SCENARIO.replace("steps = 300", "steps = 90")
+            + "\n[defence]\npolicy = \"ground-more\"\n[[attack]]\nnode = 6\nat = 40\n\
+               mode = \"cut-input\"\n";
+        let plan = Plan::build(
+            &parse(Path::new("t.toml"), text).unwrap(),
+            &crate::host::LIMITS,
+        )
+        .unwrap();
+        let mut def = Defender::for_plan(&plan);
+        let mut events = Vec::new();
+        let mut states = Vec::new();
+        let mut steppers = plan.steppers();
+        run_steps(&plan, &mut steppers, |k, xs| {
+            events.extend(def.observe_and_analyse(&plan, k, xs));
+            states.push(xs.to_vec());
+            Ok::<_, std::io::Error>(def.control())
+        })
+        .unwrap();
+        let (at, added) = events
+            .iter()
+            .find_map(|e| match e {
+                Event::Countermeasure { step, added, .. } => Some((*step as usize, added.clone())),
+                _ => None,
+            })
+            .expect("a countermeasure");
+        assert_eq!((at, &added[..]), (41, &[10][..]), "{events:?}");
+        for (k, xs) in states.iter().enumerate().skip(at + 1) {
+            assert_eq!(
+                xs[10].map(f64::to_bits),
+                xs[6].map(f64::to_bits),
+                "step {k}"
+            );
+        }
+    }
+
+    #[test]
     fn a_defence_is_undone_when_the_attack_ends() {
         // Node 6's input cut during steps 40–100 on the section 6.2 network: one
         // leader costs consensusability, so ground-more grounds node 10 to
