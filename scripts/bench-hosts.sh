@@ -53,8 +53,6 @@ command -v jq >/dev/null || { echo "$script: needs jq" >&2; exit 2; }
 need_root
 
 build
-[ -n "${GROUNDING_SWARM_BIN_DIR:-}" ] ||
-  cargo build --release --quiet -p bridge --manifest-path "$root/Cargo.toml"
 hosts=2
 hosts_up
 tlsargs=()

@@ -6,7 +6,7 @@
 # Usage: scripts/bench-idle.sh [N ...]      (default: 20 200)
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-cargo build --release --quiet -p coordinator -p agent --manifest-path "$root/Cargo.toml"
+cargo build --release --quiet --workspace --manifest-path "$root/Cargo.toml"
 bin="${CARGO_TARGET_DIR:-$root/target}/release"
 tmp="$(mktemp -d)"
 trap 'rm -rf "$tmp"' EXIT

@@ -22,7 +22,7 @@ while [ $# -gt 0 ]; do
   esac
 done
 
-cargo build --release --quiet -p topology -p agent -p coordinator -p attacker --manifest-path "$root/Cargo.toml"
+cargo build --release --quiet --workspace --manifest-path "$root/Cargo.toml"
 bin="${CARGO_TARGET_DIR:-$root/target}/release"
 mkdir -p "$out"
 

@@ -74,14 +74,9 @@ case "$fault" in none|kill-bridge|link-down|no-join|other-scenario) ;;
 need_root
 
 build
-cargo_bridge() {
-  if [ -z "${GROUNDING_SWARM_BIN_DIR:-}" ]; then
-    cargo build --release --quiet -p bridge --manifest-path "$root/Cargo.toml"
-    [ "$intruder" = 0 ] || cargo build --release --quiet -p bridge --example intruder \
-      --manifest-path "$root/Cargo.toml"
-  fi
-}
-cargo_bridge
+# The intruder is an example; --workspace, as the tests build it, reuses their build.
+[ "$intruder" = 0 ] || [ -n "${GROUNDING_SWARM_BIN_DIR:-}" ] ||
+  cargo build --release --quiet --workspace --example intruder --manifest-path "$root/Cargo.toml"
 n=$("$bin/coordinator" check "$scenario" | awk '{ print $2 }')
 name=$("$bin/coordinator" check "$scenario" | awk '{ print $1 }')
 out="${out:-runs/hosts/$name}"

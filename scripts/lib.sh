@@ -11,8 +11,9 @@ failures=0
 build() {
   bin="${GROUNDING_SWARM_BIN_DIR:-}"
   if [ -z "$bin" ]; then
-    cargo build --release --quiet -p topology -p agent -p coordinator -p attacker \
-      --manifest-path "$root/Cargo.toml"
+    # The whole workspace, as the tests build it: one set of features, so a
+    # dependency is never compiled twice for two package sets.
+    cargo build --release --quiet --workspace --manifest-path "$root/Cargo.toml"
     bin="${CARGO_TARGET_DIR:-$root/target}/release"
   fi
 }

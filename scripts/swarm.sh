@@ -18,7 +18,7 @@ shift
 
 bin_dir="${GROUNDING_SWARM_BIN_DIR:-}"
 if [ -z "$bin_dir" ]; then
-  cargo build --release --quiet -p coordinator -p agent --manifest-path "$root/Cargo.toml" || exit 2
+  cargo build --release --quiet --workspace --manifest-path "$root/Cargo.toml" || exit 2
   bin_dir="${CARGO_TARGET_DIR:-$root/target}/release"
 fi
 

@@ -30,7 +30,7 @@ python3 -m venv "$tmp/build"
 (cd "$root/python" && "$tmp/build/bin/maturin" build --release --locked --quiet -o "$tmp/dist")
 wheel="$(ls "$tmp/dist"/*.whl)"
 echo "built $(basename "$wheel"): $(du -k "$wheel" | cut -f1) KiB"
-cargo build --release --quiet -p topology -p coordinator --manifest-path "$root/Cargo.toml"
+cargo build --release --quiet --workspace --manifest-path "$root/Cargo.toml"
 
 for interpreter in "${pythons[@]}"; do
   echo "== pytest under $("$interpreter" --version)"
