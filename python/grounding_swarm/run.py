@@ -23,7 +23,7 @@ except ModuleNotFoundError:  # pragma: no cover - older Pythons install tomli
 __all__ = ["FORMAT_VERSION", "Run", "read_run"]
 
 #: The newest ``summary.json`` layout this reader knows (rundir's FORMAT_VERSION).
-FORMAT_VERSION = 4
+FORMAT_VERSION = 5
 
 SCENARIO = "scenario.toml"
 PLAN = "plan.json"

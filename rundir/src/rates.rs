@@ -42,7 +42,7 @@ pub fn fit_window(series: &[f64], norms: &[f64], from: usize, to: usize) -> Resu
     let to = to.min(series.len().saturating_sub(1));
     if to < from + RATE_FIT_MIN {
         return Err(format!(
-            "the run ended {} steps into the window; a fit needs {RATE_FIT_MIN}",
+            "the regime or the run ended {} steps into the window; a fit needs {RATE_FIT_MIN}",
             (to + 1).saturating_sub(from)
         ));
     }
@@ -132,7 +132,7 @@ mod tests {
         let e = fit_window(&series, &norms, 50, 400).map(|f| f.1);
         assert_eq!(e, Ok([50, 134]), "the floor, not the run's end");
         let e = fit_window(&series, &norms, 285, 400).unwrap_err();
-        assert!(e.contains("the run ended 15 steps"), "{e}");
+        assert!(e.contains("the regime or the run ended 15 steps"), "{e}");
         let e = fit_window(&series, &norms, 120, 250).unwrap_err();
         assert!(e.contains("round-off floor"), "{e}");
         // Two close modes, cut by the floor before the slower one took over.

@@ -15,8 +15,9 @@ use topology::analysis::{ser_f64_inf, ser_vec_inf};
 /// existed read as 0 (their layout is version 1's without the field). Version 2
 /// added `attacks.jsonl` and the summary's `applied_attacks`; version 3 the rate
 /// after `disturbed` (agents that listen with an input added); version 4 rates
-/// identified from graph modes, with `excited`.
-pub const FORMAT_VERSION: u32 = 4;
+/// identified from graph modes, with `excited`; version 5 the rate of the
+/// `nominal` regime from step 0, and a countermeasure's `zeta`.
+pub const FORMAT_VERSION: u32 = 5;
 
 /// How the run was made.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -265,6 +266,9 @@ pub struct NodeStep {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum RateAfter {
+    /// The run's first regime, from step 0: every agent in the law (a run
+    /// without attacks has this rate only).
+    Nominal,
     /// Agents were identified as out of the law: D follows the grounded loop.
     Grounded,
     /// A countermeasure: D follows the countered loop.
@@ -280,6 +284,7 @@ impl RateAfter {
     /// The word the files use.
     pub fn name(self) -> &'static str {
         match self {
+            RateAfter::Nominal => "nominal",
             RateAfter::Grounded => "grounded",
             RateAfter::Countermeasure => "countermeasure",
             RateAfter::Rejoined => "rejoined",
@@ -397,6 +402,14 @@ pub enum Event {
         k_old: Vec<f64>,
         /// K after.
         k_new: Vec<f64>,
+        /// The ζ of the MARI the new K was designed at (none: K kept, or a run
+        /// directory from before it was recorded).
+        #[serde(
+            default,
+            skip_serializing_if = "Option::is_none",
+            deserialize_with = "num::opt"
+        )]
+        zeta: Option<f64>,
         /// The predicted spectral radius of the grounded loop under the new K.
         #[serde(deserialize_with = "num::f64")]
         predicted_radius: f64,

@@ -460,6 +460,7 @@ fn a_thin_margin_is_redesigned_not_refused_nor_grounded_further() {
                     predicted_radius,
                     k_old,
                     k_new,
+                    zeta,
                     ..
                 },
             ] => {
@@ -472,6 +473,20 @@ fn a_thin_margin_is_redesigned_not_refused_nor_grounded_further() {
                     "{what}"
                 );
                 assert_ne!(k_old, k_new, "{what}: redesigned");
+                // The ζ recorded is the one the gain was designed at: designing
+                // again at it gives the same K (and, where the midpoint
+                // certified none, it is another ζ).
+                let z = zeta.unwrap_or_else(|| panic!("{what}: no ζ recorded"));
+                let again = topology::synthesis::grounded(
+                    &plan.graph,
+                    &set,
+                    &dynamics,
+                    Some(z),
+                    Method::Auto,
+                )
+                .unwrap_or_else(|e| panic!("{what}: the recorded ζ = {z}: {e}"));
+                assert_eq!(&again.k, k_new, "{what}: ζ = {z} designs another K");
+                assert!(mid_ok || mid != Some(z), "{what}: ζ = {z}, the midpoint");
             }
             other => panic!("{what}: {other:?}"),
         }
@@ -531,11 +546,14 @@ fn a_constant_disturbance_stays_one_along_a_growing_trajectory() {
             vec![node],
             "{what}"
         );
-        assert!(
-            s.rates
-                .iter()
-                .all(|r| r.after == rundir::summary::RateAfter::Disturbed),
-            "{what}: one regime, the disturbed one: {:?}",
+        // The nominal regime from step 0, then the disturbed one to the end.
+        assert_eq!(
+            s.rates.iter().map(|r| r.after).collect::<Vec<_>>(),
+            [
+                rundir::summary::RateAfter::Nominal,
+                rundir::summary::RateAfter::Disturbed
+            ],
+            "{what}: {:?}",
             s.rates
         );
     }

@@ -789,6 +789,7 @@ pub fn summary_text(s: &Summary) -> String {
                 delta,
                 k_old,
                 k_new,
+                zeta,
                 margins,
                 ..
             } => {
@@ -801,10 +802,10 @@ pub fn summary_text(s: &Summary) -> String {
                         format!("grounded {added:?}, ")
                     },
                     topology::consensus::fmt_delta(*delta),
-                    if k_old == k_new {
-                        "kept".to_string()
-                    } else {
-                        format!("redesigned to {k_new:?}")
+                    match zeta {
+                        _ if k_old == k_new => "kept".to_string(),
+                        Some(z) => format!("redesigned to {k_new:?} at ζ = {z}"),
+                        None => format!("redesigned to {k_new:?}"),
                     },
                     margins.map_or_else(String::new, |[dm, rm]| format!(
                         " (margins: δ̄ − M(A) = {dm:.4}, 1 − ρ̄ = {rm:.4})"

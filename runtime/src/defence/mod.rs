@@ -36,7 +36,7 @@ enum Pending {
     /// A regime began: predict its disagreement radius (the alarm's verdict)
     /// and, after agents left or rejoined the law, the rate D follows.
     Regime {
-        after: Option<RateAfter>,
+        after: RateAfter,
         step: u64,
         k: Vec<f64>,
         /// Its leaders: the agents out of the law and those the defender grounded.
@@ -196,13 +196,15 @@ impl Defender {
             // leave or rejoin the law, or stop listening.
             let leaders = self.ident.leaders();
             self.pending.push(Pending::Regime {
-                after: (k > 0).then_some(if self.ident.deviant().is_empty() {
+                after: if k == 0 {
+                    RateAfter::Nominal
+                } else if self.ident.deviant().is_empty() {
                     RateAfter::Rejoined
                 } else if leaders.is_empty() {
                     RateAfter::Disturbed
                 } else {
                     RateAfter::Grounded
-                }),
+                },
                 step: k,
                 k: law.k[..net.dim()].to_vec(),
                 leaders: self.leaders(&leaders),
@@ -421,17 +423,15 @@ impl Defender {
                         continue;
                     };
                     self.regime_start = step;
-                    if let Some(after) = after {
-                        self.push_rate(
-                            net,
-                            Rate::predicted(after, step, radius),
-                            rates::RegimeKind {
-                                leaders: leaders.clone(),
-                                k: k.clone(),
-                                forced: after == RateAfter::Disturbed,
-                            },
-                        );
-                    }
+                    self.push_rate(
+                        net,
+                        Rate::predicted(after, step, radius),
+                        rates::RegimeKind {
+                            leaders: leaders.clone(),
+                            k: k.clone(),
+                            forced: after == RateAfter::Disturbed,
+                        },
+                    );
                     let Some(alarm) =
                         self.alarm
                             .regime(step, radius, &leaders, &self.trace.disagreement)
@@ -757,7 +757,7 @@ mod tests {
         assert_eq!(def.detection_step(), None, "{events:?}");
         assert!(def.decisions.is_empty(), "{events:?}");
         assert!(def.control().grounded.is_empty());
-        let nominal = def.rates.first().map(|r| r.predicted);
+        let nominal = def.rates.first().expect("the nominal rate").clone();
         let forced = def
             .rates
             .iter()
@@ -772,7 +772,12 @@ mod tests {
         .unwrap();
         let leaderless = policy::loop_radius(&plan, &plan.law.k[..2], &[]).expect("radius");
         assert_eq!(forced.predicted, leaderless, "{forced:?}");
-        assert!(nominal.is_none() || forced.predicted < 1.0);
+        // The nominal regime from step 0 is the same leaderless loop.
+        assert_eq!(
+            (nominal.after, nominal.step, nominal.predicted),
+            (RateAfter::Nominal, 0, leaderless)
+        );
+        assert!(forced.predicted < 1.0);
         // Under unstable A the states grow, so the deviation meets the
         // round-off floor (relative to ‖x‖) early: a short window, cut there
         // (at step 130, 86 steps in), on which the graph modes still show ρ.
@@ -835,7 +840,11 @@ mod tests {
         let after: Vec<(RateAfter, u64)> = def.rates.iter().map(|r| (r.after, r.step)).collect();
         assert_eq!(
             after,
-            vec![(RateAfter::Disturbed, 41), (RateAfter::Grounded, 42)],
+            vec![
+                (RateAfter::Nominal, 0),
+                (RateAfter::Disturbed, 41),
+                (RateAfter::Grounded, 42)
+            ],
             "{:?}",
             def.rates
         );
@@ -884,8 +893,10 @@ mod tests {
         let m = cm.measured.expect("measured");
         assert!((m - cm.predicted).abs() < 1e-6, "{cm:?}");
         assert_eq!(cm.series.as_deref(), Some("graph modes of the increments"));
-        // The grounded regime it replaced at once lasted no step: not measured.
-        let g = &rates[0];
+        // The grounded regime it replaced at once lasted no step: not measured
+        // (after the nominal one from step 0).
+        assert_eq!(rates[0].after, RateAfter::Nominal);
+        let g = &rates[1];
         assert_eq!(
             (g.after, g.step, g.measured),
             (RateAfter::Grounded, 61, None)

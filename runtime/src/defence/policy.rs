@@ -107,6 +107,7 @@ pub fn decide(
                         unstable_product: design.unstable_product,
                         k_old,
                         k_new: design.k.clone(),
+                        zeta: Some(design.zeta),
                         predicted_radius: design.spectral_radius.radius,
                         margins: Some([
                             design.delta - design.unstable_product,
@@ -156,11 +157,17 @@ pub fn decide(
                 Ok(set) => set,
                 Err(e) => return Some(refused(e.to_string())),
             };
-            let (gain, k_new, predicted) = match &cm.redesigned {
-                Some(d) => (Some(d.k.clone()), d.k.clone(), d.spectral_radius.radius),
+            let (gain, k_new, zeta, predicted) = match &cm.redesigned {
+                Some(d) => (
+                    Some(d.k.clone()),
+                    d.k.clone(),
+                    Some(d.zeta),
+                    d.spectral_radius.radius,
+                ),
                 None => (
                     None,
                     k_old.clone(),
+                    None,
                     cm.current_k_radius.map_or(f64::NAN, |r| r.radius),
                 ),
             };
@@ -176,6 +183,7 @@ pub fn decide(
                     unstable_product: m,
                     k_old,
                     k_new,
+                    zeta,
                     predicted_radius: predicted,
                     margins: Some([
                         cm.delta_history.last().unwrap_or(&cm.initial_delta) - m,
