@@ -30,6 +30,7 @@ fn known(name: &str) -> Option<Value> {
         "STOP_GRACE" => Time(runtime::children::STOP_GRACE),
         "PACKED_AGENT_STEP" => Time(runtime::pace::PACKED_AGENT_STEP),
         "FORMAT_VERSION" => Count(u64::from(rundir::summary::FORMAT_VERSION)),
+        "REJOIN_WINDOW" => Count(runtime::defence::residual::REJOIN_WINDOW as u64),
         _ => return None,
     })
 }

@@ -716,6 +716,22 @@ fn every_grounding_mode_through_the_attacker_is_bit_equal_to_the_reference() {
 }
 
 #[test]
+fn a_noisy_swarm_is_bit_equal_to_the_reference_and_finds_its_frozen_agent() {
+    // Every agent draws its noise from (seed, id, step): the processes and the
+    // reference publish the same bits, and the χ² detector names node 6.
+    let ts = TestSwarm::new("noisy");
+    let sc = ts.scenario(20, 6, 200, "");
+    let text = std::fs::read_to_string(&sc).expect("read")
+        + "\n[noise]\nprocess = 1e-3\nmeasurement = 1e-3\nseed = 4\n\
+           [detector]\nfalse_alarm_rate = 1e-6\n\
+           [[attack]]\nnode = 6\nat = 40\nmode = \"freeze\"\n";
+    std::fs::write(&sc, text).expect("write");
+    run_against_reference(&ts, &sc);
+    assert_eq!(identified(&summary(&ts.out("run"))), [(6, 41)]);
+    ts.assert_clean();
+}
+
+#[test]
 fn attacker_bad_input_is_exit_2_and_leaves_the_swarm_unharmed() {
     let ts = TestSwarm::new("badattack");
     let mut coord = start_long_run(&ts, 10);

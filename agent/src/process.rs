@@ -236,7 +236,11 @@ pub fn stepper_of(plan: &AgentPlan) -> Result<AgentStepper, AgentError> {
         h.copy_from_slice(&plan.neighbor_h[j * protocol::MAX_DIM..(j + 1) * protocol::MAX_DIM]);
         (plan.neighbors[j] as usize, h)
     });
-    AgentStepper::new(plan.id as usize, plan.law(), plan.h, neighbors).map_err(AgentError::Plan)
+    Ok(
+        AgentStepper::new(plan.id as usize, plan.law(), plan.h, neighbors)
+            .map_err(AgentError::Plan)?
+            .with_noise(plan.noise()),
+    )
 }
 
 /// Joins the swarm and runs until the coordinator says stop. `stop` is set by the
@@ -258,7 +262,9 @@ pub fn run(opts: &AgentOptions, stop: &AtomicBool) -> Result<Outcome, AgentError
 /// publish x(0) (joining is publishing it: the coordinator's barrier counts
 /// states), then for each tick of step k read the neighbours' step-k states,
 /// take the attack orders that arrived, step, publish x(k + 1) — until STOP, a
-/// silent coordinator or `stop`.
+/// silent coordinator or `stop`. What is published is the state as measured
+/// (`AgentStepper::published`: x itself without measurement noise); the agent
+/// keeps its true state.
 pub fn step_loop(
     transport: &mut impl Transport,
     plan: &AgentPlan,
@@ -269,7 +275,10 @@ pub fn step_loop(
     let spin = Duration::from_micros(plan.spin_us);
     let mut x: State = plan.x0;
     let mut k: u64 = 0;
-    transport.publish(StateSample { step: 0, x });
+    transport.publish(StateSample {
+        step: 0,
+        x: stepper.published(0, &x),
+    });
 
     let mut armed_for = protocol::NO_STEP;
     let mut last_heartbeat = u64::MAX;
@@ -366,7 +375,10 @@ pub fn step_loop(
             );
         }
         k += 1;
-        transport.publish(StateSample { step: k, x });
+        transport.publish(StateSample {
+            step: k,
+            x: stepper.published(k, &x),
+        });
     }
 }
 

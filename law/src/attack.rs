@@ -15,7 +15,7 @@
 //! [`step_mode`]), its wire code in the agent's protocol, and its flags in the
 //! attacker's command line: three files.
 
-use crate::step::{Law, affine, step};
+use crate::step::{Law, affine};
 use crate::{Block, MAX_DIM, State};
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
@@ -409,8 +409,23 @@ pub fn step_mode<'a>(
     h: &State,
     neighbors: impl Iterator<Item = (&'a State, &'a State)>,
 ) -> State {
+    step_mode_read(law, mode, x, x, h, neighbors)
+}
+
+/// [`step_mode`] for an agent whose controller reads `read` for its own state
+/// (its noisy measurement, [`crate::noise`]) while its dynamics advance the
+/// state `x` itself. With `read` = `x`, the same operations as [`step_mode`].
+pub fn step_mode_read<'a>(
+    law: &Law,
+    mode: &Mode,
+    x: &State,
+    read: &State,
+    h: &State,
+    neighbors: impl Iterator<Item = (&'a State, &'a State)>,
+) -> State {
     match mode {
-        Mode::Law => step(law, x, h, neighbors),
+        // step(): the input, then the advance.
+        Mode::Law => law.advance(x, law.input(read, h, neighbors)),
         Mode::Freeze { c } => *c,
         Mode::CutInput { abar } => affine(abar, &law.b, x, 0.0, law.dim),
         Mode::Hijack { k1, c1 } => {
@@ -418,12 +433,12 @@ pub fn step_mode<'a>(
             // grounded agent's arithmetic matches the paper's (A − BK1) x + B c1.
             let mut kx = 0.0;
             for c in 0..law.dim {
-                kx += k1[c] * x[c];
+                kx += k1[c] * read[c];
             }
             law.advance(x, -kx + c1)
         }
         Mode::Disturb { w } => {
-            let u = law.input(x, h, neighbors);
+            let u = law.input(read, h, neighbors);
             law.advance(x, u + w)
         }
     }
@@ -433,6 +448,7 @@ pub fn step_mode<'a>(
 mod mode_tests {
     use super::*;
 
+    use crate::step::step;
     use crate::step::tests::s;
 
     fn law() -> Law {

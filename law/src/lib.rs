@@ -15,6 +15,7 @@
 
 pub mod attack;
 pub mod measure;
+pub mod noise;
 mod set;
 pub mod step;
 mod stepper;
@@ -22,6 +23,7 @@ mod stepper;
 pub use attack::Mode;
 pub use attack::{Attack, AttackError, AttackMode, Effect, Grounding, Order, Resolved, Schedule};
 pub use measure::disagreement;
+pub use noise::Noise;
 pub use set::{AgentSet, AgentSetError};
 pub use step::Law;
 pub use stepper::{AgentStepper, Control, Neighbor, StepperError};

@@ -4,7 +4,8 @@
 //! [`AgentStepper`] per agent they compute, so a gain switch, a schedule lookup
 //! and the defender's freeze-with-relay happen in the same order everywhere.
 
-use crate::attack::{Mode, Order, Schedule, step_mode};
+use crate::attack::{Mode, Order, Schedule, step_mode_read};
+use crate::noise::Noise;
 use crate::step::Law;
 use crate::{AgentSet, MAX_DIM, State};
 use thiserror::Error;
@@ -86,6 +87,7 @@ pub struct AgentStepper {
     neighbors: Vec<usize>,
     neighbor_h: Vec<State>,
     schedule: Schedule,
+    noise: Option<Noise>,
 }
 
 impl AgentStepper {
@@ -112,7 +114,36 @@ impl AgentStepper {
             neighbors: ids,
             neighbor_h: offsets,
             schedule: Schedule::default(),
+            noise: None,
         })
+    }
+
+    /// This stepper with the run's noise (none: the noise-free law, bit for bit).
+    pub fn with_noise(mut self, noise: Option<Noise>) -> AgentStepper {
+        self.noise = noise;
+        self
+    }
+
+    /// What the agent publishes for step k when its state is `x`: y = x + v(k)
+    /// under measurement noise, `x` itself without.
+    pub fn published(&self, k: u64, x: &State) -> State {
+        match &self.noise {
+            Some(noise) => noise.publish(self.id, k, x),
+            None => *x,
+        }
+    }
+
+    /// The terms of the law's sum: each neighbour's state (from `state_of`)
+    /// with its offset, in ascending id order.
+    fn terms<'s, 'a: 's>(
+        &'s self,
+        state_of: impl Fn(Neighbor) -> &'a State + 's,
+    ) -> impl Iterator<Item = (&'s State, &'s State)> + 's {
+        self.neighbors.iter().zip(&self.neighbor_h).enumerate().map(
+            move |(slot, (&id, h))| -> (&'s State, &'s State) {
+                (state_of(Neighbor { slot, id }), h)
+            },
+        )
     }
 
     /// The agent's id.
@@ -145,19 +176,15 @@ impl AgentStepper {
     /// neighbours' states from `state_of`, summed as [`AgentStepper::step`] sums
     /// them under the gain in force: the same bits.
     pub fn law_input<'a>(&self, x: &State, state_of: impl Fn(Neighbor) -> &'a State) -> f64 {
-        let nb = self
-            .neighbors
-            .iter()
-            .zip(&self.neighbor_h)
-            .enumerate()
-            .map(|(slot, (&id, h))| (state_of(Neighbor { slot, id }), h));
-        self.law.input(x, &self.h, nb)
+        self.law.input(x, &self.h, self.terms(state_of))
     }
 
     /// x_i(k+1) from x_i(k) = `x` under `control`: switch to the control's gain on
     /// a new epoch, take the mode from the schedule, follow the relay if the
     /// defender grounds this agent and no attack holds it, and apply the law with the neighbours'
-    /// step-k states from `state_of`, summed in ascending id order.
+    /// step-k states from `state_of` (what they published), summed in ascending
+    /// id order. Under noise the controller reads the agent's own published
+    /// state, and the process noise is added to every step but a frozen one.
     pub fn step<'a>(
         &mut self,
         k: u64,
@@ -177,20 +204,26 @@ impl AgentStepper {
             // coordinator's relay; the defender sees it leave the relay at once).
             mode = Mode::Freeze { c: control.relay };
         }
-        let nb = self
-            .neighbors
-            .iter()
-            .zip(&self.neighbor_h)
-            .enumerate()
-            .map(|(slot, (&id, h))| (state_of(Neighbor { slot, id }), h));
-        step_mode(&self.law, &mode, x, &self.h, nb)
+        match &self.noise {
+            None => step_mode_read(&self.law, &mode, x, x, &self.h, self.terms(state_of)),
+            Some(noise) => {
+                let read = noise.publish(self.id, k, x);
+                let next =
+                    step_mode_read(&self.law, &mode, x, &read, &self.h, self.terms(state_of));
+                if matches!(mode, Mode::Freeze { .. }) {
+                    next
+                } else {
+                    noise.perturb(self.id, k, &next)
+                }
+            }
+        }
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::attack::Grounding;
+    use crate::attack::{Grounding, step_mode};
     use crate::step::step;
 
     fn law() -> Law {

@@ -40,6 +40,12 @@ pub struct Scenario {
     /// What the defender does after detecting and identifying a grounding.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub defence: Option<DefenceSpec>,
+    /// Process and measurement noise (absent: the noise-free network).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub noise: Option<NoiseSpec>,
+    /// The defender's detector of agents out of the law.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub detector: Option<DetectorSpec>,
     /// Attacks, each handed to an attacker process the coordinator starts.
     #[serde(default, rename = "attack", skip_serializing_if = "Vec::is_empty")]
     pub attacks: Vec<AttackSpec>,
@@ -103,6 +109,68 @@ pub struct DefenceSpec {
     /// (absent: the midpoint of the admissible range, searched outwards when it
     /// certifies none).
     pub zeta: Option<f64>,
+}
+
+/// `[noise]`: agent i steps x_i(k+1) = A x_i + B u_i + w_i(k) and publishes
+/// y_i(k) = x_i(k) + v_i(k); every controller reads published values only.
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq, Default)]
+#[serde(deny_unknown_fields)]
+pub struct NoiseSpec {
+    /// w: a standard deviation σ_w (Σ_w = σ_w² I) or an n×n covariance Σ_w.
+    pub process: Option<Spread>,
+    /// v: a standard deviation σ_v (Σ_v = σ_v² I) or an n×n covariance Σ_v.
+    pub measurement: Option<Spread>,
+    /// The seed of every draw (default 1): agent i's noise at step k is a pure
+    /// function of (seed, i, k). The defender is never told it.
+    pub seed: Option<u64>,
+}
+
+/// A noise's size as written: a scalar standard deviation, or a covariance matrix.
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
+#[serde(untagged)]
+pub enum Spread {
+    /// σ: the covariance σ² I.
+    Sigma(f64),
+    /// Σ, row by row: symmetric positive semi-definite.
+    Covariance(Vec<Vec<f64>>),
+}
+
+/// `[detector]`: how the defender tells an agent out of the law.
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq, Default)]
+#[serde(deny_unknown_fields)]
+pub struct DetectorSpec {
+    /// `exact` (recompute every step bit for bit: the default without noise,
+    /// refused with noise, where it would name every agent) or `chi2` (the
+    /// default with noise).
+    pub kind: Option<DetectorKind>,
+    /// α: the false-alarm probability per agent and step the detector is set
+    /// to (the noisy detector only; default [`DEFAULT_FALSE_ALARM_RATE`]).
+    pub false_alarm_rate: Option<f64>,
+}
+
+/// α when a noisy scenario names none: per agent and step, so a network of N
+/// agents raises N·α false alarms per step on average (one in 500 steps at
+/// N = 20).
+pub const DEFAULT_FALSE_ALARM_RATE: f64 = 1e-4;
+
+/// The defender's detector of agents out of the law.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum DetectorKind {
+    /// Recompute each agent's step bit for bit (noise-free runs).
+    Exact,
+    /// χ² on each agent's residual, per step.
+    Chi2,
+}
+
+impl DetectorKind {
+    /// The word scenarios and files use.
+    pub fn name(self) -> &'static str {
+        match self {
+            DetectorKind::Exact => "exact",
+            DetectorKind::Chi2 => "chi2",
+        }
+    }
 }
 
 /// `[[attack]]`: the targets, the first step, and the mode with its parameters,

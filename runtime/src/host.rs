@@ -18,7 +18,7 @@
 //! alone.
 
 use crate::error::RunError;
-use crate::plan::{Limits, Network};
+use crate::plan::{Limits, Plan};
 use agent::protocol::{
     self, AgentPlan, AttackBoard, ClockBoard, Delivered, Ipc, OrderBoard, OrderReceipt, PlanBoard,
     StateBoard, StateSample, Tick,
@@ -294,7 +294,8 @@ fn create_boards(
 }
 
 /// Agent `id`'s share of the network, as the plan board carries it.
-pub fn agent_plan(net: &Network, id: usize, spin_us: u64, pin: u64) -> AgentPlan {
+pub fn agent_plan(plan: &Plan, id: usize, spin_us: u64, pin: u64) -> AgentPlan {
+    let net = &plan.network;
     let mut p = AgentPlan::EMPTY;
     p.id = id as u64;
     p.dim = net.dim() as u64;
@@ -315,6 +316,7 @@ pub fn agent_plan(net: &Network, id: usize, spin_us: u64, pin: u64) -> AgentPlan
         p.neighbors[slot] = j as u64;
         p.neighbor_h[slot * MAX_DIM..(slot + 1) * MAX_DIM].copy_from_slice(&net.offsets[j]);
     }
+    p.set_noise(plan.agent_noise.as_ref());
     p
 }
 

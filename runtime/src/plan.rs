@@ -1,9 +1,9 @@
 //! The plan: a validated scenario turned into exactly what the swarm runs — the
 //! graph's edge list, A, B, K, x(0), offsets — and each agent's share of it.
 
-use law::{AgentStepper, Attack, AttackMode, Law, State};
+use law::{AgentStepper, Attack, AttackMode, Block, Law, Noise, State};
 use law::{MAX_AGENTS, MAX_DIM};
-use rundir::scenario::{LoadedScenario, Policy, ScenarioError, Trigger};
+use rundir::scenario::{DetectorKind, LoadedScenario, Policy, ScenarioError, Spread, Trigger};
 use rundir::summary::{AppliedAttack, GainSource, OrderSource, PlanFacts};
 use topology::generate::{self, RegularMethod};
 use topology::{Dynamics, Graph, Method, synthesis};
@@ -46,6 +46,28 @@ pub struct Network {
     pub trigger: Trigger,
     /// The ζ of the gains the defender designs (None: searched).
     pub defence_zeta: Option<f64>,
+    /// The noise's covariances, as the defender knows them (never its seed).
+    pub noise: Option<NoiseModel>,
+    /// How the defender tells agents out of the law.
+    pub detector: Detector,
+}
+
+/// Σ_w and Σ_v: what the defender knows of the noise (row-major blocks).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct NoiseModel {
+    /// Σ_w, the process noise's covariance.
+    pub process: Block,
+    /// Σ_v, the measurement noise's covariance.
+    pub measurement: Block,
+}
+
+/// The defender's detector and its false-alarm rate.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Detector {
+    /// Exact, χ² or CUSUM.
+    pub kind: DetectorKind,
+    /// α per agent and step (noisy detectors).
+    pub false_alarm_rate: f64,
 }
 
 /// What the swarm runs: the network and the scenario's attacks. A plan reads as
@@ -56,6 +78,8 @@ pub struct Plan {
     pub network: Network,
     /// The scenario's attacks, checked against the network, in scenario order.
     pub attacks: Vec<Attack>,
+    /// The noise the agents draw, seed and all (none: the noise-free law).
+    pub agent_noise: Option<Noise>,
 }
 
 impl std::ops::Deref for Plan {
@@ -346,6 +370,149 @@ fn formation_offsets(
     Ok(offsets)
 }
 
+/// A `[noise]` spread checked: its covariance Σ and a factor F (F Fᵀ = Σ) as
+/// row-major blocks, or none when it is zero (no noise of that kind: the
+/// noise-free arithmetic, bit for bit).
+// Index loops: a symmetric matrix is read by (i, j) and (j, i).
+#[allow(clippy::needless_range_loop)]
+fn spread_of(
+    ls: &LoadedScenario,
+    field: &str,
+    spread: Option<&Spread>,
+    dim: usize,
+) -> Result<Option<(Block, Block)>, ScenarioError> {
+    let mut cov = [0.0; MAX_DIM * MAX_DIM];
+    let mut factor = [0.0; MAX_DIM * MAX_DIM];
+    match spread {
+        None => return Ok(None),
+        Some(Spread::Sigma(s)) => {
+            if !(s.is_finite() && *s >= 0.0) {
+                return Err(ls.error(
+                    field,
+                    format!("σ = {s}: a standard deviation is a finite number ≥ 0"),
+                ));
+            }
+            if *s == 0.0 {
+                return Ok(None);
+            }
+            for c in 0..dim {
+                cov[c * MAX_DIM + c] = s * s;
+                factor[c * MAX_DIM + c] = *s;
+            }
+        }
+        Some(Spread::Covariance(m)) => {
+            let r = rows(ls, field, m, dim, dim)?;
+            let scale = r.iter().flatten().fold(0.0f64, |a, v| a.max(v.abs()));
+            for i in 0..dim {
+                for j in 0..i {
+                    if (r[i][j] - r[j][i]).abs() > 1e-12 * scale {
+                        return Err(ls.error(
+                            field,
+                            format!(
+                                "not symmetric: entry ({i}, {j}) is {}, ({j}, {i}) is {}",
+                                r[i][j], r[j][i]
+                            ),
+                        ));
+                    }
+                }
+            }
+            if scale == 0.0 {
+                return Ok(None);
+            }
+            // Σ = V Λ Vᵀ, F = V Λ^½: a factor of a semi-definite Σ too.
+            let sym = nalgebra::DMatrix::from_fn(dim, dim, |i, j| 0.5 * (r[i][j] + r[j][i]));
+            let eig = nalgebra::SymmetricEigen::new(sym);
+            let least = eig.eigenvalues.min();
+            if least < -1e-12 * scale {
+                return Err(ls.error(
+                    field,
+                    format!("not positive semi-definite: it has the eigenvalue {least:.6e} < 0"),
+                ));
+            }
+            for i in 0..dim {
+                for j in 0..dim {
+                    cov[i * MAX_DIM + j] = 0.5 * (r[i][j] + r[j][i]);
+                    factor[i * MAX_DIM + j] =
+                        eig.eigenvectors[(i, j)] * eig.eigenvalues[j].max(0.0).sqrt();
+                }
+            }
+        }
+    }
+    Ok(Some((cov, factor)))
+}
+
+/// `[noise]` and `[detector]` checked: the agents' noise (seed and factors),
+/// what the defender knows of it (the covariances), and its detector.
+fn noise_of(
+    ls: &LoadedScenario,
+    dim: usize,
+) -> Result<(Option<Noise>, Option<NoiseModel>, Detector), ScenarioError> {
+    let s = &ls.scenario;
+    let spec = s.noise.clone().unwrap_or_default();
+    let process = spread_of(ls, "noise.process", spec.process.as_ref(), dim)?;
+    let measurement = spread_of(ls, "noise.measurement", spec.measurement.as_ref(), dim)?;
+    let noisy = process.is_some() || measurement.is_some();
+    let det = s.detector.clone().unwrap_or_default();
+    let kind = match det.kind {
+        Some(DetectorKind::Exact) if noisy => {
+            return Err(ls.error(
+                "detector.kind",
+                "\"exact\" recomputes every step bit for bit, and under noise every agent                  leaves the law at every step: use \"chi2\"",
+            ));
+        }
+        Some(k @ DetectorKind::Chi2) if !noisy => {
+            return Err(ls.error(
+                "detector.kind",
+                format!(
+                    "\"{}\" tests residuals against the noise, and this scenario has none                      (the exact detector is its detector)",
+                    k.name()
+                ),
+            ));
+        }
+        Some(k) => k,
+        None if noisy => DetectorKind::Chi2,
+        None => DetectorKind::Exact,
+    };
+    let false_alarm_rate = match det.false_alarm_rate {
+        Some(_) if kind == DetectorKind::Exact => {
+            return Err(ls.error(
+                "detector.false_alarm_rate",
+                "the exact detector raises no false alarm: a rate applies to chi2",
+            ));
+        }
+        Some(a) if !(a > 0.0 && a < 0.5) => {
+            return Err(ls.error(
+                "detector.false_alarm_rate",
+                format!("α = {a}: a false-alarm probability per agent and step in (0, 0.5)"),
+            ));
+        }
+        Some(a) => a,
+        None => rundir::scenario::DEFAULT_FALSE_ALARM_RATE,
+    };
+    let detector = Detector {
+        kind,
+        false_alarm_rate,
+    };
+    if !noisy {
+        if spec.seed.is_some() && s.noise.is_some() {
+            tracing::debug!("noise.seed given with no noise");
+        }
+        return Ok((None, None, detector));
+    }
+    let zero = [0.0; MAX_DIM * MAX_DIM];
+    let noise = Noise {
+        seed: spec.seed.unwrap_or(1),
+        dim,
+        process: process.map(|(_, f)| f),
+        measurement: measurement.map(|(_, f)| f),
+    };
+    let model = NoiseModel {
+        process: process.map_or(zero, |(c, _)| c),
+        measurement: measurement.map_or(zero, |(c, _)| c),
+    };
+    Ok((Some(noise), Some(model), detector))
+}
+
 /// The step law's fixed-size matrices.
 fn law_of(dim: usize, a_rows: &[State], b_col: &[f64], k: &[f64]) -> Law {
     let mut a = [0.0; MAX_DIM * MAX_DIM];
@@ -448,6 +615,7 @@ impl Plan {
         }
 
         let law = law_of(dim, &a_rows, &s.dynamics.b, &k);
+        let (noise, noise_model, detector) = noise_of(ls, dim)?;
         let network = Network {
             name: s.name.clone(),
             steps: s.steps,
@@ -459,16 +627,27 @@ impl Plan {
             policy,
             trigger,
             defence_zeta,
+            noise: noise_model,
+            detector,
         };
         let attacks = attacks_of(ls, &network, limits)?;
-        Ok(Plan { network, attacks })
+        Ok(Plan {
+            network,
+            attacks,
+            agent_noise: noise,
+        })
     }
 
     /// Every agent's stepper, each holding the orders of the scenario's attacks
     /// that target it, in the order the attacker processes deliver them (scenario
     /// order): what the reference simulator runs.
     pub fn steppers(&self) -> Vec<AgentStepper> {
-        let mut s = self.network.honest_steppers();
+        let mut s: Vec<AgentStepper> = self
+            .network
+            .honest_steppers()
+            .into_iter()
+            .map(|st| st.with_noise(self.agent_noise))
+            .collect();
         for attack in &self.attacks {
             // Checked when the plan was built.
             if let Ok(r) = attack.resolve(self.n(), self.graph.max_degree(), &self.law) {

@@ -9,8 +9,10 @@ use law::{AgentStepper, Control, State};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 /// Runs `steppers` (one per agent) over the plan's steps from x(0). `on_step`
-/// gets the states of every step k and returns the control under which x(k + 1)
-/// is computed — as the swarm's coordinator gets them and answers with a tick.
+/// gets the states of every step k as the agents publish them (under
+/// measurement noise y = x + v, which is also what neighbours read) and returns
+/// the control under which x(k + 1) is computed — as the swarm's coordinator
+/// gets them and answers with a tick.
 pub fn run_steps<E>(
     plan: &Plan,
     steppers: &mut [AgentStepper],
@@ -19,13 +21,28 @@ pub fn run_steps<E>(
     assert_eq!(steppers.len(), plan.n(), "one stepper per agent");
     let mut x: Vec<State> = plan.x0.clone();
     let mut next = x.clone();
-    let mut control = on_step(0, &x)?;
+    // Without measurement noise the published states are the states: no copy.
+    let measured = plan.agent_noise.is_some_and(|n| n.measurement.is_some());
+    let mut y = x.clone();
+    let publish = |steppers: &[AgentStepper], k: u64, x: &[State], y: &mut [State]| {
+        for ((st, xi), yi) in steppers.iter().zip(x).zip(y.iter_mut()) {
+            *yi = st.published(k, xi);
+        }
+    };
+    if measured {
+        publish(steppers, 0, &x, &mut y);
+    }
+    let mut control = on_step(0, if measured { &y } else { &x })?;
     for k in 0..plan.steps {
+        let seen = if measured { &y } else { &x };
         for (i, st) in steppers.iter_mut().enumerate() {
-            next[i] = st.step(k, &x[i], &control, |n| &x[n.id]);
+            next[i] = st.step(k, &x[i], &control, |n| &seen[n.id]);
         }
         std::mem::swap(&mut x, &mut next);
-        control = on_step(k + 1, &x)?;
+        if measured {
+            publish(steppers, k + 1, &x, &mut y);
+        }
+        control = on_step(k + 1, if measured { &y } else { &x })?;
     }
     Ok(())
 }

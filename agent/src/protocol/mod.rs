@@ -260,7 +260,21 @@ pub struct AgentPlan {
     pub neighbors: [u64; MAX_DEGREE],
     /// Neighbour j's offset at `neighbor_h[j*MAX_DIM..]`.
     pub neighbor_h: [f64; MAX_DEGREE * MAX_DIM],
+    /// Which noises the agent draws: [`NOISE_PROCESS`] | [`NOISE_MEASUREMENT`]
+    /// (0: the noise-free law).
+    pub noise: u64,
+    /// The seed of the noise draws.
+    pub noise_seed: u64,
+    /// F_w (Σ_w = F_w F_wᵀ), row-major MAX_DIM×MAX_DIM.
+    pub noise_process: [f64; MAX_DIM * MAX_DIM],
+    /// F_v (Σ_v = F_v F_vᵀ).
+    pub noise_measurement: [f64; MAX_DIM * MAX_DIM],
 }
+
+/// [`AgentPlan::noise`]: the agent adds process noise w to its steps.
+pub const NOISE_PROCESS: u64 = 1;
+/// [`AgentPlan::noise`]: the agent publishes its state with measurement noise v.
+pub const NOISE_MEASUREMENT: u64 = 2;
 
 impl AgentPlan {
     /// The law this plan lays out: its dimension, A, B and K.
@@ -270,6 +284,35 @@ impl AgentPlan {
             a: self.a,
             b: self.b,
             k: self.k,
+        }
+    }
+
+    /// The noise this plan draws (none: the noise-free law).
+    pub fn noise(&self) -> Option<law::Noise> {
+        let on = |flag: u64, f: &[f64; MAX_DIM * MAX_DIM]| (self.noise & flag != 0).then_some(*f);
+        (self.noise & (NOISE_PROCESS | NOISE_MEASUREMENT) != 0).then(|| law::Noise {
+            seed: self.noise_seed,
+            dim: (self.dim as usize).min(MAX_DIM),
+            process: on(NOISE_PROCESS, &self.noise_process),
+            measurement: on(NOISE_MEASUREMENT, &self.noise_measurement),
+        })
+    }
+
+    /// Sets the noise this plan draws.
+    pub fn set_noise(&mut self, noise: Option<&law::Noise>) {
+        let Some(n) = noise else {
+            self.noise = 0;
+            return;
+        };
+        self.noise = 0;
+        self.noise_seed = n.seed;
+        if let Some(f) = n.process {
+            self.noise |= NOISE_PROCESS;
+            self.noise_process = f;
+        }
+        if let Some(f) = n.measurement {
+            self.noise |= NOISE_MEASUREMENT;
+            self.noise_measurement = f;
         }
     }
 
@@ -289,6 +332,10 @@ impl AgentPlan {
         h: [0.0; MAX_DIM],
         neighbors: [0; MAX_DEGREE],
         neighbor_h: [0.0; MAX_DEGREE * MAX_DIM],
+        noise: 0,
+        noise_seed: 0,
+        noise_process: [0.0; MAX_DIM * MAX_DIM],
+        noise_measurement: [0.0; MAX_DIM * MAX_DIM],
     };
 }
 

@@ -133,7 +133,7 @@ impl Wire for Tick {
 impl Wire for AgentPlan {
     const NAME: &'static str = "an agent's plan";
     const SIZE: usize =
-        8 * (7 + MAX_DIM * MAX_DIM + 4 * MAX_DIM + MAX_DEGREE + MAX_DEGREE * MAX_DIM);
+        8 * (9 + 3 * MAX_DIM * MAX_DIM + 4 * MAX_DIM + MAX_DEGREE + MAX_DEGREE * MAX_DIM);
     fn put(&self, o: &mut Out) {
         o.u64s(&[
             self.id,
@@ -151,6 +151,9 @@ impl Wire for AgentPlan {
         o.f64s(&self.h);
         o.u64s(&self.neighbors);
         o.f64s(&self.neighbor_h);
+        o.u64s(&[self.noise, self.noise_seed]);
+        o.f64s(&self.noise_process);
+        o.f64s(&self.noise_measurement);
     }
     fn get(r: &mut In<'_>) -> Self {
         AgentPlan {
@@ -168,6 +171,10 @@ impl Wire for AgentPlan {
             h: r.f64s(),
             neighbors: r.u64s(),
             neighbor_h: r.f64s(),
+            noise: r.u64(),
+            noise_seed: r.u64(),
+            noise_process: r.f64s(),
+            noise_measurement: r.f64s(),
         }
     }
 }

@@ -19,7 +19,14 @@
 //! round-off" and "changes" are judged against the error bound of the step's
 //! own arithmetic at that state ([`Law::advance_error`]), component by
 //! component, never a fixed multiple of ε times the state's size.
+//!
+//! Under noise no step is bit-equal to anything: the residual detector
+//! ([`super::residual`]) tests each agent's residual against the noise instead,
+//! an alarm identifies the agent (as a leader: under noise the input it adds
+//! cannot be read), and [`super::residual::REJOIN_WINDOW`] quiet steps in a row
+//! take it back.
 
+use super::residual::{REJOIN_WINDOW, Residual};
 use crate::plan::Network;
 use law::attack::step_mode;
 use law::{AgentStepper, Control, Law, MAX_DIM, Mode, State};
@@ -152,6 +159,10 @@ pub struct Identifier {
     /// The first leader and its state the step before the last observed, to
     /// predict its next one (from the step it is identified on).
     leader_last: Option<(usize, State)>,
+    /// Under noise, the residual detector (built at the first observation).
+    residual: Option<Residual>,
+    /// Under noise, each agent's run of quiet steps while identified.
+    quiet: Vec<usize>,
 }
 
 impl Identifier {
@@ -160,6 +171,9 @@ impl Identifier {
     pub fn observe(&mut self, net: &Network, k: u64, xs: &[State], issued: &Control) -> Found {
         if self.honest.is_empty() {
             self.honest = net.honest_steppers();
+        }
+        if let Some(noise) = &net.noise {
+            return self.observe_noisy(net, noise, k, xs, issued);
         }
         let mut found = Found::default();
         if let Some(prev) = &self.prev {
@@ -244,6 +258,78 @@ impl Identifier {
         match &mut self.prev {
             Some(p) => p.copy_from_slice(xs),
             None => self.prev = Some(xs.to_vec()),
+        }
+        found
+    }
+
+    /// [`Identifier::observe`] under noise: the residual detector's verdict on
+    /// every agent but those the defender grounds (which publish its relay).
+    fn observe_noisy(
+        &mut self,
+        net: &Network,
+        noise: &crate::plan::NoiseModel,
+        k: u64,
+        ys: &[State],
+        issued: &Control,
+    ) -> Found {
+        if self.residual.is_none() {
+            // A validated plan's noise is non-zero and its α in (0, 0.5): the
+            // detector exists.
+            match Residual::new(&net.law, noise, &net.detector) {
+                Ok(r) => self.residual = Some(r),
+                Err(e) => tracing::error!("{e}"),
+            }
+            self.quiet = vec![0; ys.len()];
+        }
+        let mut found = Found::default();
+        if let (Some(prev), Some(det)) = (&self.prev, &self.residual) {
+            for (i, y) in ys.iter().enumerate() {
+                if issued.grounded.contains(i) {
+                    continue;
+                }
+                let expected = self.honest[i].step(k - 1, &prev[i], issued, |n| &prev[n.id]);
+                let honest = &self.honest[i];
+                let u = honest.law_input(&prev[i], |n| &prev[n.id]);
+                let err = honest.law().advance_error(&prev[i], u);
+                let z = det.statistic(y, &expected, &err);
+                match (det.alarms(z), self.deviant.binary_search(&i)) {
+                    (true, Err(at)) => {
+                        let r: f64 = (0..net.dim())
+                            .map(|c| (y[c] - expected[c]).powi(2))
+                            .sum::<f64>()
+                            .sqrt();
+                        found.nodes.push(i);
+                        found.residuals.push(r);
+                        self.deviant.insert(at, i);
+                        self.quiet[i] = 0;
+                        if !self.identified.iter().any(|&(v, _)| v == i) {
+                            self.identified.push((i, k));
+                        }
+                    }
+                    (true, Ok(_)) => self.quiet[i] = 0,
+                    (false, Ok(at)) => {
+                        // Only a step whose law differs, beyond the noise, from
+                        // staying put and from A alone shows the agent listens.
+                        let by_a = cut(&net.law, &prev[i]);
+                        if det.distinct(&expected, &prev[i]) && det.distinct(&expected, &by_a) {
+                            self.quiet[i] += 1;
+                        }
+                        if self.quiet[i] >= REJOIN_WINDOW {
+                            self.deviant.remove(at);
+                            self.quiet[i] = 0;
+                            self.rejoined.push((i, k));
+                            found.back.push(i);
+                        }
+                    }
+                    (false, Err(_)) => {}
+                }
+            }
+            self.identified.sort_unstable();
+            self.leader_last = self.leaders().first().map(|&l| (l, prev[l]));
+        }
+        match &mut self.prev {
+            Some(p) => p.copy_from_slice(ys),
+            None => self.prev = Some(ys.to_vec()),
         }
         found
     }

@@ -4,6 +4,7 @@
 //!
 //! * [`alarm`] — the consensus-loss alarm: the predicted radius of each regime;
 //! * [`identify`] — exact identification by recomputing every agent's step;
+//! * [`residual`] — under noise, the residual detector that stands in for it;
 //! * [`limit`] — where the followers of still leaders go (held or agreement);
 //! * [`policy`] — the countermeasures and the loop radii `topology` predicts;
 //! * [`rates`] — the measured rates, after the run.
@@ -20,6 +21,7 @@ pub mod identify;
 pub mod limit;
 pub mod policy;
 pub mod rates;
+pub mod residual;
 
 use crate::observe::{Step, StepObserver};
 use crate::plan::Network;

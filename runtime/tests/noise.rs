@@ -1,0 +1,299 @@
+//! The noisy network: the residual's covariance and lag-one correlation as
+//! derived (against the sample moments of a long nominal run), the χ²
+//! detector's false-alarm rate against its α, a frozen agent found under
+//! noise, the defender never handed the seed, and a zero noise that changes
+//! no bit.
+
+use law::{MAX_DIM, State};
+use rundir::scenario::parse;
+use runtime::defence::residual::Residual;
+use runtime::plan::Plan;
+use runtime::reference::run_steps;
+use std::path::Path;
+
+/// A double integrator (its common mode only drifts, so a long run stays at
+/// the scale of its noise) on 20 agents, 6-regular, with a stabilising K.
+const DOUBLE_INTEGRATOR: &str = "name = \"noisy\"\nsteps = STEPS\n\
+    [graph]\nn = 20\nd = 6\nseed = 1051\n\
+    [dynamics]\na = [[1.0, 1.0], [0.0, 1.0]]\nb = [0.0, 1.0]\nk = [0.0157, 0.1826]\n\
+    [initial]\nseed = 7\nscale = 1.0\n";
+
+fn plan(text: &str) -> Plan {
+    Plan::build(
+        &parse(Path::new("t.toml"), text.to_string()).expect("scenario"),
+        &runtime::host::LIMITS,
+    )
+    .expect("plan")
+}
+
+fn noisy(steps: u64, extra: &str) -> Plan {
+    plan(&(DOUBLE_INTEGRATOR.replace("STEPS", &steps.to_string()) + extra))
+}
+
+/// Every published state of the plan's run (its own attacks applied).
+fn published(plan: &Plan) -> Vec<Vec<State>> {
+    let mut steppers = plan.steppers();
+    let mut out = Vec::new();
+    run_steps(plan, &mut steppers, |_, ys| {
+        out.push(ys.to_vec());
+        Ok::<_, std::io::Error>(law::Control::INITIAL)
+    })
+    .expect("run");
+    out
+}
+
+/// r_i(k) = y_i(k+1) − A y_i(k) − B u_i(k), u from the published states, as
+/// the defender computes it (with the network's honest steppers).
+fn residuals(plan: &Plan, ys: &[Vec<State>]) -> Vec<Vec<[f64; 2]>> {
+    let mut honest = plan.network.honest_steppers();
+    (1..ys.len())
+        .map(|k| {
+            let prev = &ys[k - 1];
+            honest
+                .iter_mut()
+                .enumerate()
+                .map(|(i, st)| {
+                    let e = st.step(k as u64 - 1, &prev[i], &law::Control::INITIAL, |n| {
+                        &prev[n.id]
+                    });
+                    [ys[k][i][0] - e[0], ys[k][i][1] - e[1]]
+                })
+                .collect()
+        })
+        .collect()
+}
+
+#[test]
+fn the_residual_has_the_derived_covariance_and_lag_one_correlation() {
+    let (sw, sv) = (2e-3f64, 1e-3f64);
+    let p = noisy(
+        5000,
+        &format!("[noise]\nprocess = {sw}\nmeasurement = {sv}\nseed = 11\n"),
+    );
+    let r = residuals(&p, &published(&p));
+    // Sample moments over 100,000 agent-steps.
+    let (mut c0, mut c1, mut mean, mut m) = ([[0.0f64; 2]; 2], [[0.0f64; 2]; 2], [0.0f64; 2], 0.0);
+    for pair in r.windows(2) {
+        for (&now, &before) in pair[1].iter().zip(&pair[0]) {
+            for a in 0..2 {
+                mean[a] += now[a];
+                for b in 0..2 {
+                    c0[a][b] += now[a] * now[b];
+                    c1[a][b] += now[a] * before[b];
+                }
+            }
+            m += 1.0;
+        }
+    }
+    // Σ_r = Σ_w + Σ_v + A Σ_v Aᵀ; Cov(r(k), r(k−1)) = −A Σ_v; A = [[1, 1], [0, 1]].
+    let (w2, v2) = (sw * sw, sv * sv);
+    let want0 = [[w2 + v2 + 2.0 * v2, v2], [v2, w2 + 2.0 * v2]];
+    let want1 = [[-v2, -v2], [0.0, -v2]];
+    let det = Residual::new(
+        &p.law,
+        p.network.noise.as_ref().expect("noise"),
+        &p.detector,
+    )
+    .expect("detector");
+    for a in 0..2 {
+        assert!(
+            (mean[a] / m).abs() < 5.0 * (want0[a][a] / m).sqrt(),
+            "mean {a}: {}",
+            mean[a] / m
+        );
+        for b in 0..2 {
+            assert!(
+                (det.covariance()[a * 2 + b] - want0[a][b]).abs() < 1e-18,
+                "the detector's Σ_r"
+            );
+            // A sample covariance's standard error is about √(Σ_aa Σ_bb / m):
+            // 0.3 % here; the bounds are five of them.
+            let se = (want0[a][a] * want0[b][b] / m).sqrt();
+            let (got0, got1) = (c0[a][b] / m, c1[a][b] / m);
+            assert!(
+                (got0 - want0[a][b]).abs() < 5.0 * se,
+                "Σ_r[{a}][{b}]: sample {got0:e}, derived {:e}",
+                want0[a][b]
+            );
+            assert!(
+                (got1 - want1[a][b]).abs() < 5.0 * se,
+                "lag one [{a}][{b}]: sample {got1:e}, derived {:e}",
+                want1[a][b]
+            );
+        }
+    }
+}
+
+#[test]
+fn the_chi2_false_alarm_rate_is_its_alpha() {
+    // α = 10⁻² over 100,000 agent-steps: 1,000 alarms expected, σ ≈ 31.
+    let p = noisy(
+        5000,
+        "[noise]\nprocess = 1e-3\nmeasurement = 1e-3\nseed = 5\n[detector]\nkind = \"chi2\"\nfalse_alarm_rate = 0.01\n",
+    );
+    let ys = published(&p);
+    let det = Residual::new(
+        &p.law,
+        p.network.noise.as_ref().expect("noise"),
+        &p.detector,
+    )
+    .expect("detector");
+    let mut honest = p.network.honest_steppers();
+    let (mut alarms, mut tests) = (0u32, 0u32);
+    for k in 1..ys.len() {
+        let prev = &ys[k - 1];
+        for (i, st) in honest.iter_mut().enumerate() {
+            let e = st.step(k as u64 - 1, &prev[i], &law::Control::INITIAL, |n| {
+                &prev[n.id]
+            });
+            let u = st.law_input(&prev[i], |n| &prev[n.id]);
+            let z = det.statistic(&ys[k][i], &e, &st.law().advance_error(&prev[i], u));
+            alarms += u32::from(det.alarms(z));
+            tests += 1;
+        }
+    }
+    let rate = f64::from(alarms) / f64::from(tests);
+    assert!(
+        (0.008..=0.012).contains(&rate),
+        "{alarms} alarms in {tests} agent-steps: {rate} against α = 0.01"
+    );
+}
+
+#[test]
+fn the_defender_is_never_told_the_seed() {
+    let noise = |seed: u64| {
+        noisy(
+            200,
+            &format!("[noise]\nprocess = 1e-3\nmeasurement = 1e-3\nseed = {seed}\n"),
+        )
+    };
+    let (a, b) = (noise(1), noise(2));
+    // What the defender is handed is the same for both seeds…
+    assert_eq!(format!("{:?}", a.network), format!("{:?}", b.network));
+    // …while the runs differ.
+    assert_ne!(published(&a)[100], published(&b)[100]);
+}
+
+#[test]
+fn a_zero_noise_changes_no_bit() {
+    let quiet = noisy(300, "");
+    let zero = noisy(
+        300,
+        "[noise]\nprocess = 0.0\nmeasurement = [[0.0, 0.0], [0.0, 0.0]]\nseed = 3\n",
+    );
+    assert!(zero.agent_noise.is_none() && zero.network.noise.is_none());
+    let bits = |p: &Plan| -> Vec<u64> {
+        published(p)
+            .iter()
+            .flatten()
+            .flat_map(|x| x[..MAX_DIM].iter().map(|v| v.to_bits()))
+            .collect()
+    };
+    assert_eq!(bits(&quiet), bits(&zero));
+}
+
+#[test]
+fn a_frozen_agent_is_found_under_noise_and_no_honest_one_is() {
+    use runtime::defence::Defender;
+    let p = noisy(
+        400,
+        "[noise]\nprocess = 1e-3\nmeasurement = 1e-3\nseed = 9\n[detector]\nfalse_alarm_rate = 1e-6\n\
+         [[attack]]\nnode = 4\nat = 150\nmode = \"freeze\"\nvalue = [3.0, 0.5]\n",
+    );
+    let mut def = Defender::for_plan(&p);
+    let mut steppers = p.steppers();
+    run_steps(&p, &mut steppers, |k, ys| {
+        let _ = def.observe_and_analyse(&p.network, k, ys);
+        Ok::<_, std::io::Error>(def.control())
+    })
+    .expect("run");
+    assert_eq!(def.identified(), [(4, 151)]);
+}
+
+#[test]
+fn bad_noise_and_detectors_are_refused_naming_the_key() {
+    let refused = |extra: &str| -> String {
+        let text = DOUBLE_INTEGRATOR.replace("STEPS", "10") + extra;
+        match parse(Path::new("t.toml"), text) {
+            Err(e) => e.to_string(),
+            Ok(ls) => Plan::build(&ls, &runtime::host::LIMITS)
+                .err()
+                .map(|e| e.to_string())
+                .unwrap_or_else(|| panic!("accepted: {extra}")),
+        }
+    };
+    for (extra, key, why) in [
+        (
+            "[noise]\nprocess = -1e-3\n",
+            "noise.process",
+            "standard deviation",
+        ),
+        (
+            "[noise]\nmeasurement = nan\n",
+            "noise.measurement",
+            "standard deviation",
+        ),
+        (
+            "[noise]\nprocess = [[1.0, 0.5], [0.4, 1.0]]\n",
+            "noise.process",
+            "not symmetric",
+        ),
+        (
+            "[noise]\nprocess = [[1.0, 2.0], [2.0, 1.0]]\n",
+            "noise.process",
+            "positive semi-definite",
+        ),
+        ("[noise]\nprocess = [[1.0, 0.0]]\n", "noise.process", "rows"),
+        (
+            "[noise]\nprocess = 1e-3\n[detector]\nkind = \"exact\"\n",
+            "detector.kind",
+            "chi2",
+        ),
+        ("[detector]\nkind = \"chi2\"\n", "detector.kind", "has none"),
+        (
+            "[noise]\nprocess = 1e-3\n[detector]\nfalse_alarm_rate = 0.5\n",
+            "detector.false_alarm_rate",
+            "(0, 0.5)",
+        ),
+        (
+            "[noise]\nprocess = 1e-3\n[detector]\nfalse_alarm_rate = 0.0\n",
+            "detector.false_alarm_rate",
+            "(0, 0.5)",
+        ),
+        (
+            "[detector]\nkind = \"bayes\"\n",
+            "detector.kind",
+            "unknown variant",
+        ),
+        ("[noise]\nsigma = 1\n", "noise", "unknown field"),
+    ] {
+        let e = refused(extra);
+        assert!(e.contains(key) && e.contains(why), "{extra}: {e}");
+    }
+}
+
+#[test]
+fn the_section_6_3_story_under_noise_grounds_node_7_once() {
+    // Node 0 frozen at 0, a fixed point of A, where the defended network
+    // settles: the law there is told from staying put by nothing but the
+    // noise, so node 0 stays identified (no rejoin, no undo, no flapping).
+    use runtime::defence::Defender;
+    let text = rundir::scenario::DEFAULT_SCENARIO.to_string()
+        + "\n[noise]\nprocess = 1e-3\nmeasurement = 1e-3\nseed = 1\n\
+           [detector]\nfalse_alarm_rate = 1e-6\n";
+    let p = plan(&text);
+    let mut def = Defender::for_plan(&p);
+    let mut steppers = p.steppers();
+    run_steps(&p, &mut steppers, |k, ys| {
+        let _ = def.observe_and_analyse(&p.network, k, ys);
+        Ok::<_, std::io::Error>(def.control())
+    })
+    .expect("run");
+    assert_eq!(def.identified(), [(0, 51)]);
+    assert!(def.rejoined().is_empty(), "{:?}", def.rejoined());
+    assert_eq!(def.detection_step(), Some(51));
+    match &def.decisions[..] {
+        [rundir::summary::Event::Countermeasure { added, .. }] => assert_eq!(added, &[7]),
+        other => panic!("{other:?}"),
+    }
+}
