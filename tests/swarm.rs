@@ -732,6 +732,33 @@ fn a_noisy_swarm_is_bit_equal_to_the_reference_and_finds_its_frozen_agent() {
 }
 
 #[test]
+fn a_noisy_bench_runs_and_a_bad_sigma_is_refused() {
+    let run = |sigma: &str| {
+        Command::new(workspace_bin("coordinator"))
+            .args(["bench", "--n", "20", "--steps", "100", "--json"])
+            .arg(format!("--noise={sigma}"))
+            .env("RUST_LOG", "warn")
+            .output()
+            .expect("coordinator bench")
+    };
+    let ok = run("1e-3");
+    assert!(
+        ok.status.success(),
+        "{}",
+        String::from_utf8_lossy(&ok.stderr)
+    );
+    let rows: serde_json::Value = serde_json::from_slice(&ok.stdout).expect("json");
+    assert_eq!(
+        (rows[0]["n"].as_u64(), rows[0]["steps"].as_u64()),
+        (Some(20), Some(100))
+    );
+    let bad = run("-1");
+    assert_eq!(bad.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&bad.stderr);
+    assert!(err.contains("noise.process"), "{err}");
+}
+
+#[test]
 fn attacker_bad_input_is_exit_2_and_leaves_the_swarm_unharmed() {
     let ts = TestSwarm::new("badattack");
     let mut coord = start_long_run(&ts, 10);

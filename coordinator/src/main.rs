@@ -199,6 +199,10 @@ struct BenchArgs {
     /// Steps per run.
     #[arg(long, default_value_t = 2000)]
     steps: u64,
+    /// Process and measurement noise of this σ on every agent (the χ²
+    /// detector testing every agent at every step).
+    #[arg(long, value_name = "SIGMA")]
+    noise: Option<f64>,
     #[command(flatten)]
     runtime: Runtime,
     /// Pace the clock to this many steps per second.
@@ -587,13 +591,18 @@ fn bench(a: BenchArgs, signal: &AtomicUsize) -> ExitCode {
         );
         return ExitCode::from(2);
     }
+    let spec = commands::BenchSpec {
+        ns,
+        d: a.d,
+        steps: a.steps,
+        noise: a.noise,
+    };
     if a.print_scenario {
-        let n = ns[0];
+        let n = spec.ns[0];
         out(&commands::bench_scenario(
             &commands::bench_name(n, true),
             n,
-            a.d,
-            a.steps,
+            &spec,
         ));
         return ExitCode::SUCCESS;
     }
@@ -605,7 +614,7 @@ fn bench(a: BenchArgs, signal: &AtomicUsize) -> ExitCode {
         }
     };
     let hosts = match &a.hosts {
-        Some(file) => match bench_hosts(file, a.bridge_bin.as_deref(), ns[0]) {
+        Some(file) => match bench_hosts(file, a.bridge_bin.as_deref(), spec.ns[0]) {
             Ok(h) => Some(h),
             Err(e) => {
                 eprintln!("coordinator: error: {e}");
@@ -616,7 +625,7 @@ fn bench(a: BenchArgs, signal: &AtomicUsize) -> ExitCode {
     };
     init_logging(None);
     let scratch = std::env::temp_dir().join(format!("gs-bench-{}", std::process::id()));
-    let rows = commands::bench(&ns, a.d, a.steps, &opts, hosts.as_ref(), &scratch, signal);
+    let rows = commands::bench(&spec, &opts, hosts.as_ref(), &scratch, signal);
     let _ = std::fs::remove_dir_all(&scratch);
     match rows {
         Ok(rows) => {

@@ -10,11 +10,12 @@
 //! agent holds its state exactly (no w) and still publishes it through its
 //! noisy sensor; a defensively grounded one publishes the relay the same way.
 //!
-//! The generator is counter-based: a standard normal for (seed, stream, agent,
-//! step, component) is Box–Muller on two uniforms, each a SplitMix64 chain over
-//! the key (Steele, Lea & Flood, "Fast splittable pseudorandom number
-//! generators", OOPSLA 2014), and the transcendental functions are the `libm`
-//! crate's, pure Rust, so no host's libc can change a bit. w and v are
+//! The generator is counter-based: the standard normals of components 2p and
+//! 2p + 1 for (seed, stream, agent, step) are Box–Muller's pair on two uniforms,
+//! each a SplitMix64 chain over the key and p (Steele, Lea & Flood, "Fast
+//! splittable pseudorandom number generators", OOPSLA 2014), and the
+//! transcendental functions are the `libm` crate's, pure Rust, so no host's libc
+//! can change a bit. w and v are
 //! F ξ for a factor F of their covariance (F Fᵀ = Σ, fixed by the plan and
 //! handed to every agent as bits).
 
@@ -90,8 +91,10 @@ impl Noise {
     fn draw(&self, f: &Block, stream: u64, agent: usize, k: u64) -> State {
         let n = self.dim.min(MAX_DIM);
         let mut xi = [0.0f64; MAX_DIM];
-        for (c, v) in xi.iter_mut().enumerate().take(n) {
-            *v = standard_normal(self.seed, stream, agent as u64, k, c as u64);
+        for (p, pair) in xi.chunks_mut(2).enumerate().take(n.div_ceil(2)) {
+            let (z0, z1) = standard_normals(self.seed, stream, agent as u64, k, p as u64);
+            pair[0] = z0;
+            pair[1] = z1;
         }
         let mut out = [0.0f64; MAX_DIM];
         for r in 0..n {
@@ -118,22 +121,31 @@ fn unit(h: u64) -> f64 {
     ((h >> 11) + 1) as f64 * (1.0 / (1u64 << 53) as f64)
 }
 
-/// A standard normal draw, a pure function of its key: Box–Muller,
-/// √(−2 ln u₁) cos(2π u₂), with `libm`'s log and cos (IEEE square root and
-/// products are correctly rounded everywhere already).
-pub fn standard_normal(seed: u64, stream: u64, agent: u64, k: u64, c: u64) -> f64 {
+/// Two independent standard normal draws, a pure function of their key (pair
+/// p: components 2p and 2p + 1): Box–Muller, √(−2 ln u₁) (cos 2πu₂, sin 2πu₂),
+/// with `libm`'s log and sincos (IEEE square root and products are correctly
+/// rounded everywhere already).
+pub fn standard_normals(seed: u64, stream: u64, agent: u64, k: u64, p: u64) -> (f64, f64) {
     let mut h = splitmix64(seed);
-    for part in [stream, agent, k, c] {
+    for part in [stream, agent, k, p] {
         h = splitmix64(h ^ part);
     }
     let u1 = unit(splitmix64(h ^ 1));
     let u2 = unit(splitmix64(h ^ 2));
-    (-2.0 * libm::log(u1)).sqrt() * libm::cos(std::f64::consts::TAU * u2)
+    let r = (-2.0 * libm::log(u1)).sqrt();
+    let (s, c) = libm::sincos(std::f64::consts::TAU * u2);
+    (r * c, r * s)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Component c of a draw: one of its pair's two normals.
+    fn normal(seed: u64, stream: u64, agent: u64, k: u64, c: u64) -> f64 {
+        let (z0, z1) = standard_normals(seed, stream, agent, k, c / 2);
+        if c.is_multiple_of(2) { z0 } else { z1 }
+    }
 
     fn diag(sigma: f64) -> Option<Block> {
         let mut f = [0.0; MAX_DIM * MAX_DIM];
@@ -157,21 +169,21 @@ mod tests {
         // Pinned bits: a change to the generator changes every noisy run, and
         // must be a deliberate one. (The construction as documented, written
         // out independently in Python's integers and math, gives these bits.)
-        let z = standard_normal(1, PROCESS, 3, 17, 1);
-        assert_eq!(z.to_bits(), standard_normal(1, PROCESS, 3, 17, 1).to_bits());
+        let z = normal(1, PROCESS, 3, 17, 1);
+        assert_eq!(z.to_bits(), normal(1, PROCESS, 3, 17, 1).to_bits());
         assert_eq!(
             z.to_bits(),
-            0x3fdf_94fd_3359_930a,
+            0x3fdd_7777_0fd4_992e,
             "{z} = {:#x}",
             z.to_bits()
         );
         // Every part of the key changes it.
         for other in [
-            standard_normal(2, PROCESS, 3, 17, 1),
-            standard_normal(1, MEASUREMENT, 3, 17, 1),
-            standard_normal(1, PROCESS, 4, 17, 1),
-            standard_normal(1, PROCESS, 3, 18, 1),
-            standard_normal(1, PROCESS, 3, 17, 0),
+            normal(2, PROCESS, 3, 17, 1),
+            normal(1, MEASUREMENT, 3, 17, 1),
+            normal(1, PROCESS, 4, 17, 1),
+            normal(1, PROCESS, 3, 18, 1),
+            normal(1, PROCESS, 3, 17, 0),
         ] {
             assert_ne!(other.to_bits(), z.to_bits());
         }
@@ -186,9 +198,9 @@ mod tests {
         let m = 200_000u64;
         for j in 0..m {
             let (agent, k) = (j % 100, j / 100);
-            let z = standard_normal(7, PROCESS, agent, k, 0);
-            let z1 = standard_normal(7, PROCESS, agent, k, 1);
-            let zk = standard_normal(7, PROCESS, agent, k + 1, 0);
+            let z = normal(7, PROCESS, agent, k, 0);
+            let z1 = normal(7, PROCESS, agent, k, 1);
+            let zk = normal(7, PROCESS, agent, k + 1, 0);
             s1 += z;
             s2 += z * z;
             s4 += z * z * z * z;
@@ -218,7 +230,7 @@ mod tests {
     fn the_factors_shape_the_draws_and_publishing_adds_v() {
         let n = noise(0.5, 0.0);
         let w = n.process(3, 9);
-        let xi0 = standard_normal(42, PROCESS, 3, 9, 0);
+        let xi0 = normal(42, PROCESS, 3, 9, 0);
         assert_eq!(w[0], 0.5 * xi0);
         assert!(w[2..].iter().all(|&v| v == 0.0));
         assert_eq!(n.perturb(3, 9, &[1.0; MAX_DIM])[0], 1.0 + w[0]);

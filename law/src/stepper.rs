@@ -88,6 +88,9 @@ pub struct AgentStepper {
     neighbor_h: Vec<State>,
     schedule: Schedule,
     noise: Option<Noise>,
+    /// The last state published, with its step and the state it measured: the
+    /// step from it reads the same y without drawing v again.
+    last_published: Option<(u64, State, State)>,
 }
 
 impl AgentStepper {
@@ -115,6 +118,7 @@ impl AgentStepper {
             neighbor_h: offsets,
             schedule: Schedule::default(),
             noise: None,
+            last_published: None,
         })
     }
 
@@ -126,10 +130,22 @@ impl AgentStepper {
 
     /// What the agent publishes for step k when its state is `x`: y = x + v(k)
     /// under measurement noise, `x` itself without.
-    pub fn published(&self, k: u64, x: &State) -> State {
+    pub fn published(&mut self, k: u64, x: &State) -> State {
         match &self.noise {
-            Some(noise) => noise.publish(self.id, k, x),
-            None => *x,
+            Some(noise) if noise.measurement.is_some() => {
+                let y = noise.publish(self.id, k, x);
+                self.last_published = Some((k, *x, y));
+                y
+            }
+            _ => *x,
+        }
+    }
+
+    /// y(k) for state `x`: the one published last, if it was this one.
+    fn measured(&self, noise: &Noise, k: u64, x: &State) -> State {
+        match &self.last_published {
+            Some((at, from, y)) if *at == k && from == x => *y,
+            _ => noise.publish(self.id, k, x),
         }
     }
 
@@ -207,7 +223,7 @@ impl AgentStepper {
         match &self.noise {
             None => step_mode_read(&self.law, &mode, x, x, &self.h, self.terms(state_of)),
             Some(noise) => {
-                let read = noise.publish(self.id, k, x);
+                let read = self.measured(noise, k, x);
                 let next =
                     step_mode_read(&self.law, &mode, x, &read, &self.h, self.terms(state_of));
                 if matches!(mode, Mode::Freeze { .. }) {

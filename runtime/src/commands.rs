@@ -226,14 +226,40 @@ pub fn bench_name(n: usize, across_hosts: bool) -> String {
     }
 }
 
+/// What a benchmark runs: the sizes, the degree, the steps, and the noise.
+#[derive(Debug, Clone)]
+pub struct BenchSpec {
+    /// Swarm sizes.
+    pub ns: Vec<usize>,
+    /// Degree of the random regular graphs.
+    pub d: usize,
+    /// Steps per run.
+    pub steps: u64,
+    /// σ_w = σ_v of a noisy benchmark (none: noise-free).
+    pub noise: Option<f64>,
+}
+
+/// The χ² detector's α in a noisy benchmark: small enough that no false alarm
+/// (and the analysis it would start) is part of the figures — the detector's
+/// test of every agent at every step is.
+const BENCH_FALSE_ALARM_RATE: f64 = 1e-12;
+
 /// The benchmark scenario for N agents: the section 6.1 platoon (stable, so long
-/// runs stay finite) on a random d-regular graph.
-pub fn bench_scenario(name: &str, n: usize, d: usize, steps: u64) -> String {
-    format!(
+/// runs stay finite) on a random d-regular graph, with the spec's noise.
+pub fn bench_scenario(name: &str, n: usize, spec: &BenchSpec) -> String {
+    let (d, steps) = (spec.d, spec.steps);
+    let mut text = format!(
         "name = \"{name}\"\nsteps = {steps}\n[graph]\nn = {n}\nd = {d}\nseed = 1\n\
          [dynamics]\na = [[1.0, 1.0], [0.0, 1.0]]\nb = [0.0, 1.0]\nk = [0.0157, 0.1826]\n\
          [initial]\nseed = 7\nscale = 5.0\n"
-    )
+    );
+    if let Some(s) = spec.noise {
+        text += &format!(
+            "[noise]\nprocess = {s:e}\nmeasurement = {s:e}\nseed = 1\n\
+             [detector]\nfalse_alarm_rate = {BENCH_FALSE_ALARM_RATE:e}\n"
+        );
+    }
+    text
 }
 
 fn percentile(sorted: &[u64], p: f64) -> f64 {
@@ -246,18 +272,16 @@ fn percentile(sorted: &[u64], p: f64) -> f64 {
 /// `coordinator bench`: runs real swarms of each size and the reference;
 /// with `hosts`, the one size of its layout across the hosts.
 pub fn bench(
-    ns: &[usize],
-    d: usize,
-    steps: u64,
+    spec: &BenchSpec,
     base: &RunOptions,
     hosts: Option<&BenchHosts>,
     scratch: &Path,
     signal: &AtomicUsize,
 ) -> Result<Vec<BenchRow>, CommandError> {
     let mut rows = Vec::new();
-    for &n in ns {
+    for &n in &spec.ns {
         let name = bench_name(n, hosts.is_some());
-        let text = bench_scenario(&name, n, d, steps);
+        let text = bench_scenario(&name, n, spec);
         let dir: PathBuf = scratch.join(&name);
         let stats_file = scratch.join(format!("{name}-bridge.json"));
         let hosts = match hosts {

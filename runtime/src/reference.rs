@@ -24,8 +24,8 @@ pub fn run_steps<E>(
     // Without measurement noise the published states are the states: no copy.
     let measured = plan.agent_noise.is_some_and(|n| n.measurement.is_some());
     let mut y = x.clone();
-    let publish = |steppers: &[AgentStepper], k: u64, x: &[State], y: &mut [State]| {
-        for ((st, xi), yi) in steppers.iter().zip(x).zip(y.iter_mut()) {
+    let publish = |steppers: &mut [AgentStepper], k: u64, x: &[State], y: &mut [State]| {
+        for ((st, xi), yi) in steppers.iter_mut().zip(x).zip(y.iter_mut()) {
             *yi = st.published(k, xi);
         }
     };
