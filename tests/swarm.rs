@@ -755,6 +755,11 @@ fn a_noisy_bench_runs_and_a_bad_sigma_is_refused() {
     let bad = run("-1");
     assert_eq!(bad.status.code(), Some(2));
     let err = String::from_utf8_lossy(&bad.stderr);
+    assert!(err.contains("--noise -1: σ is a positive"), "{err}");
+    // A σ the flag lets through is still checked as a scenario's is.
+    let tiny = run("1e-170");
+    assert_eq!(tiny.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&tiny.stderr);
     assert!(err.contains("noise.process"), "{err}");
 }
 

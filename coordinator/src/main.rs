@@ -591,6 +591,12 @@ fn bench(a: BenchArgs, signal: &AtomicUsize) -> ExitCode {
         );
         return ExitCode::from(2);
     }
+    if let Some(s) = a.noise
+        && !(s.is_finite() && s > 0.0)
+    {
+        eprintln!("coordinator: error: --noise {s}: σ is a positive finite number");
+        return ExitCode::from(2);
+    }
     let spec = commands::BenchSpec {
         ns,
         d: a.d,

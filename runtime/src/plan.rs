@@ -370,6 +370,13 @@ fn formation_offsets(
     Ok(offsets)
 }
 
+/// The largest covariance entry a scenario may give: Σ_r = Σ_w + Σ_v + A Σ_v Aᵀ
+/// and its whitening must stay finite.
+const SPREAD_MAX: f64 = 1e150;
+
+/// The smallest α a detector may be set to.
+pub const MIN_FALSE_ALARM_RATE: f64 = 1e-14;
+
 /// A `[noise]` spread checked: its covariance Σ and a factor F (F Fᵀ = Σ) as
 /// row-major blocks, or none when it is zero (no noise of that kind: the
 /// noise-free arithmetic, bit for bit).
@@ -395,6 +402,18 @@ fn spread_of(
             if *s == 0.0 {
                 return Ok(None);
             }
+            // The defender works with σ²: it must be a normal double, neither
+            // rounded to 0 nor to ∞ (the agents would draw noise the detector
+            // thinks absent, or could not test).
+            if !(s * s).is_normal() {
+                return Err(ls.error(
+                    field,
+                    format!(
+                        "σ = {s:e}: σ² = {:e} is not a normal number (σ must lie in about [1e-154, 1e154])",
+                        s * s
+                    ),
+                ));
+            }
             for c in 0..dim {
                 cov[c * MAX_DIM + c] = s * s;
                 factor[c * MAX_DIM + c] = *s;
@@ -418,6 +437,15 @@ fn spread_of(
             }
             if scale == 0.0 {
                 return Ok(None);
+            }
+            if !(scale.is_normal() && scale < SPREAD_MAX) {
+                return Err(ls.error(
+                    field,
+                    format!(
+                        "its largest entry, {scale:e}, is outside [{:e}, {SPREAD_MAX:e}): the detector's arithmetic cannot hold it",
+                        f64::MIN_POSITIVE
+                    ),
+                ));
             }
             // Σ = V Λ Vᵀ, F = V Λ^½: a factor of a semi-definite Σ too.
             let sym = nalgebra::DMatrix::from_fn(dim, dim, |i, j| 0.5 * (r[i][j] + r[j][i]));
@@ -457,14 +485,16 @@ fn noise_of(
         Some(DetectorKind::Exact) if noisy => {
             return Err(ls.error(
                 "detector.kind",
-                "\"exact\" recomputes every step bit for bit, and under noise every agent                  leaves the law at every step: use \"chi2\"",
+                "\"exact\" recomputes every step bit for bit, and under noise every agent \
+                 leaves the law at every step: use \"chi2\"",
             ));
         }
         Some(k @ DetectorKind::Chi2) if !noisy => {
             return Err(ls.error(
                 "detector.kind",
                 format!(
-                    "\"{}\" tests residuals against the noise, and this scenario has none                      (the exact detector is its detector)",
+                    "\"{}\" tests residuals against the noise, and this scenario has none \
+                     (the exact detector is its detector)",
                     k.name()
                 ),
             ));
@@ -484,6 +514,16 @@ fn noise_of(
             return Err(ls.error(
                 "detector.false_alarm_rate",
                 format!("α = {a}: a false-alarm probability per agent and step in (0, 0.5)"),
+            ));
+        }
+        // Below, 1 − α rounds to within a few units of the last place of 1 and
+        // the χ² quantile means nothing.
+        Some(a) if a < MIN_FALSE_ALARM_RATE => {
+            return Err(ls.error(
+                "detector.false_alarm_rate",
+                format!(
+                    "α = {a:e}: below {MIN_FALSE_ALARM_RATE:e}, 1 − α is 1 to double precision"
+                ),
             ));
         }
         Some(a) => a,

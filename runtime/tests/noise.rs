@@ -190,6 +190,35 @@ fn a_zero_noise_changes_no_bit() {
             .collect()
     };
     assert_eq!(bits(&quiet), bits(&zero));
+    // The stepper's noisy branch with no factor in it (what a noise of one
+    // kind only leaves of the other) computes the noise-free bits too, an
+    // attack's mode included.
+    let attacked = noisy(
+        300,
+        "[[attack]]\nnode = 3\nat = 100\nmode = \"hijack\"\nk1 = [0.02, 0.3]\nc1 = 0.5\n",
+    );
+    let empty = law::Noise {
+        seed: 3,
+        dim: 2,
+        process: None,
+        measurement: None,
+    };
+    let run = |steppers: &mut [law::AgentStepper]| -> Vec<u64> {
+        let mut out = Vec::new();
+        run_steps(&attacked, steppers, |_, ys| {
+            out.extend(ys.iter().flat_map(|x| x.map(f64::to_bits)));
+            Ok::<_, std::io::Error>(law::Control::INITIAL)
+        })
+        .expect("run");
+        out
+    };
+    let plain = run(&mut attacked.steppers());
+    let mut through: Vec<law::AgentStepper> = attacked
+        .steppers()
+        .into_iter()
+        .map(|st| st.with_noise(Some(empty)))
+        .collect();
+    assert_eq!(plain, run(&mut through));
 }
 
 #[test]
@@ -223,6 +252,26 @@ fn bad_noise_and_detectors_are_refused_naming_the_key() {
         }
     };
     for (extra, key, why) in [
+        (
+            "[noise]\nprocess = 1e-170\n",
+            "noise.process",
+            "not a normal number",
+        ),
+        (
+            "[noise]\nmeasurement = 1e160\n",
+            "noise.measurement",
+            "not a normal number",
+        ),
+        (
+            "[noise]\nprocess = [[1e200, 0.0], [0.0, 1.0]]\n",
+            "noise.process",
+            "cannot hold",
+        ),
+        (
+            "[noise]\nprocess = 1e-3\n[detector]\nfalse_alarm_rate = 1e-17\n",
+            "detector.false_alarm_rate",
+            "double precision",
+        ),
         (
             "[noise]\nprocess = -1e-3\n",
             "noise.process",
@@ -296,4 +345,25 @@ fn the_section_6_3_story_under_noise_grounds_node_7_once() {
         [rundir::summary::Event::Countermeasure { added, .. }] => assert_eq!(added, &[7]),
         other => panic!("{other:?}"),
     }
+}
+
+#[test]
+fn an_attack_on_an_agent_the_defender_grounds_is_found_under_noise() {
+    // The noisy 6.3 story; node 7, grounded by the defender at step 51 (it
+    // publishes the relay through its sensor), is then frozen elsewhere by an
+    // attacker: its published state leaves relay + v, and it is identified.
+    use runtime::defence::Defender;
+    let text = rundir::scenario::DEFAULT_SCENARIO.to_string()
+        + "\n[noise]\nprocess = 1e-3\nmeasurement = 1e-3\nseed = 1\n\
+           [detector]\nfalse_alarm_rate = 1e-6\n\
+           [[attack]]\nnode = 7\nat = 200\nmode = \"freeze\"\nvalue = [0.5, 0.0]\n";
+    let p = plan(&text);
+    let mut def = Defender::for_plan(&p);
+    let mut steppers = p.steppers();
+    run_steps(&p, &mut steppers, |k, ys| {
+        let _ = def.observe_and_analyse(&p.network, k, ys);
+        Ok::<_, std::io::Error>(def.control())
+    })
+    .expect("run");
+    assert_eq!(def.identified(), [(0, 51), (7, 201)]);
 }

@@ -298,7 +298,19 @@ mod tests {
         p.a[1] = 1.07;
         p.neighbors[3] = 19;
         p.neighbor_h[7] = 2.5;
-        assert_eq!(AgentPlan::from_bytes(&p.to_bytes()).unwrap(), p);
+        // Each noise field its own value, so a swapped pair would show.
+        p.noise = crate::protocol::NOISE_PROCESS | crate::protocol::NOISE_MEASUREMENT;
+        p.noise_seed = u64::MAX - 7;
+        p.noise_process[0] = 1e-3;
+        p.noise_measurement[0] = 2e-3;
+        p.noise_measurement[MAX_DIM + 1] = -0.0;
+        let back = AgentPlan::from_bytes(&p.to_bytes()).unwrap();
+        assert_eq!(back, p);
+        assert_eq!(
+            back.noise()
+                .map(|n| (n.seed, n.process.map(|f| f[0]), n.measurement.map(|f| f[0]))),
+            Some((u64::MAX - 7, Some(1e-3), Some(2e-3)))
+        );
         let mut d = Delivered::NONE;
         d.sequence = 3;
         d.order.kind = AttackOrder::FREEZE;

@@ -284,10 +284,34 @@ impl Identifier {
         let mut found = Found::default();
         if let (Some(prev), Some(det)) = (&self.prev, &self.residual) {
             for (i, y) in ys.iter().enumerate() {
+                let expected = self.honest[i].step(k - 1, &prev[i], issued, |n| &prev[n.id]);
                 if issued.grounded.contains(i) {
+                    // Grounded by the defender: it publishes the relay through
+                    // its sensor (y − relay = v), or the relay itself. An
+                    // attack that takes it over leaves that at once.
+                    let left = match det.relay() {
+                        Some(rv) => {
+                            // fl(relay + v): one rounding at the relay's scale.
+                            let err = expected.map(|v| v.abs() * f64::EPSILON);
+                            rv.alarms(rv.statistic(y, &expected, &err))
+                        }
+                        None => *y != expected,
+                    };
+                    if left && let Err(at) = self.deviant.binary_search(&i) {
+                        let r: f64 = (0..net.dim())
+                            .map(|c| (y[c] - expected[c]).powi(2))
+                            .sum::<f64>()
+                            .sqrt();
+                        found.nodes.push(i);
+                        found.residuals.push(r);
+                        self.deviant.insert(at, i);
+                        self.quiet[i] = 0;
+                        if !self.identified.iter().any(|&(v, _)| v == i) {
+                            self.identified.push((i, k));
+                        }
+                    }
                     continue;
                 }
-                let expected = self.honest[i].step(k - 1, &prev[i], issued, |n| &prev[n.id]);
                 let honest = &self.honest[i];
                 let u = honest.law_input(&prev[i], |n| &prev[n.id]);
                 let err = honest.law().advance_error(&prev[i], u);

@@ -27,9 +27,14 @@ use law::{Law, MAX_DIM, State};
 use nalgebra::DMatrix;
 use statrs::distribution::{ChiSquared, ContinuousCDF};
 
-/// A residual off the range of Σ_r (beyond its round-off) by more than this
-/// fraction of the noise's smallest standard deviation is not noise.
-const OFF_RANGE: f64 = 1e-6;
+/// Eigenvalues of Σ_r below this fraction of its largest are taken as zero:
+/// the directions off its range.
+const RANK_CUTOFF: f64 = 1e-12;
+/// A residual off the range of Σ_r by more than this many standard deviations
+/// of the largest eigenvalue taken as zero (√(RANK_CUTOFF · λ_max), what a
+/// dropped direction's noise can be) is not noise: at 8σ, a chance of about
+/// 10⁻¹⁵ a step.
+const OFF_RANGE_SIGMAS: f64 = 8.0;
 
 /// How many decisive steps an identified agent's statistic must stay under
 /// the threshold, with no alarm between, to be taken back into the law (the
@@ -52,12 +57,16 @@ pub struct Residual {
     /// U_r U_rᵀ − I's complement: the projector off the range (dim×dim), when
     /// Σ_r is singular.
     off_range: Option<Vec<f64>>,
-    /// The smallest standard deviation on the range, for the off-range test.
-    least_sigma: f64,
+    /// How far off the range a residual may be and still be noise.
+    off_tolerance: f64,
     /// m = rank Σ_r: the χ² degrees of freedom.
     rank: usize,
     /// χ²_{m, 1−α}.
     threshold: f64,
+    /// The test of an agent the defender grounds, which publishes the relay
+    /// through its sensor: y − relay = v, of covariance Σ_v (none without
+    /// measurement noise: then y is the relay, bit for bit).
+    relay: Option<Box<Residual>>,
 }
 
 /// Why no detector can be built for a network (a plan that passed validation
@@ -75,6 +84,19 @@ impl Residual {
         let a = block(&law.a);
         let (sw, sv) = (block(&noise.process), block(&noise.measurement));
         let sr = &sw + &sv + &a * &sv * a.transpose();
+        let mut r = Residual::of_covariance(dim, sr, det.false_alarm_rate)?;
+        if sv.iter().any(|&v| v != 0.0) {
+            r.relay = Some(Box::new(Residual::of_covariance(
+                dim,
+                sv,
+                det.false_alarm_rate,
+            )?));
+        }
+        Ok(r)
+    }
+
+    /// The χ² test at α of a zero-mean Gaussian residual of covariance `sr`.
+    fn of_covariance(dim: usize, sr: DMatrix<f64>, alpha: f64) -> Result<Residual, ResidualError> {
         let sr = (&sr + sr.transpose()) * 0.5;
         let eig = nalgebra::SymmetricEigen::new(sr.clone());
         let top = eig.eigenvalues.max();
@@ -84,7 +106,7 @@ impl Residual {
             )));
         }
         let on: Vec<usize> = (0..dim)
-            .filter(|&j| eig.eigenvalues[j] > 1e-12 * top)
+            .filter(|&j| eig.eigenvalues[j] > RANK_CUTOFF * top)
             .collect();
         let rank = on.len();
         let mut whiten = vec![0.0; rank * dim];
@@ -94,10 +116,7 @@ impl Residual {
                 whiten[row * dim + c] = eig.eigenvectors[(c, j)] / s;
             }
         }
-        let least_sigma = on
-            .iter()
-            .map(|&j| eig.eigenvalues[j].sqrt())
-            .fold(f64::INFINITY, f64::min);
+        let off_tolerance = OFF_RANGE_SIGMAS * (RANK_CUTOFF * top).sqrt();
         let off_range = (rank < dim).then(|| {
             let mut p = vec![0.0; dim * dim];
             for r in 0..dim {
@@ -112,16 +131,28 @@ impl Residual {
             p
         });
         let chi2 = ChiSquared::new(rank as f64).map_err(|e| ResidualError(e.to_string()))?;
-        let threshold = chi2.inverse_cdf(1.0 - det.false_alarm_rate);
+        let threshold = chi2.inverse_cdf(1.0 - alpha);
+        if !threshold.is_finite() {
+            return Err(ResidualError(format!(
+                "the χ²({rank}) quantile at 1 − {alpha:e} is {threshold}"
+            )));
+        }
         Ok(Residual {
             dim,
             covariance: sr.transpose().iter().copied().collect(),
             whiten,
             off_range,
-            least_sigma,
+            off_tolerance,
             rank,
             threshold,
+            relay: None,
         })
+    }
+
+    /// The test of an agent the defender grounds (none: no measurement noise,
+    /// and its published state must be the relay exactly).
+    pub fn relay(&self) -> Option<&Residual> {
+        self.relay.as_deref()
     }
 
     /// Σ_r, row-major.
@@ -155,7 +186,7 @@ impl Residual {
                 .map(|i| (0..dim).map(|j| p[i * dim + j] * r[j]).sum::<f64>().powi(2))
                 .sum::<f64>()
                 .sqrt();
-            if off > OFF_RANGE * self.least_sigma {
+            if off > self.off_tolerance {
                 return f64::INFINITY;
             }
         }
