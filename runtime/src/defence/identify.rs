@@ -118,6 +118,34 @@ fn decisive(law: &Law, prev: &State, expected: &State) -> bool {
     apart(prev, &[0.0; MAX_DIM]) && apart(&moved, &e_cut)
 }
 
+/// ‖x − expected‖ over the first `dim` components: an identified agent's residual.
+fn distance(x: &State, expected: &State, dim: usize) -> f64 {
+    (0..dim)
+        .map(|c| (x[c] - expected[c]).powi(2))
+        .sum::<f64>()
+        .sqrt()
+}
+
+/// Agent `i`, seen out of the law at step `k` with residual `r`: into what the
+/// observation found, into the deviant agents (at `at`, ascending), and into the
+/// identified ones if it was never there.
+fn out_of_law(
+    found: &mut Found,
+    deviant: &mut Vec<usize>,
+    identified: &mut Vec<(usize, u64)>,
+    at: usize,
+    i: usize,
+    k: u64,
+    r: f64,
+) {
+    found.nodes.push(i);
+    found.residuals.push(r);
+    deviant.insert(at, i);
+    if !identified.iter().any(|&(v, _)| v == i) {
+        identified.push((i, k));
+    }
+}
+
 /// What one observation found.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Found {
@@ -196,20 +224,20 @@ impl Identifier {
                 };
                 match (expected == *x, self.deviant.binary_search(&i)) {
                     (false, Err(at)) => {
-                        let r: f64 = (0..dim)
-                            .map(|c| (x[c] - expected[c]).powi(2))
-                            .sum::<f64>()
-                            .sqrt();
-                        found.nodes.push(i);
-                        found.residuals.push(r);
-                        self.deviant.insert(at, i);
+                        let r = distance(x, &expected, dim);
+                        out_of_law(
+                            &mut found,
+                            &mut self.deviant,
+                            &mut self.identified,
+                            at,
+                            i,
+                            k,
+                            r,
+                        );
                         if let Reading::Input { w, err } = reading() {
                             let at = self.added.partition_point(|&(v, _)| v < i);
                             self.added.insert(at, (i, w));
                             self.added_err.insert(at, err);
-                        }
-                        if !self.identified.iter().any(|&(v, _)| v == i) {
-                            self.identified.push((i, k));
                         }
                     }
                     // Still out of the law: still the same input added? (Where
@@ -298,17 +326,17 @@ impl Identifier {
                         None => *y != expected,
                     };
                     if left && let Err(at) = self.deviant.binary_search(&i) {
-                        let r: f64 = (0..net.dim())
-                            .map(|c| (y[c] - expected[c]).powi(2))
-                            .sum::<f64>()
-                            .sqrt();
-                        found.nodes.push(i);
-                        found.residuals.push(r);
-                        self.deviant.insert(at, i);
+                        let r = distance(y, &expected, net.dim());
+                        out_of_law(
+                            &mut found,
+                            &mut self.deviant,
+                            &mut self.identified,
+                            at,
+                            i,
+                            k,
+                            r,
+                        );
                         self.quiet[i] = 0;
-                        if !self.identified.iter().any(|&(v, _)| v == i) {
-                            self.identified.push((i, k));
-                        }
                     }
                     continue;
                 }
@@ -318,17 +346,17 @@ impl Identifier {
                 let z = det.statistic(y, &expected, &err);
                 match (det.alarms(z), self.deviant.binary_search(&i)) {
                     (true, Err(at)) => {
-                        let r: f64 = (0..net.dim())
-                            .map(|c| (y[c] - expected[c]).powi(2))
-                            .sum::<f64>()
-                            .sqrt();
-                        found.nodes.push(i);
-                        found.residuals.push(r);
-                        self.deviant.insert(at, i);
+                        let r = distance(y, &expected, net.dim());
+                        out_of_law(
+                            &mut found,
+                            &mut self.deviant,
+                            &mut self.identified,
+                            at,
+                            i,
+                            k,
+                            r,
+                        );
                         self.quiet[i] = 0;
-                        if !self.identified.iter().any(|&(v, _)| v == i) {
-                            self.identified.push((i, k));
-                        }
                     }
                     (true, Ok(_)) => self.quiet[i] = 0,
                     (false, Ok(at)) => {
