@@ -140,13 +140,21 @@ pub enum Spread {
 #[serde(deny_unknown_fields)]
 pub struct DetectorSpec {
     /// `exact` (recompute every step bit for bit: the default without noise,
-    /// refused with noise, where it would name every agent) or `chi2` (the
-    /// default with noise).
+    /// refused with noise, where it would name every agent), `chi2` (the
+    /// default with noise) or `cusum`.
     pub kind: Option<DetectorKind>,
     /// α: the false-alarm probability per agent and step the detector is set
-    /// to (the noisy detector only; default [`DEFAULT_FALSE_ALARM_RATE`]).
+    /// to (the noisy detectors only; default [`DEFAULT_FALSE_ALARM_RATE`]).
     pub false_alarm_rate: Option<f64>,
+    /// CUSUM's drift b, subtracted from the whitened statistic at each step
+    /// (whose mean is its degrees of freedom m): above m (default
+    /// [`DEFAULT_CUSUM_BIAS_SIGMAS`] standard deviations of it above).
+    pub cusum_bias: Option<f64>,
 }
+
+/// CUSUM's default drift: b = m + this·√(2m), the statistic's mean plus this
+/// many of its standard deviations (a χ²(m) has variance 2m).
+pub const DEFAULT_CUSUM_BIAS_SIGMAS: f64 = 1.0;
 
 /// α when a noisy scenario names none: per agent and step, so a network of N
 /// agents raises N·α false alarms per step on average (one in 500 steps at
@@ -161,6 +169,8 @@ pub enum DetectorKind {
     Exact,
     /// χ² on each agent's residual, per step.
     Chi2,
+    /// CUSUM on each agent's whitened residual (its innovations).
+    Cusum,
 }
 
 impl DetectorKind {
@@ -169,6 +179,7 @@ impl DetectorKind {
         match self {
             DetectorKind::Exact => "exact",
             DetectorKind::Chi2 => "chi2",
+            DetectorKind::Cusum => "cusum",
         }
     }
 }

@@ -510,4 +510,24 @@ pub struct PlanFacts {
     /// The ζ of the defender's designs, when the scenario fixes it.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub defence_zeta: Option<f64>,
+    /// Under noise, the residual detector as set (none: the exact detector).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub detector: Option<DetectorFacts>,
+}
+
+/// A noisy run's residual detector, as set from the scenario: what its
+/// alarms mean.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DetectorFacts {
+    /// `chi2` or `cusum`.
+    pub kind: crate::scenario::DetectorKind,
+    /// α per agent and step.
+    pub false_alarm_rate: f64,
+    /// m: the statistic's degrees of freedom (the rank of its covariance).
+    pub degrees_of_freedom: usize,
+    /// χ²(m)'s quantile at 1 − α for chi2; τ for cusum.
+    pub threshold: f64,
+    /// cusum's drift b.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cusum_bias: Option<f64>,
 }

@@ -3,6 +3,9 @@
 
 use law::{AgentStepper, Attack, AttackMode, Block, Law, Noise, State};
 use law::{MAX_AGENTS, MAX_DIM};
+use std::sync::Arc;
+
+use crate::defence::residual::Residual;
 use rundir::scenario::{DetectorKind, LoadedScenario, Policy, ScenarioError, Spread, Trigger};
 use rundir::summary::{AppliedAttack, GainSource, OrderSource, PlanFacts};
 use topology::generate::{self, RegularMethod};
@@ -50,6 +53,9 @@ pub struct Network {
     pub noise: Option<NoiseModel>,
     /// How the defender tells agents out of the law.
     pub detector: Detector,
+    /// Under noise, the residual detector built from the noise's covariances
+    /// and `detector` (its CUSUM threshold solved once, here).
+    pub residual: Option<Arc<Residual>>,
 }
 
 /// Σ_w and Σ_v: what the defender knows of the noise (row-major blocks).
@@ -68,6 +74,8 @@ pub struct Detector {
     pub kind: DetectorKind,
     /// α per agent and step (noisy detectors).
     pub false_alarm_rate: f64,
+    /// CUSUM's drift b, when the scenario sets it.
+    pub cusum_bias: Option<f64>,
 }
 
 /// What the swarm runs: the network and the scenario's attacks. A plan reads as
@@ -489,7 +497,7 @@ fn noise_of(
                  leaves the law at every step: use \"chi2\"",
             ));
         }
-        Some(k @ DetectorKind::Chi2) if !noisy => {
+        Some(k @ (DetectorKind::Chi2 | DetectorKind::Cusum)) if !noisy => {
             return Err(ls.error(
                 "detector.kind",
                 format!(
@@ -507,7 +515,7 @@ fn noise_of(
         Some(_) if kind == DetectorKind::Exact => {
             return Err(ls.error(
                 "detector.false_alarm_rate",
-                "the exact detector raises no false alarm: a rate applies to chi2",
+                "the exact detector raises no false alarm: a rate applies to chi2 and cusum",
             ));
         }
         Some(a) if !(a > 0.0 && a < 0.5) => {
@@ -529,9 +537,25 @@ fn noise_of(
         Some(a) => a,
         None => rundir::scenario::DEFAULT_FALSE_ALARM_RATE,
     };
+    let cusum_bias = match det.cusum_bias {
+        Some(_) if kind != DetectorKind::Cusum => {
+            return Err(ls.error(
+                "detector.cusum_bias",
+                format!(
+                    "a drift applies to cusum, and the detector is {}",
+                    kind.name()
+                ),
+            ));
+        }
+        Some(b) if !b.is_finite() => {
+            return Err(ls.error("detector.cusum_bias", format!("b = {b}: a finite number")));
+        }
+        b => b,
+    };
     let detector = Detector {
         kind,
         false_alarm_rate,
+        cusum_bias,
     };
     if !noisy {
         if spec.seed.is_some() && s.noise.is_some() {
@@ -656,6 +680,12 @@ impl Plan {
 
         let law = law_of(dim, &a_rows, &s.dynamics.b, &k);
         let (noise, noise_model, detector) = noise_of(ls, dim)?;
+        let residual = match &noise_model {
+            Some(m) => Some(Arc::new(
+                Residual::new(&law, m, &detector).map_err(|e| ls.error(e.key, e.message))?,
+            )),
+            None => None,
+        };
         let network = Network {
             name: s.name.clone(),
             steps: s.steps,
@@ -669,6 +699,7 @@ impl Plan {
             defence_zeta,
             noise: noise_model,
             detector,
+            residual,
         };
         let attacks = attacks_of(ls, &network, limits)?;
         Ok(Plan {
@@ -754,6 +785,16 @@ impl Network {
             policy: self.policy,
             trigger: self.trigger,
             defence_zeta: self.defence_zeta,
+            detector: self
+                .residual
+                .as_ref()
+                .map(|r| rundir::summary::DetectorFacts {
+                    kind: self.detector.kind,
+                    false_alarm_rate: self.detector.false_alarm_rate,
+                    degrees_of_freedom: r.rank(),
+                    threshold: r.cusum().map_or(r.threshold(), |(_, tau)| tau),
+                    cusum_bias: r.cusum().map(|(b, _)| b),
+                }),
         }
     }
 

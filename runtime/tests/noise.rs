@@ -124,21 +124,13 @@ fn the_residual_has_the_derived_covariance_and_lag_one_correlation() {
     }
 }
 
-#[test]
-fn the_chi2_false_alarm_rate_is_its_alpha() {
-    // α = 10⁻² over 100,000 agent-steps: 1,000 alarms expected, σ ≈ 31.
-    let p = noisy(
-        5000,
-        "[noise]\nprocess = 1e-3\nmeasurement = 1e-3\nseed = 5\n[detector]\nkind = \"chi2\"\nfalse_alarm_rate = 0.01\n",
-    );
-    let ys = published(&p);
-    let det = Residual::new(
-        &p.law,
-        p.network.noise.as_ref().expect("noise"),
-        &p.detector,
-    )
-    .expect("detector");
+/// The alarms the plan's detector raises on its own nominal run, each agent
+/// tested at every step as the defender tests it, and the agent-steps tested.
+fn nominal_alarms(p: &Plan) -> (u32, u32) {
+    let ys = published(p);
+    let det = p.network.residual.as_ref().expect("detector");
     let mut honest = p.network.honest_steppers();
+    let mut chains = vec![runtime::defence::residual::Chain::default(); p.n()];
     let (mut alarms, mut tests) = (0u32, 0u32);
     for k in 1..ys.len() {
         let prev = &ys[k - 1];
@@ -147,16 +139,84 @@ fn the_chi2_false_alarm_rate_is_its_alpha() {
                 &prev[n.id]
             });
             let u = st.law_input(&prev[i], |n| &prev[n.id]);
-            let z = det.statistic(&ys[k][i], &e, &st.law().advance_error(&prev[i], u));
-            alarms += u32::from(det.alarms(z));
+            let err = st.law().advance_error(&prev[i], u);
+            alarms += u32::from(det.test(&mut chains[i], &ys[k][i], &e, &err));
             tests += 1;
         }
     }
-    let rate = f64::from(alarms) / f64::from(tests);
-    assert!(
-        (0.008..=0.012).contains(&rate),
-        "{alarms} alarms in {tests} agent-steps: {rate} against α = 0.01"
+    (alarms, tests)
+}
+
+#[test]
+fn the_chi2_and_cusum_false_alarm_rates_are_their_alpha() {
+    // α = 10⁻² over 100,000 agent-steps: 1,000 alarms expected, σ ≈ 31; the
+    // bounds are ±20 %, over six σ.
+    for kind in ["chi2", "cusum"] {
+        let p = noisy(
+            5000,
+            &format!(
+                "[noise]\nprocess = 1e-3\nmeasurement = 1e-3\nseed = 5\n\
+                 [detector]\nkind = \"{kind}\"\nfalse_alarm_rate = 0.01\n"
+            ),
+        );
+        let (alarms, tests) = nominal_alarms(&p);
+        let rate = f64::from(alarms) / f64::from(tests);
+        assert!(
+            (0.008..=0.012).contains(&rate),
+            "{kind}: {alarms} alarms in {tests} agent-steps: {rate} against α = 0.01"
+        );
+    }
+    // chi2 is the same statistic as the detector's own z against its quantile.
+    let p = noisy(
+        300,
+        "[noise]\nprocess = 1e-3\nmeasurement = 1e-3\nseed = 5\n[detector]\nfalse_alarm_rate = 0.2\n",
     );
+    let det = p.network.residual.as_ref().expect("detector");
+    let zero = [0.0; MAX_DIM];
+    let mut y = zero;
+    y[0] = 3e-3;
+    let z = det.statistic(&y, &zero, &zero);
+    let mut chain = runtime::defence::residual::Chain::default();
+    assert_eq!(det.test(&mut chain, &y, &zero, &zero), z > det.threshold());
+}
+
+#[test]
+fn cusum_finds_a_small_persistent_shift_sooner_than_chi2() {
+    // A constant input of 2·10⁻³ added to agent 5's law along B shifts its
+    // residual by about 1.2 of its σ there: at α = 10⁻⁶ one step's χ² rarely
+    // clears the quantile, while CUSUM accumulates the shift step by step.
+    // On each of five noise seeds, CUSUM names agent 5 first, and alone.
+    let first = |kind: &str, seed: u64| {
+        use runtime::defence::Defender;
+        let p = noisy(
+            1500,
+            &format!(
+                "[noise]\nprocess = 1e-3\nmeasurement = 1e-3\nseed = {seed}\n\
+                 [detector]\nkind = \"{kind}\"\nfalse_alarm_rate = 1e-6\n\
+                 [[attack]]\nnode = 5\nat = 300\nmode = \"disturb\"\ninput = 2e-3\nuntil = 1500\n"
+            ),
+        );
+        let mut def = Defender::for_plan(&p);
+        let mut steppers = p.steppers();
+        run_steps(&p, &mut steppers, |k, ys| {
+            let _ = def.observe_and_analyse(&p.network, k, ys);
+            Ok::<_, std::io::Error>(def.control())
+        })
+        .expect("run");
+        def.identified().to_vec()
+    };
+    for seed in 21..26 {
+        let (chi2, cusum) = (first("chi2", seed), first("cusum", seed));
+        eprintln!("seed {seed}: chi2 {chi2:?}, cusum {cusum:?}");
+        let [(5, at)] = cusum[..] else {
+            panic!("seed {seed}: cusum named {cusum:?}");
+        };
+        assert!(at > 300, "seed {seed}: cusum before the attack");
+        assert!(
+            chi2.first().is_none_or(|&(_, k)| k > at),
+            "seed {seed}: chi2 {chi2:?}, cusum {cusum:?}"
+        );
+    }
 }
 
 #[test]
@@ -315,6 +375,26 @@ fn bad_noise_and_detectors_are_refused_naming_the_key() {
             "unknown variant",
         ),
         ("[noise]\nsigma = 1\n", "noise", "unknown field"),
+        (
+            "[noise]\nprocess = 1e-3\n[detector]\nkind = \"cusum\"\ncusum_bias = 1.5\n",
+            "detector.cusum_bias",
+            "must exceed m = 2",
+        ),
+        (
+            "[noise]\nprocess = 1e-3\n[detector]\nkind = \"chi2\"\ncusum_bias = 4.0\n",
+            "detector.cusum_bias",
+            "applies to cusum",
+        ),
+        (
+            "[noise]\nprocess = 1e-3\n[detector]\nkind = \"cusum\"\ncusum_bias = 40.0\nfalse_alarm_rate = 0.01\n",
+            "detector.cusum_bias",
+            "a smaller b",
+        ),
+        (
+            "[detector]\nkind = \"cusum\"\n",
+            "detector.kind",
+            "has none",
+        ),
     ] {
         let e = refused(extra);
         assert!(e.contains(key) && e.contains(why), "{extra}: {e}");

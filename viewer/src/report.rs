@@ -732,7 +732,6 @@ fn figures_section(t: &mut String) {
     }
 }
 
-/// The summary as `coordinator run` and `simulate` print it: one line, then one
 /// How the run ended as to consensus: the summary's verdict, or for a run
 /// directory from before verdicts, whether D fell below its relative floor.
 pub fn verdict_text(s: &Summary) -> String {
@@ -743,6 +742,7 @@ pub fn verdict_text(s: &Summary) -> String {
     }
 }
 
+/// The summary as `coordinator run` and `simulate` print it: one line, then one
 /// line per attack, identification, alarm, countermeasure and measured rate.
 pub fn summary_text(s: &Summary) -> String {
     let mut t = format!(
@@ -888,6 +888,7 @@ mod tests {
             policy: Default::default(),
             trigger: Default::default(),
             defence_zeta: None,
+            detector: None,
         };
         let mut w = RunWriter::create(dir, scenario, &graph.to_json(), &facts).expect("create");
         let mut x: Vec<[f64; law::MAX_DIM]> = [1.0, -2.0, 0.5, 3.0]

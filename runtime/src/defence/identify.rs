@@ -26,7 +26,7 @@
 //! cannot be read), and [`super::residual::REJOIN_WINDOW`] quiet steps in a row
 //! take it back.
 
-use super::residual::{REJOIN_WINDOW, Residual};
+use super::residual::{Chain, REJOIN_WINDOW, Residual};
 use crate::plan::Network;
 use law::attack::step_mode;
 use law::{AgentStepper, Control, Law, MAX_DIM, Mode, State};
@@ -187,8 +187,8 @@ pub struct Identifier {
     /// The first leader and its state the step before the last observed, to
     /// predict its next one (from the step it is identified on).
     leader_last: Option<(usize, State)>,
-    /// Under noise, the residual detector (built at the first observation).
-    residual: Option<Residual>,
+    /// Under noise, each agent's residual chain (CUSUM's state).
+    chains: Vec<Chain>,
     /// Under noise, each agent's run of quiet steps while identified.
     quiet: Vec<usize>,
 }
@@ -200,8 +200,8 @@ impl Identifier {
         if self.honest.is_empty() {
             self.honest = net.honest_steppers();
         }
-        if let Some(noise) = &net.noise {
-            return self.observe_noisy(net, noise, k, xs, issued);
+        if let Some(det) = &net.residual {
+            return self.observe_noisy(net, det, k, xs, issued);
         }
         let mut found = Found::default();
         if let Some(prev) = &self.prev {
@@ -291,41 +291,31 @@ impl Identifier {
     }
 
     /// [`Identifier::observe`] under noise: the residual detector's verdict on
-    /// every agent but those the defender grounds (which publish its relay).
+    /// every agent, those the defender grounds tested against the relay.
     fn observe_noisy(
         &mut self,
         net: &Network,
-        noise: &crate::plan::NoiseModel,
+        det: &Residual,
         k: u64,
         ys: &[State],
         issued: &Control,
     ) -> Found {
-        if self.residual.is_none() {
-            // A validated plan's noise is non-zero and its α in (0, 0.5): the
-            // detector exists.
-            match Residual::new(&net.law, noise, &net.detector) {
-                Ok(r) => self.residual = Some(r),
-                Err(e) => tracing::error!("{e}"),
-            }
+        if self.chains.len() != ys.len() {
+            self.chains = vec![Chain::default(); ys.len()];
             self.quiet = vec![0; ys.len()];
         }
         let mut found = Found::default();
-        if let (Some(prev), Some(det)) = (&self.prev, &self.residual) {
+        if let Some(prev) = &self.prev {
             for (i, y) in ys.iter().enumerate() {
                 let expected = self.honest[i].step(k - 1, &prev[i], issued, |n| &prev[n.id]);
                 if issued.grounded.contains(i) {
                     // Grounded by the defender: it publishes the relay through
-                    // its sensor (y − relay = v), or the relay itself. An
-                    // attack that takes it over leaves that at once.
-                    let left = match det.relay() {
-                        Some(rv) => {
-                            // fl(relay + v): one rounding at the relay's scale.
-                            let err = expected.map(|v| v.abs() * f64::EPSILON);
-                            rv.alarms(rv.statistic(y, &expected, &err))
-                        }
-                        None => *y != expected,
-                    };
-                    if left && let Err(at) = self.deviant.binary_search(&i) {
+                    // its sensor. An attack that takes it over leaves that at
+                    // once. Its residual chain starts again when it is let go.
+                    self.chains[i] = Chain::default();
+                    if det.left_relay(y, &expected)
+                        && let Err(at) = self.deviant.binary_search(&i)
+                    {
                         let r = distance(y, &expected, net.dim());
                         out_of_law(
                             &mut found,
@@ -343,8 +333,8 @@ impl Identifier {
                 let honest = &self.honest[i];
                 let u = honest.law_input(&prev[i], |n| &prev[n.id]);
                 let err = honest.law().advance_error(&prev[i], u);
-                let z = det.statistic(y, &expected, &err);
-                match (det.alarms(z), self.deviant.binary_search(&i)) {
+                let alarm = det.test(&mut self.chains[i], y, &expected, &err);
+                match (alarm, self.deviant.binary_search(&i)) {
                     (true, Err(at)) => {
                         let r = distance(y, &expected, net.dim());
                         out_of_law(
