@@ -182,6 +182,9 @@ pub enum Verdict {
     Consensus {
         /// ρ of the last regime.
         radius: f64,
+        /// Under noise: the floor D settled at, as predicted and measured.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        floor: Option<NoiseFloor>,
     },
     /// ρ < 1 and the leaders stand still at a state A does not fix ((A − I)c ≠
     /// 0): the model's limit of the followers is a fixed point apart, D* above
@@ -195,6 +198,19 @@ pub enum Verdict {
         /// D when the alarm went up, for scale.
         #[serde(default, skip_serializing_if = "Option::is_none")]
         at_alarm: Option<f64>,
+        /// Under noise: the floor D settled at, as predicted and measured.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        floor: Option<NoiseFloor>,
+    },
+    /// Under noise, ρ < 1 and the regime had settled, but the mean of D² over
+    /// the last window is not within [`FLOOR_BAND`] of what the model
+    /// predicts for its grounded set: an agent that moves where the model
+    /// holds it still, or an attack the detector did not find.
+    OffFloor {
+        /// ρ of the last regime.
+        radius: f64,
+        /// The floor, as predicted and measured.
+        floor: NoiseFloor,
     },
     /// ρ ≥ 1 − 10⁻⁹ (the alarm's threshold: round-off in ρ itself): the last
     /// regime cannot reach consensus.
@@ -215,18 +231,73 @@ pub enum Verdict {
     },
 }
 
+/// How far, as a factor either way, the measured mean of D² over a noisy
+/// run's last window may be from the predicted E[D²] for the network to be
+/// at its noise floor (the window's mean of a correlated D² spreads by tens of
+/// per cent over a few hundred steps; a missed leader or attack moves it by
+/// far more).
+pub const FLOOR_BAND: f64 = 2.0;
+
+/// Where a noisy network's disagreement settled: the stationary E[D²] its
+/// model predicts (the discrete Lyapunov equation of the regime's grounded
+/// set, over published states) and the mean of D² measured over a window.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct NoiseFloor {
+    /// E[D²] predicted (the still leaders' limit D*² included).
+    pub predicted: f64,
+    /// The mean of D² measured over the window.
+    pub measured: f64,
+    /// The window's first step.
+    pub from: u64,
+    /// Its steps.
+    pub steps: u64,
+}
+
+impl NoiseFloor {
+    /// "D² 3.1e-4 over the last 500 steps against 3.0e-4 predicted".
+    pub fn text(&self) -> String {
+        format!(
+            "mean D² {:.3e} over steps {}–{} against E[D²] = {:.3e} predicted",
+            self.measured,
+            self.from,
+            self.from + self.steps.saturating_sub(1),
+            self.predicted
+        )
+    }
+
+    /// Whether the measured mean is within [`FLOOR_BAND`] of the prediction.
+    pub fn reached(&self) -> bool {
+        let r = self.measured / self.predicted;
+        r.is_finite() && (1.0 / FLOOR_BAND..=FLOOR_BAND).contains(&r)
+    }
+}
+
 impl Verdict {
     /// One line for a person.
     pub fn text(&self) -> String {
+        let at_floor = |f: &Option<NoiseFloor>| {
+            f.as_ref().map_or_else(String::new, |f| {
+                format!(", at the noise floor: {}", f.text())
+            })
+        };
         match self {
-            Verdict::Consensus { radius } => format!("consensus (ρ = {radius:.5})"),
+            Verdict::Consensus { radius, floor } => {
+                format!("consensus (ρ = {radius:.5}{})", at_floor(floor))
+            }
             Verdict::Held {
                 radius,
                 disagreement,
                 at_alarm,
+                floor,
             } => format!(
-                "held apart at the leaders' fixed point, D → {disagreement:.3e}{} (ρ = {radius:.5}): no consensus",
-                at_alarm.map_or_else(String::new, |a| format!(" against {a:.3e} at the alarm"))
+                "held apart at the leaders' fixed point, D → {disagreement:.3e}{} (ρ = {radius:.5}{}): no consensus",
+                at_alarm.map_or_else(String::new, |a| format!(" against {a:.3e} at the alarm")),
+                at_floor(floor)
+            ),
+            Verdict::OffFloor { radius, floor } => format!(
+                "off the noise floor (ρ = {radius:.5}): {}, outside a factor {FLOOR_BAND} of it",
+                floor.text()
             ),
             Verdict::Diverging { radius, growing } => format!(
                 "diverging (ρ = {radius:.5} ≥ 1{})",
@@ -249,6 +320,7 @@ impl Verdict {
             Verdict::Held { .. } => "held",
             Verdict::Diverging { .. } => "diverging",
             Verdict::Undetermined { .. } => "undetermined",
+            Verdict::OffFloor { .. } => "off-floor",
         }
     }
 }

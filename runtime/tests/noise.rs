@@ -447,3 +447,82 @@ fn an_attack_on_an_agent_the_defender_grounds_is_found_under_noise() {
     .expect("run");
     assert_eq!(def.identified(), [(0, 51), (7, 201)]);
 }
+
+/// The mean of D² over published states from step `skip` on, in a run of the
+/// plan with its defender in the loop, and the defender at the end.
+fn mean_d2(p: &Plan, skip: usize) -> (f64, runtime::defence::Defender) {
+    let mut def = runtime::defence::Defender::for_plan(p);
+    let mut steppers = p.steppers();
+    let (mut sum, mut count) = (0.0f64, 0u32);
+    run_steps(p, &mut steppers, |k, ys| {
+        let _ = def.observe_and_analyse(&p.network, k, ys);
+        if k as usize >= skip {
+            let d = law::disagreement(ys, &p.offsets, p.dim()).0;
+            sum += d * d;
+            count += 1;
+        }
+        Ok::<_, std::io::Error>(def.control())
+    })
+    .expect("run");
+    (sum / f64::from(count), def)
+}
+
+#[test]
+fn the_stationary_disagreement_is_the_lyapunov_prediction() {
+    use runtime::defence::floor::{Role, stationary_d2};
+    // Leaderless: the double integrator's 19 disagreement modes. 20,000 steps;
+    // D²'s correlation time is tens of steps, so the mean's standard error is
+    // about 1.5 %: the bound, 5 %, is the issue's aim.
+    let p = noisy(
+        20_000,
+        "[noise]\nprocess = 1e-3\nmeasurement = 2e-3\nseed = 17\n\
+         [detector]\nfalse_alarm_rate = 1e-9\n",
+    );
+    let want = stationary_d2(
+        &p.network,
+        p.network.noise.as_ref().expect("noise"),
+        &p.k(),
+        &vec![Role::Follower; p.n()],
+    )
+    .expect("floor");
+    let (got, def) = mean_d2(&p, 1000);
+    assert!(
+        (got / want - 1.0).abs() < 0.05,
+        "leaderless: mean D² {got:e}, predicted {want:e}"
+    );
+    match def.conclude(&p.network) {
+        Some(rundir::summary::Verdict::Consensus { floor: Some(f), .. }) => {
+            assert!(f.reached() && f.steps == 501, "{f:?}")
+        }
+        other => panic!("{other:?}"),
+    }
+    // The section 6.3 story: node 0 frozen at 0, node 7 grounded onto its
+    // relay by the defender; the rest follow.
+    let text = rundir::scenario::DEFAULT_SCENARIO.replace("steps = 1100", "steps = 20000")
+        + "\n[noise]\nprocess = 1e-3\nmeasurement = 1e-3\nseed = 2\n\
+           [detector]\nfalse_alarm_rate = 1e-9\n";
+    let p = plan(&text);
+    assert_eq!(p.steps, 20_000);
+    let (got, def) = mean_d2(&p, 1000);
+    assert_eq!(def.identified(), [(0, 51)]);
+    let mut roles = vec![Role::Follower; p.n()];
+    roles[0] = Role::Still;
+    roles[7] = Role::Relay(0);
+    let want = stationary_d2(
+        &p.network,
+        p.network.noise.as_ref().expect("noise"),
+        &p.k(),
+        &roles,
+    )
+    .expect("floor");
+    assert!(
+        (got / want - 1.0).abs() < 0.05,
+        "6.3: mean D² {got:e}, predicted {want:e}"
+    );
+    match def.conclude(&p.network) {
+        Some(rundir::summary::Verdict::Consensus { floor: Some(f), .. }) => {
+            assert!(f.reached(), "{f:?}")
+        }
+        other => panic!("{other:?}"),
+    }
+}

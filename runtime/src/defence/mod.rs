@@ -17,6 +17,7 @@
 //! heartbeat going), then sends [`Defender::control`] with the next tick.
 
 pub mod alarm;
+pub mod floor;
 pub mod identify;
 pub mod limit;
 pub mod policy;
@@ -29,7 +30,7 @@ use alarm::Alarm;
 use identify::Identifier;
 use law::{Control, Law, MAX_DIM, State};
 pub use rundir::scenario::{Policy, Trigger};
-use rundir::summary::{Event, Rate, RateAfter, Verdict};
+use rundir::summary::{Event, NoiseFloor, Rate, RateAfter, Verdict};
 
 /// Analysis an observation asked for, done by [`Defender::analyse`] before the
 /// next step, in the order asked.
@@ -90,7 +91,26 @@ pub struct Defender {
     regime_start: u64,
     /// Every countermeasure decision (also in `events.jsonl`).
     pub decisions: Vec<Event>,
+    /// Under noise, each agent's published state summed over the floor's
+    /// window (the last [`FLOOR_WINDOW`] steps of the run, within the regime
+    /// in force): the still leaders' mean states, whose limit the floor adds.
+    floor_sums: Vec<State>,
+    /// The window's first step and how many steps were summed.
+    floor_from: Option<u64>,
+    floor_count: u64,
 }
+
+/// The steps at a noisy run's end over which the mean of D² is measured
+/// against the noise floor (fewer when the last regime is shorter).
+pub const FLOOR_WINDOW: u64 = 500;
+/// Under noise, a rate is fitted only over steps where D is at least this
+/// many times the regime's noise floor √E[D²].
+pub const NOISE_FIT_MARGIN: f64 = 100.0;
+/// The fewest steps of a floor's window for a verdict on it.
+pub const FLOOR_WINDOW_MIN: u64 = 100;
+/// How far below the floor's root the regime's transient must have decayed
+/// (ρ^t times its early size) at the window's start.
+const FLOOR_SETTLED: f64 = 0.1;
 
 impl Defender {
     /// A defender that observes and reports (policy none).
@@ -113,6 +133,9 @@ impl Defender {
             previous: Vec::new(),
             regime_start: 0,
             decisions: Vec::new(),
+            floor_sums: Vec::new(),
+            floor_from: None,
+            floor_count: 0,
         }
     }
 
@@ -221,6 +244,9 @@ impl Defender {
         }
         self.record(&net.law, xs, step.disagreement);
         self.collect(k as usize, xs, &net.offsets, net.dim());
+        if net.noise.is_some() {
+            self.sum_floor(net, k, xs);
+        }
         // Track the first identified agent: the leader a defensive grounding
         // follows; the control carries it once there is a grounding to follow it.
         if let Some(relay) = self.ident.predict_leader(&law, xs) {
@@ -244,6 +270,157 @@ impl Defender {
             });
         }
         events
+    }
+
+    /// The stationary E[D²] of a regime's grounded set under noise: its
+    /// leaders that the defender identified stand still, the others it
+    /// grounded take the first one's relay (None: no floor, see
+    /// [`floor::stationary_d2`]).
+    fn regime_floor(
+        &self,
+        net: &Network,
+        noise: &crate::plan::NoiseModel,
+        kind: &rates::RegimeKind,
+    ) -> Option<f64> {
+        let identified = self.ident.leaders();
+        let first = kind
+            .leaders
+            .iter()
+            .copied()
+            .find(|l| identified.binary_search(l).is_ok());
+        let roles: Vec<floor::Role> = (0..net.n())
+            .map(|i| match (kind.leaders.binary_search(&i).is_ok(), first) {
+                (false, _) => floor::Role::Follower,
+                (true, Some(l)) if i != l && identified.binary_search(&i).is_err() => {
+                    floor::Role::Relay(l)
+                }
+                (true, _) => floor::Role::Still,
+            })
+            .collect();
+        floor::stationary_d2(net, noise, &kind.k, &roles)
+    }
+
+    /// Sums step `k`'s published states into the floor's window, which starts
+    /// again with each regime.
+    fn sum_floor(&mut self, net: &Network, k: u64, xs: &[State]) {
+        let from = self
+            .regime_start
+            .max(net.steps.saturating_sub(FLOOR_WINDOW));
+        if k < from {
+            return;
+        }
+        if self.floor_from != Some(from) {
+            self.floor_from = Some(from);
+            self.floor_sums = vec![[0.0; MAX_DIM]; xs.len()];
+            self.floor_count = 0;
+        }
+        for (s, x) in self.floor_sums.iter_mut().zip(xs) {
+            for (a, b) in s.iter_mut().zip(x) {
+                *a += b;
+            }
+        }
+        self.floor_count += 1;
+    }
+
+    /// The verdict of a noisy run whose last regime is stable: D at the noise
+    /// floor its grounded set predicts ([`floor::stationary_d2`], plus the
+    /// still leaders' limit D*² at their mean states over the window), or off
+    /// it, or not settled yet. None when the model gives no floor (an agent
+    /// adding an input; leaders beyond the dense solve's size).
+    fn conclude_noisy(
+        &self,
+        net: &Network,
+        noise: &crate::plan::NoiseModel,
+        radius: f64,
+        start: usize,
+        end: usize,
+    ) -> Option<Verdict> {
+        if !self.ident.disturbed().is_empty() {
+            return None;
+        }
+        let t = &self.trace;
+        let (n, dim) = (net.n(), net.dim());
+        let k = self.law_in_force(net).k[..dim].to_vec();
+        let leaders = self.ident.leaders();
+        let relay = leaders
+            .first()
+            .map_or(floor::Role::Still, |&l| floor::Role::Relay(l));
+        let roles: Vec<floor::Role> = (0..n)
+            .map(|i| {
+                if leaders.binary_search(&i).is_ok() {
+                    floor::Role::Still
+                } else if self.control.grounded.contains(i) {
+                    relay
+                } else {
+                    floor::Role::Follower
+                }
+            })
+            .collect();
+        let zero_mean = floor::stationary_d2(net, noise, &k, &roles)?;
+        let undetermined = |more: u64| Verdict::Undetermined {
+            radius,
+            more_steps: more.max(1),
+        };
+        let Some(from) = self
+            .floor_from
+            .filter(|&f| f as usize >= start && f as usize <= end && self.floor_count > 0)
+        else {
+            return Some(undetermined(FLOOR_WINDOW_MIN));
+        };
+        let window = &t.disagreement[from as usize..=end];
+        let steps = window.len() as u64;
+        if steps < FLOOR_WINDOW_MIN {
+            return Some(undetermined(FLOOR_WINDOW_MIN - steps));
+        }
+        // The still leaders' limit, at their mean published states.
+        let all = self.leaders(&leaders);
+        let dstar = if all.is_empty() {
+            0.0
+        } else {
+            let c = self.floor_count as f64;
+            let means: Vec<State> = self.floor_sums.iter().map(|s| s.map(|v| v / c)).collect();
+            limit::still_leaders(net, &k, &all, &means)?.disagreement
+        };
+        // The regime's transient, from its early size at rate ρ, must be well
+        // below the floor where the window starts.
+        let early = start..=(start + rundir::rates::RATE_FIT_SKIP).min(end);
+        let peak = early.map(|i| t.disagreement[i]).fold(0.0f64, f64::max) + dstar;
+        let goal = FLOOR_SETTLED * zero_mean.sqrt();
+        let left = peak * radius.powf((from as usize - start) as f64);
+        if left.is_nan() || left > goal {
+            let need = ((goal / peak).ln() / radius.ln()).ceil();
+            let more = if need.is_finite() {
+                (need as u64).saturating_sub(from - start as u64) + FLOOR_WINDOW_MIN
+            } else {
+                FLOOR_WINDOW
+            };
+            return Some(undetermined(more));
+        }
+        let measured = window.iter().map(|d| d * d).sum::<f64>() / steps as f64;
+        let floor = NoiseFloor {
+            predicted: zero_mean + dstar * dstar,
+            measured,
+            from,
+            steps,
+        };
+        Some(if !floor.reached() {
+            Verdict::OffFloor { radius, floor }
+        } else if dstar * dstar > zero_mean {
+            Verdict::Held {
+                radius,
+                disagreement: dstar,
+                at_alarm: self
+                    .alarm
+                    .raised()
+                    .and_then(|k| t.disagreement.get(k as usize).copied()),
+                floor: Some(floor),
+            }
+        } else {
+            Verdict::Consensus {
+                radius,
+                floor: Some(floor),
+            }
+        })
     }
 
     /// Records what the rates are later fitted from: D, ‖x‖, the increment and
@@ -343,7 +520,30 @@ impl Defender {
             .get(w.rate + 1)
             .map_or(usize::MAX, |r| (r.step as usize).saturating_sub(1));
         let kind = self.rate_kinds.get(w.rate).cloned().unwrap_or_default();
-        let fit = rates::fit_modes(w, end.min(next), &self.trace, &kind, graph, model);
+        let mut end = end.min(next);
+        // Under noise, a rate is measured only while D is well above the noise
+        // floor: below it, D is the noise, not the regime's decay.
+        let mut below = None;
+        if let Some(noise) = &net.noise
+            && let Some(f) = self.regime_floor(net, noise, &kind)
+        {
+            let bar = NOISE_FIT_MARGIN * f.sqrt();
+            if let Some(s) =
+                (w.from..=end).find(|&s| self.trace.disagreement.get(s).is_some_and(|&d| d < bar))
+            {
+                end = s.saturating_sub(1);
+                below = Some((s, bar));
+            }
+        }
+        let mut fit = rates::fit_modes(w, end, &self.trace, &kind, graph, model);
+        if let (Err(rates::NoModes::Short(_)), Some((s, bar))) = (&fit, below) {
+            fit = Err(rates::NoModes::Short(format!(
+                "below the noise floor: D fell under {bar:.3e} ({NOISE_FIT_MARGIN} × √E[D²]) at \
+                 step {s}, {} steps into the window; a fit needs {}",
+                s - w.from,
+                rundir::rates::RATE_FIT_MIN
+            )));
+        }
         if let Some(slot) = self.modal.get_mut(w.rate) {
             *slot = Some(fit);
         }
@@ -538,6 +738,11 @@ impl Defender {
                 growing: envelope_grows(&t.disagreement[start..=end]),
             });
         }
+        if let Some(noise) = &net.noise
+            && let Some(v) = self.conclude_noisy(net, noise, radius, start, end)
+        {
+            return Some(v);
+        }
         let more_steps = |now: f64, goal: f64| {
             let more = ((goal / now).ln() / radius.ln()).ceil();
             if more.is_finite() && more > 0.0 {
@@ -569,6 +774,7 @@ impl Defender {
                         .alarm
                         .raised()
                         .and_then(|k| t.disagreement.get(k as usize).copied()),
+                    floor: None,
                 });
             }
             return Some(Verdict::Undetermined {
@@ -586,7 +792,10 @@ impl Defender {
         let floor = rundir::rates::ROUND_OFF;
         let target = (DECAY * peak(&d)).max(floor * t.norm[end]);
         if d(end) <= target || rel(end) <= (DECAY * peak(&rel)).max(floor) {
-            return Some(Verdict::Consensus { radius });
+            return Some(Verdict::Consensus {
+                radius,
+                floor: None,
+            });
         }
         Some(Verdict::Undetermined {
             radius,
