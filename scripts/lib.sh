@@ -36,6 +36,18 @@ parse_out() {
   mkdir -p "$out"
 }
 
+# parse_docs: sets $docs to 1 when $rest holds --docs (copy the figures the
+# docs show into docs/figures/), 0 when not; anything else is exit 2.
+parse_docs() {
+  docs=0
+  for a in "${rest[@]+"${rest[@]}"}"; do
+    case "$a" in
+      --docs) docs=1 ;;
+      *) echo "$script: unknown argument: $a (see --help)" >&2; exit 2 ;;
+    esac
+  done
+}
+
 # swarm SCENARIO DIR: runs the scenario as real processes (coordinator, one agent
 # per node, attacker processes) into DIR, the reference simulator into
 # DIR.reference, checks they are bit-equal, and draws the run's figures.

@@ -9,13 +9,7 @@
 set -euo pipefail
 source "$(dirname "${BASH_SOURCE[0]}")/lib.sh"
 parse_out runs/paper "$@"
-docs=0
-for a in "${rest[@]+"${rest[@]}"}"; do
-  case "$a" in
-    --docs) docs=1 ;;
-    *) echo "$script: unknown argument: $a (see --help)" >&2; exit 2 ;;
-  esac
-done
+parse_docs
 build
 export GROUNDING_SWARM_BIN_DIR="$bin"
 

@@ -31,6 +31,9 @@ fn known(name: &str) -> Option<Value> {
         "PACKED_AGENT_STEP" => Time(runtime::pace::PACKED_AGENT_STEP),
         "FORMAT_VERSION" => Count(u64::from(rundir::summary::FORMAT_VERSION)),
         "REJOIN_WINDOW" => Count(runtime::defence::residual::REJOIN_WINDOW as u64),
+        "FLOOR_WINDOW" => Count(runtime::defence::FLOOR_WINDOW),
+        "FLOOR_WINDOW_MIN" => Count(runtime::defence::FLOOR_WINDOW_MIN),
+        "NOISE_FIT_MARGIN" => Count(runtime::defence::NOISE_FIT_MARGIN as u64),
         _ => return None,
     })
 }

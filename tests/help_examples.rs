@@ -90,6 +90,14 @@ fn every_help_ends_with_an_example_that_works() {
     );
     assert_ne!(scenario, rundir::scenario::NETWORK_SCENARIO);
     std::fs::write(dir.0.join("scenarios/network.toml"), scenario).expect("write");
+    // `detect` runs in process (no swarm), so the shipped noisy scenario is
+    // copied as it is.
+    let noisy = "scenarios/section-6-3-noisy.toml";
+    std::fs::copy(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join(noisy),
+        dir.0.join(noisy),
+    )
+    .expect("copy the noisy scenario");
 
     for bin in ["topology", "coordinator"] {
         let top = help(bin, &[]);

@@ -296,7 +296,10 @@ fn bad_input_is_exit_2_naming_the_path() {
             missing.display().to_string(),
         ),
         (vec![empty.display().to_string()], "summary.json".into()),
-        (vec![], "run directories or --sweep".into()),
+        (
+            vec![],
+            "run directories, --sweep FILE or --noise DIR".into(),
+        ),
         (
             vec![
                 "--sweep".into(),
@@ -380,4 +383,86 @@ fn a_run_that_overflowed_is_still_drawn() {
     };
     assert!(status.success());
     assert!(dir.join("states.png").exists() && dir.join("report.md").exists());
+}
+
+#[test]
+fn detect_measures_the_noisy_detector_and_its_figure_is_drawn() {
+    let s = Scratch::new("detect");
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let noisy = root.join("scenarios/section-6-3-noisy.toml");
+    let noisy = noisy.to_str().expect("path");
+    // Three runs of 100 steps: node 0, frozen at step 50, is found at its first
+    // frozen state in each; every other agent-step, and node 0's first 50
+    // states, are clean: 3 × (19 × 100 + 50).
+    let text = ok(
+        "coordinator",
+        &["detect", noisy, "--runs", "3", "--steps", "100", "--json"],
+    );
+    let study: rundir::study::Study = serde_json::from_str(&text).expect("a study");
+    assert_eq!((study.runs, study.steps), (3, 100));
+    assert_eq!(study.clean_agent_steps, 3 * (19 * 100 + 50));
+    assert_eq!(study.detector, "chi2");
+    assert_eq!(study.detections.len(), 3);
+    for d in &study.detections {
+        assert_eq!(
+            (d.node, d.at, d.delay, d.named_first),
+            (0, 50, Some(1), true)
+        );
+        assert!(d.size_sigmas > 5.0, "{d:?}");
+    }
+    assert!(
+        study.floor.is_none(),
+        "an attacked network has no floor measured"
+    );
+    // The figure from a directory of studies.
+    let dir = s.0.join("study");
+    std::fs::create_dir_all(dir.join("delay")).expect("mkdir");
+    std::fs::write(dir.join("delay/chi2.json"), &text).expect("write");
+    let stem = s.0.join("noise");
+    ok(
+        "coordinator",
+        &[
+            "plot",
+            "--noise",
+            dir.to_str().expect("path"),
+            "--out",
+            stem.to_str().expect("path"),
+        ],
+    );
+    for ext in ["png", "svg"] {
+        let f = s.0.join(format!("noise.{ext}"));
+        assert!(std::fs::metadata(&f).expect(ext).len() > 1000, "{f:?}");
+    }
+    // Bad input: exit 2, naming what is wrong.
+    let plain = root.join("scenarios/section-6-3.toml");
+    let empty = s.0.join("empty");
+    std::fs::create_dir_all(&empty).expect("mkdir");
+    for (args, says) in [
+        (vec!["detect", plain.to_str().expect("path")], "no [noise]"),
+        (vec!["detect", noisy, "--kind", "bayes"], "chi2 or cusum"),
+        (vec!["detect", noisy, "--runs", "0"], "--runs 0"),
+        (
+            vec!["detect", noisy, "--alpha", "0.7"],
+            "detector.false_alarm_rate",
+        ),
+        (
+            vec![
+                "plot",
+                "--noise",
+                empty.to_str().expect("path"),
+                "--out",
+                "x",
+            ],
+            "no study",
+        ),
+        (
+            vec!["plot", "--noise", empty.to_str().expect("path")],
+            "--noise needs --out",
+        ),
+    ] {
+        let o = run("coordinator", &args);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains(says), "{args:?}: {err}");
+    }
 }

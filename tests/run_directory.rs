@@ -229,3 +229,72 @@ fn a_newer_format_or_a_renamed_field_is_refused_by_name() {
     std::fs::write(&path, without).unwrap();
     assert_eq!(files::read_summary(&dir).unwrap().format, 0);
 }
+
+#[test]
+fn a_zero_noise_leaves_every_shipped_scenario_byte_identical() {
+    // Each shipped scenario, and the same with `[noise]` of σ = 0 (no noise at
+    // all): every file the run writes is the same bytes, but for the wall
+    // time, speed and directory in the summary and the scenario's own copy.
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios");
+    let mut seen = 0;
+    for entry in std::fs::read_dir(&root).expect("scenarios") {
+        let path = entry.expect("entry").path();
+        let text = std::fs::read_to_string(&path).expect("read");
+        if path.extension().is_none_or(|e| e != "toml") || text.contains("[noise]") {
+            continue;
+        }
+        seen += 1;
+        let name = path.file_stem().unwrap().to_string_lossy().to_string();
+        let out = |tag: &str, text: String| {
+            let dir = Scratch(
+                std::env::temp_dir()
+                    .join(format!("gs-zero-noise-{}-{name}-{tag}", std::process::id())),
+            );
+            let ls = parse(&path, text).expect("scenario");
+            let plan = Plan::build(&ls, &runtime::host::LIMITS).expect("plan");
+            runtime::commands::simulate(
+                &ls,
+                &plan,
+                &dir.0,
+                Default::default(),
+                &AtomicUsize::new(0),
+            )
+            .expect("simulate");
+            dir
+        };
+        let plain = out("plain", text.clone());
+        let zero = out(
+            "zero",
+            text + "\n[noise]\nprocess = 0.0\nmeasurement = 0.0\nseed = 5\n",
+        );
+        for f in [
+            "trajectories.csv",
+            "disagreement.csv",
+            "events.jsonl",
+            "plan.json",
+            "attacks.jsonl",
+        ] {
+            let (a, b) = (plain.0.join(f), zero.0.join(f));
+            if !a.exists() {
+                assert!(!b.exists(), "{name}: {f}");
+                continue;
+            }
+            assert!(
+                std::fs::read(&a).expect("read") == std::fs::read(&b).expect("read"),
+                "{name}: {f} differs"
+            );
+        }
+        let summary = |d: &Path| {
+            let mut v: Value =
+                serde_json::from_str(&std::fs::read_to_string(d.join("summary.json")).unwrap())
+                    .unwrap();
+            let m = v.as_object_mut().unwrap();
+            for k in ["wall_time_s", "steps_per_s", "run_dir"] {
+                m.remove(k);
+            }
+            v
+        };
+        assert_eq!(summary(&plain.0), summary(&zero.0), "{name}: summary.json");
+    }
+    assert!(seen >= 9, "{seen} scenarios");
+}

@@ -44,11 +44,20 @@ enum Cmd {
     /// Measure the runtime: steps/s, latency, CPU per agent-step, join time.
     #[command(after_help = "Example:\n  coordinator bench --n 20,100 --steps 500")]
     Bench(BenchArgs),
+    /// The noisy detector measured on its own: a noisy scenario run on many
+    /// noise seeds in process, every agent tested at every step with no
+    /// defender acting — its false-alarm rate, and each attack's size and
+    /// detection delay.
+    #[command(
+        after_help = "Example:\n  coordinator detect scenarios/section-6-3-noisy.toml --runs 20 --alpha 1e-3"
+    )]
+    Detect(DetectArgs),
     /// Validate a scenario and print "NAME N" (or JSON): nothing is created.
     #[command(after_help = "Example:\n  coordinator check scenarios/network.toml")]
     Check(CheckArgs),
     /// Figures (PNG and SVG) and report.md of run directories; with --out, one
-    /// figure comparing them (or, with --sweep, figure 5 from `topology sweep -o`).
+    /// figure comparing them (or, with --sweep, figure 5 from `topology sweep -o`;
+    /// with --noise, the noisy detectors' figure from `detect --json` studies).
     #[command(after_help = "Example:\n  coordinator plot runs/net-ref")]
     Plot(PlotArgs),
     /// A run directory's figures as `key value` lines (or JSON): the network's
@@ -87,6 +96,10 @@ struct PlotArgs {
     /// A sweep file written by `topology sweep -o` (needs --out).
     #[arg(long)]
     sweep: Option<PathBuf>,
+    /// A directory of `coordinator detect --json` studies (false-alarms/,
+    /// delay/, roc/; needs --out): the noisy detector's figure.
+    #[arg(long)]
+    noise: Option<PathBuf>,
 }
 
 #[derive(Args)]
@@ -220,6 +233,34 @@ struct BenchArgs {
     /// file every other host's bridge is given for --hosts) and exit.
     #[arg(long)]
     print_scenario: bool,
+    /// Print JSON.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(clap::Args)]
+struct DetectArgs {
+    /// Scenario file (TOML) with [noise].
+    scenario: PathBuf,
+    /// Runs, on noise seeds seed, seed + 1, … (the scenario's seed first).
+    #[arg(long, default_value_t = 100)]
+    runs: u64,
+    /// The detector instead of the scenario's: chi2 or cusum.
+    #[arg(long)]
+    kind: Option<String>,
+    /// α per agent and step instead of the scenario's.
+    #[arg(long)]
+    alpha: Option<f64>,
+    /// Steps per run instead of the scenario's.
+    #[arg(long)]
+    steps: Option<u64>,
+    /// With no attack, D² is averaged from this step on (default: half the run).
+    #[arg(long)]
+    settle: Option<u64>,
+    /// An attack counts as found when its first alarm comes within this many
+    /// steps (for the summary line).
+    #[arg(long, default_value_t = viewer::commands::NOISE_ROC_WITHIN)]
+    within: u64,
     /// Print JSON.
     #[arg(long)]
     json: bool,
@@ -448,7 +489,123 @@ fn main() -> ExitCode {
         Cmd::Simulate(a) => simulate(a, &signal),
         Cmd::Run(a) => run(a, &signal),
         Cmd::Bench(a) => bench(a, &signal),
+        Cmd::Detect(a) => detect(a),
     }
+}
+
+/// A usage or input error: its message on stderr, exit 2.
+fn usage_error(why: &str) -> ExitCode {
+    eprintln!("coordinator: error: {why}");
+    ExitCode::from(2)
+}
+
+/// `coordinator detect`'s lines for a person (and for scripts' awk).
+fn detect_text(s: &rundir::study::Study, within: u64) -> String {
+    let mut t = format!(
+        "{} {} at α = {:e}: {} false alarms in {} clean agent-steps ({} runs × {} steps): \
+         rate {:.4e} (95 % of draws at α within [{:.4e}, {:.4e}])\n",
+        s.name,
+        s.detector,
+        s.false_alarm_rate,
+        s.false_alarms,
+        s.clean_agent_steps,
+        s.runs,
+        s.steps,
+        s.measured_rate,
+        s.rate_interval[0],
+        s.rate_interval[1],
+    );
+    if !s.detections.is_empty() {
+        let d = &s.detections;
+        let found: Vec<u64> = d
+            .iter()
+            .filter_map(|x| x.delay)
+            .filter(|&k| k <= within)
+            .collect();
+        let named = d
+            .iter()
+            .filter(|x| x.named_first && x.delay.is_some_and(|k| k <= within))
+            .count();
+        let size = d.iter().map(|x| x.size_sigmas).sum::<f64>() / d.len() as f64;
+        t += &format!(
+            "attacks {} (size {:.3} σ): found within {within} steps {}, named first {}, mean delay {}\n",
+            d.len(),
+            size,
+            found.len(),
+            named,
+            if found.is_empty() {
+                "-".to_string()
+            } else {
+                format!(
+                    "{:.2}",
+                    found.iter().sum::<u64>() as f64 / found.len() as f64
+                )
+            }
+        );
+    }
+    if let Some(f) = &s.floor {
+        t += &format!(
+            "floor: mean D² {:.4e} over {} samples from step {} against E[D²] = {:.4e} predicted (ratio {:.4})\n",
+            f.measured,
+            f.samples,
+            f.from,
+            f.predicted,
+            f.measured / f.predicted
+        );
+    }
+    t
+}
+
+/// `coordinator detect`: the study of the scenario's detector.
+fn detect(a: DetectArgs) -> ExitCode {
+    let kind: Option<rundir::scenario::DetectorKind> = match a
+        .kind
+        .as_ref()
+        .map(|k| serde_json::from_value(serde_json::Value::String(k.clone())))
+        .transpose()
+    {
+        Ok(k) => k,
+        Err(_) => {
+            return usage_error(&format!(
+                "--kind {}: chi2 or cusum",
+                a.kind.as_deref().unwrap_or_default()
+            ));
+        }
+    };
+    let loaded = rundir::scenario::load(&a.scenario).map(|mut ls| {
+        let det = ls.scenario.detector.get_or_insert_with(Default::default);
+        if kind.is_some() {
+            det.kind = kind;
+        }
+        if a.alpha.is_some() {
+            det.false_alarm_rate = a.alpha;
+        }
+        if let Some(s) = a.steps {
+            ls.scenario.steps = s;
+        }
+        ls
+    });
+    let plan = loaded.and_then(|ls| runtime::plan::Plan::build(&ls, &runtime::host::LIMITS));
+    let plan = match plan {
+        Ok(p) => p,
+        Err(e) => return usage_error(&e.to_string()),
+    };
+    if a.runs == 0 {
+        return usage_error("--runs 0: at least one run");
+    }
+    let settle = a.settle.unwrap_or(plan.steps / 2);
+    let Some(study) = runtime::study::detect(&plan, a.runs, settle) else {
+        return usage_error(&format!(
+            "{}: no [noise]: the exact detector has no false alarm to measure",
+            a.scenario.display()
+        ));
+    };
+    if a.json {
+        out(&json(&study));
+    } else {
+        out(&detect_text(&study, a.within));
+    }
+    ExitCode::SUCCESS
 }
 
 /// `coordinator check`: the plan's facts, or why the scenario is refused.
@@ -475,6 +632,7 @@ fn plot(a: PlotArgs) -> ExitCode {
         a.component,
         a.title.as_deref(),
         a.sweep.as_deref(),
+        a.noise.as_deref(),
     ) {
         Ok(files) => {
             for f in files {

@@ -6,7 +6,8 @@
 //! [`summary`] holds the types of `summary.json`, `events.jsonl`,
 //! `attacks.jsonl` and `plan.json`; [`rates`] defines how a measured rate is
 //! identified), and the hosts file ([`hosts`]: which agents run where when a
-//! swarm spans several hosts). The runtime
+//! swarm spans several hosts), and what `coordinator detect` measures
+//! ([`study`]). The runtime
 //! writes with these types, the viewer and the scripts read with them: renaming
 //! a field is a compile error on both sides, and a round-trip test holds them.
 //!
@@ -20,4 +21,5 @@ pub mod input;
 mod num;
 pub mod rates;
 pub mod scenario;
+pub mod study;
 pub mod summary;

@@ -9,7 +9,8 @@
 //! observer a caller adds. Attack orders reach the swarm's agents
 //! through the coordinator's [`relay`], which the defender never sees.
 //! [`commands`] are the `run`, `simulate` and
-//! `bench` commands as functions.
+//! `bench` commands as functions; [`study`] is `detect`, the noisy detector
+//! measured on its own over many noise seeds.
 //!
 //! **Invariant:** no plotting here; the viewer crate reads what this writes.
 
@@ -25,4 +26,5 @@ pub mod plan;
 pub mod record;
 pub mod reference;
 pub mod relay;
+pub mod study;
 pub mod swarm;

@@ -28,6 +28,7 @@ pub enum ViewError {
 /// `coordinator plot`: each run directory's figures and report, then the
 /// side-by-side figure (or figure 5 from a sweep) when `out` is given. Returns the
 /// files written.
+#[allow(clippy::too_many_arguments)]
 pub fn plot(
     runs: &[PathBuf],
     out: Option<&Path>,
@@ -35,11 +36,15 @@ pub fn plot(
     component: usize,
     title: Option<&str>,
     sweep: Option<&Path>,
+    noise: Option<&Path>,
 ) -> Result<Vec<PathBuf>, ViewError> {
-    if runs.is_empty() && sweep.is_none() {
+    if runs.is_empty() && sweep.is_none() && noise.is_none() {
         return Err(ViewError::Usage(
-            "plot needs run directories or --sweep FILE".into(),
+            "plot needs run directories, --sweep FILE or --noise DIR".into(),
         ));
+    }
+    if noise.is_some() && out.is_none() {
+        return Err(ViewError::Usage("--noise needs --out STEM".into()));
     }
     if !labels.is_empty() && labels.len() != runs.len() {
         return Err(ViewError::Usage(format!(
@@ -74,6 +79,9 @@ pub fn plot(
         if let Some(sweep) = sweep {
             files.extend(crate::plot::plot_eigenratio(sweep, stem)?);
         }
+        if let Some(dir) = noise {
+            files.extend(crate::plot::plot_noise(dir, stem, NOISE_ROC_WITHIN)?);
+        }
         if !runs.is_empty() {
             let named: Vec<(&crate::rundata::RunData, String)> = data
                 .iter()
@@ -101,6 +109,10 @@ pub fn plot(
     }
     Ok(files)
 }
+
+/// The ROC panel's horizon: an attack counts as found when its first alarm
+/// comes within this many steps (what `coordinator detect --within` defaults to).
+pub const NOISE_ROC_WITHIN: u64 = 10;
 
 /// A run directory's figures (see [`crate::report::metrics`]).
 pub fn metrics(dir: &Path) -> Result<Vec<(String, serde_json::Value)>, ViewError> {

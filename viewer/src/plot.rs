@@ -241,7 +241,14 @@ where
         .axis_desc_style(font(16))
         .light_line_style(RGBColor(235, 235, 235));
     if x_log {
-        mesh.x_label_formatter(&|v| format!("{v:.0}"));
+        // Counts (N) as integers; what lies below 1 (rates, variances) as powers of 10.
+        mesh.x_label_formatter(&|v| {
+            if *v >= 1.0 {
+                format!("{v:.0}")
+            } else {
+                log_label(*v)
+            }
+        });
     } else {
         mesh.x_label_formatter(&|v| linear_label(*v, 100.0));
     }
@@ -1022,6 +1029,325 @@ pub fn plot_eigenratio(sweep_json: &Path, stem: &Path) -> Result<Vec<PathBuf>, P
         return Err(PlotError::input(sweep_json, "the sweep has no rows"));
     }
     save(&EigenratioFigure { sweep: &sweep }, stem)
+}
+
+/// One curve of a log-log panel.
+struct Curve {
+    label: String,
+    color: RGBColor,
+    points: Vec<(f64, f64)>,
+}
+
+/// The four panels of the noisy detector's study.
+struct NoiseFigure {
+    title: String,
+    /// (a) the measured false-alarm rate against α, per detector.
+    false_alarms: Vec<Curve>,
+    /// (b) the mean detection delay against the attack's size, per detector
+    /// and mode.
+    delay: Vec<Curve>,
+    /// (c) the detection probability within `within` steps against the
+    /// measured false-alarm rate, per detector.
+    roc: Vec<Curve>,
+    within: u64,
+    /// (d) the measured mean of D² against the predicted floor.
+    floor: Vec<Curve>,
+}
+
+fn detector_color(kind: &str, k: usize) -> RGBColor {
+    let base = if kind == "cusum" { ALARM } else { HONEST };
+    lighter(base, (1.0 - 0.3 * k as f64).max(0.25))
+}
+
+/// One panel on a log x axis: points joined per curve; y on a log axis, or
+/// for a fraction (`fraction`) on [0, 1]; the diagonal y = x when `diagonal`.
+fn draw_loglog<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    (title, x_desc, y_desc): (&str, &str, &str),
+    curves: &[Curve],
+    (diagonal, fraction): (bool, bool),
+    legend: SeriesLabelPosition,
+) -> Result<(), String> {
+    if fraction {
+        let area = area.titled(title, font(18)).map_err(de)?;
+        let (xlo, xhi) = log_range(curves.iter().flat_map(|c| c.points.iter().map(|p| p.0)));
+        let mut chart = ChartBuilder::on(&area)
+            .margin(14)
+            .x_label_area_size(44)
+            .y_label_area_size(80)
+            .build_cartesian_2d(log_axis(xlo, xhi), 0.0..1.05)
+            .map_err(de)?;
+        draw_mesh(&mut chart, x_desc, y_desc, (true, false))?;
+        for c in curves {
+            let color = c.color;
+            chart
+                .draw_series(LineSeries::new(c.points.clone(), color.stroke_width(2)))
+                .map_err(de)?
+                .label(c.label.as_str())
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
+                });
+            chart
+                .draw_series(c.points.iter().map(|&p| Circle::new(p, 4, color.filled())))
+                .map_err(de)?;
+        }
+        if !curves.is_empty() {
+            draw_legend(&mut chart, legend)?;
+        }
+        return Ok(());
+    }
+    let area = area.titled(title, font(18)).map_err(de)?;
+    let all = || curves.iter().flat_map(|c| c.points.iter().copied());
+    let (mut xlo, mut xhi) = log_range(all().map(|p| p.0));
+    let (mut ylo, mut yhi) = log_range(all().map(|p| p.1));
+    if diagonal {
+        (xlo, ylo) = (xlo.min(ylo), xlo.min(ylo));
+        (xhi, yhi) = (xhi.max(yhi), xhi.max(yhi));
+    }
+    let mut chart = ChartBuilder::on(&area)
+        .margin(14)
+        .x_label_area_size(44)
+        .y_label_area_size(80)
+        .build_cartesian_2d(log_axis(xlo, xhi), log_axis(ylo, yhi))
+        .map_err(de)?;
+    draw_mesh(&mut chart, x_desc, y_desc, (true, true))?;
+    if diagonal {
+        let style = RGBColor(90, 90, 90).stroke_width(1);
+        chart
+            .draw_series(LineSeries::new(vec![(xlo, xlo), (xhi, xhi)], style))
+            .map_err(de)?
+            .label("y = x")
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], style));
+    }
+    for c in curves {
+        let color = c.color;
+        let pts: Vec<(f64, f64)> = c
+            .points
+            .iter()
+            .copied()
+            .filter(|p| p.0 > 0.0 && p.1 > 0.0 && p.0.is_finite() && p.1.is_finite())
+            .collect();
+        chart
+            .draw_series(LineSeries::new(pts.clone(), color.stroke_width(2)))
+            .map_err(de)?
+            .label(c.label.as_str())
+            .legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
+            });
+        chart
+            .draw_series(pts.iter().map(|&p| Circle::new(p, 4, color.filled())))
+            .map_err(de)?;
+    }
+    if !curves.is_empty() {
+        draw_legend(&mut chart, legend)?;
+    }
+    Ok(())
+}
+
+impl Figure for NoiseFigure {
+    fn size(&self) -> (u32, u32) {
+        (1400, 1100)
+    }
+    fn draw<DB: DrawingBackend>(&self, area: &DrawingArea<DB, Shift>) -> Result<(), String> {
+        let area = area.titled(&self.title, font(22)).map_err(de)?;
+        let p = area.split_evenly((2, 2));
+        draw_loglog(
+            &p[0],
+            (
+                "(a) false alarms on the clean network",
+                "α set (per agent and step)",
+                "false alarms per agent-step",
+            ),
+            &self.false_alarms,
+            (true, false),
+            SeriesLabelPosition::UpperLeft,
+        )?;
+        draw_loglog(
+            &p[1],
+            (
+                "(b) detection delay against the attack's size",
+                "residual shift at the first attacked step (σ)",
+                "mean delay of the attacks found (steps)",
+            ),
+            &self.delay,
+            (false, false),
+            SeriesLabelPosition::UpperRight,
+        )?;
+        draw_loglog(
+            &p[2],
+            (
+                &format!("(c) ROC: found within {} steps", self.within),
+                "false alarms per agent-step (measured)",
+                "fraction of attacks found",
+            ),
+            &self.roc,
+            (false, true),
+            SeriesLabelPosition::LowerRight,
+        )?;
+        draw_loglog(
+            &p[3],
+            (
+                "(d) stationary disagreement",
+                "E[D²] predicted (Lyapunov)",
+                "mean D² measured",
+            ),
+            &self.floor,
+            (true, false),
+            SeriesLabelPosition::UpperLeft,
+        )?;
+        Ok(())
+    }
+}
+
+/// The studies (`coordinator detect --json`) in `dir/sub`, sorted by α.
+fn studies(dir: &Path, sub: &str) -> Result<Vec<rundir::study::Study>, PlotError> {
+    let at = dir.join(sub);
+    let mut out = Vec::new();
+    let Ok(entries) = std::fs::read_dir(&at) else {
+        return Ok(out);
+    };
+    let mut paths: Vec<PathBuf> = entries
+        .flatten()
+        .map(|e| e.path())
+        .filter(|p| p.extension().is_some_and(|e| e == "json"))
+        .collect();
+    paths.sort();
+    for p in paths {
+        let text = std::fs::read_to_string(&p).map_err(|e| PlotError::input(&p, e.to_string()))?;
+        let s: rundir::study::Study = serde_json::from_str(&text).map_err(|e| {
+            PlotError::input(
+                &p,
+                format!("not a study written by `coordinator detect --json`: {e}"),
+            )
+        })?;
+        out.push(s);
+    }
+    out.sort_by(|a, b| a.false_alarm_rate.total_cmp(&b.false_alarm_rate));
+    Ok(out)
+}
+
+/// The noisy detector's figure from a directory of studies written by
+/// `coordinator detect --json`: `false-alarms/` (no attack, several α; their
+/// floors too), `delay/` (attacks of several sizes), `roc/` (an attack at
+/// several α), `floor/` (no attack, several σ); `within` is the ROC's horizon
+/// in steps.
+pub fn plot_noise(dir: &Path, stem: &Path, within: u64) -> Result<Vec<PathBuf>, PlotError> {
+    let clean = studies(dir, "false-alarms")?;
+    let delay = studies(dir, "delay")?;
+    let roc = studies(dir, "roc")?;
+    let floors = studies(dir, "floor")?;
+    if clean.is_empty() && delay.is_empty() && roc.is_empty() {
+        return Err(PlotError::input(
+            dir,
+            "no study under false-alarms/, delay/ or roc/ (coordinator detect --json)",
+        ));
+    }
+    let kinds = |v: &[rundir::study::Study]| {
+        let mut k: Vec<String> = v.iter().map(|s| s.detector.clone()).collect();
+        k.sort();
+        k.dedup();
+        k
+    };
+    // One curve per detector kind, a point per study of that kind.
+    let per_kind = |v: &[rundir::study::Study],
+                    point: &dyn Fn(&rundir::study::Study) -> (f64, f64)| {
+        kinds(v)
+            .iter()
+            .map(|k| Curve {
+                label: k.clone(),
+                color: detector_color(k, 0),
+                points: v.iter().filter(|s| &s.detector == k).map(point).collect(),
+            })
+            .collect::<Vec<_>>()
+    };
+    let false_alarms = per_kind(&clean, &|s| (s.false_alarm_rate, s.measured_rate));
+    // (b): one curve per detector and mode, a point per study (its size).
+    let mut groups: Vec<(String, String)> = delay
+        .iter()
+        .flat_map(|s| {
+            s.detections
+                .iter()
+                .map(|d| (s.detector.clone(), d.mode.clone()))
+        })
+        .collect();
+    groups.sort();
+    groups.dedup();
+    let modes: Vec<String> = {
+        let mut m: Vec<String> = groups.iter().map(|g| g.1.clone()).collect();
+        m.dedup();
+        m.sort();
+        m.dedup();
+        m
+    };
+    let delay_curves = groups
+        .iter()
+        .map(|(k, mode)| {
+            let mut points: Vec<(f64, f64)> = delay
+                .iter()
+                .filter(|s| &s.detector == k)
+                .filter_map(|s| {
+                    let ds: Vec<&rundir::study::Detection> =
+                        s.detections.iter().filter(|d| &d.mode == mode).collect();
+                    let found: Vec<f64> = ds
+                        .iter()
+                        .filter_map(|d| d.delay)
+                        .map(|v| v as f64)
+                        .collect();
+                    let size =
+                        ds.iter().map(|d| d.size_sigmas).sum::<f64>() / ds.len().max(1) as f64;
+                    (!found.is_empty())
+                        .then(|| (size, found.iter().sum::<f64>() / found.len() as f64))
+                })
+                .collect();
+            points.sort_by(|a, b| a.0.total_cmp(&b.0));
+            let shade = modes.iter().position(|m| m == mode).unwrap_or(0);
+            Curve {
+                label: format!("{k}, {mode}"),
+                color: detector_color(k, shade),
+                points,
+            }
+        })
+        .collect();
+    let roc_curves = per_kind(&roc, &|s| {
+        let found = s
+            .detections
+            .iter()
+            .filter(|d| d.delay.is_some_and(|v| v <= within))
+            .count();
+        (
+            s.measured_rate,
+            found as f64 / s.detections.len().max(1) as f64,
+        )
+    });
+    let floor = vec![Curve {
+        label: "no attack, σ swept".into(),
+        color: DEFENDED,
+        points: {
+            let mut p: Vec<(f64, f64)> = clean
+                .iter()
+                .chain(&floors)
+                .filter_map(|s| s.floor.map(|f| (f.predicted, f.measured)))
+                .collect();
+            p.sort_by(|a, b| a.0.total_cmp(&b.0));
+            p
+        },
+    }];
+    let name = clean
+        .first()
+        .or(delay.first())
+        .or(roc.first())
+        .map_or_else(String::new, |s| s.name.clone());
+    save(
+        &NoiseFigure {
+            title: format!("{name}: the residual detectors under noise (coordinator detect)"),
+            false_alarms,
+            delay: delay_curves,
+            roc: roc_curves,
+            within,
+            floor,
+        },
+        stem,
+    )
 }
 
 #[cfg(test)]

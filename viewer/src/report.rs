@@ -234,6 +234,21 @@ pub fn metrics(run: &RunData, a: &Analysis) -> Vec<(String, Value)> {
             _ => Value::Null,
         },
     );
+    // Under noise: the floor the verdict compared the last window with.
+    let floor = s.verdict.as_ref().and_then(|v| match v {
+        rundir::summary::Verdict::Consensus { floor, .. }
+        | rundir::summary::Verdict::Held { floor, .. } => *floor,
+        rundir::summary::Verdict::OffFloor { floor, .. } => Some(*floor),
+        _ => None,
+    });
+    put(
+        "noise_floor_predicted",
+        floor.map_or(Value::Null, |f| plain(f.predicted)),
+    );
+    put(
+        "noise_floor_measured",
+        floor.map_or(Value::Null, |f| plain(f.measured)),
+    );
     let from = settling_from(run);
     put("settling_from", from.into());
     for c in 0..run.dim {
