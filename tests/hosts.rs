@@ -3,7 +3,8 @@
 //! hosts is the network), and the run must equal the in-process reference bit
 //! for bit — the section 6.2 network over two hosts and over three, and the
 //! section 6.3 story over two and over three, with the attacked agent on one
-//! host and the agents the defender grounds on another. And the faults, each on host b of two: its bridge
+//! host and the agents the defender grounds on another, and the noisy story
+//! over two. And the faults, each on host b of two: its bridge
 //! SIGKILLed mid-run, its link cut, a host that never joins, a host started
 //! with another scenario — the coordinator exits 1 within 5 s naming the host
 //! (and the step), host b's agents are gone within 5 s, and the next run of
@@ -120,6 +121,24 @@ fn the_section_6_3_story_across_two_hosts_equals_the_reference() {
     );
     assert!(text.contains("grounded [7, 6]"), "{text}");
     assert!(text.contains("recovered   yes"), "{text}");
+}
+
+#[test]
+fn the_noisy_section_6_3_story_across_two_hosts_equals_the_reference() {
+    if !emulation_possible() {
+        return;
+    }
+    // Every agent draws its noise from (seed, id, step) in pure Rust math, so
+    // host b's agents publish the bits the reference computes; the detector
+    // on host a reads only what crossed the network. Node 0 (attacked) on
+    // host b, node 7 (grounded by the defender) on host a.
+    let text = emulate(
+        "section-6-3-noisy",
+        &["--hosts", "2", "--split", "1-9;0,10-19"],
+    );
+    assert!(text.contains("identified  node 0"), "{text}");
+    assert!(text.contains("grounded [7]"), "{text}");
+    assert!(text.contains("at the noise floor"), "{text}");
 }
 
 #[test]

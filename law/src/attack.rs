@@ -423,11 +423,28 @@ pub fn step_mode_read<'a>(
     h: &State,
     neighbors: impl Iterator<Item = (&'a State, &'a State)>,
 ) -> State {
+    step_mode_input(law, mode, x, read, h, neighbors).0
+}
+
+/// [`step_mode_read`] with the consensus input the law computed on the way,
+/// where the mode computes it (the law's and a disturbance's; none for a
+/// grounding): a detector that needs both pays for the sum once.
+pub fn step_mode_input<'a>(
+    law: &Law,
+    mode: &Mode,
+    x: &State,
+    read: &State,
+    h: &State,
+    neighbors: impl Iterator<Item = (&'a State, &'a State)>,
+) -> (State, Option<f64>) {
     match mode {
         // step(): the input, then the advance.
-        Mode::Law => law.advance(x, law.input(read, h, neighbors)),
-        Mode::Freeze { c } => *c,
-        Mode::CutInput { abar } => affine(abar, &law.b, x, 0.0, law.dim),
+        Mode::Law => {
+            let u = law.input(read, h, neighbors);
+            (law.advance(x, u), Some(u))
+        }
+        Mode::Freeze { c } => (*c, None),
+        Mode::CutInput { abar } => (affine(abar, &law.b, x, 0.0, law.dim), None),
         Mode::Hijack { k1, c1 } => {
             // u = −K1 x + c1, then x⁺ = A x + B u: the law's own advance, so the
             // grounded agent's arithmetic matches the paper's (A − BK1) x + B c1.
@@ -435,11 +452,11 @@ pub fn step_mode_read<'a>(
             for c in 0..law.dim {
                 kx += k1[c] * read[c];
             }
-            law.advance(x, -kx + c1)
+            (law.advance(x, -kx + c1), None)
         }
         Mode::Disturb { w } => {
             let u = law.input(read, h, neighbors);
-            law.advance(x, u + w)
+            (law.advance(x, u + w), Some(u))
         }
     }
 }

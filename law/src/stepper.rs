@@ -4,7 +4,7 @@
 //! [`AgentStepper`] per agent they compute, so a gain switch, a schedule lookup
 //! and the defender's freeze-with-relay happen in the same order everywhere.
 
-use crate::attack::{Mode, Order, Schedule, step_mode_read};
+use crate::attack::{Mode, Order, Schedule, step_mode_input};
 use crate::noise::Noise;
 use crate::step::Law;
 use crate::{AgentSet, MAX_DIM, State};
@@ -208,6 +208,19 @@ impl AgentStepper {
         control: &Control,
         state_of: impl Fn(Neighbor) -> &'a State,
     ) -> State {
+        self.step_input(k, x, control, state_of).0
+    }
+
+    /// [`AgentStepper::step`] with the consensus input the law computed on the
+    /// way (none where the step is a grounding's): the same bits, the sum paid
+    /// for once by a detector that needs both.
+    pub fn step_input<'a>(
+        &mut self,
+        k: u64,
+        x: &State,
+        control: &Control,
+        state_of: impl Fn(Neighbor) -> &'a State,
+    ) -> (State, Option<f64>) {
         if control.gain_epoch != self.gain_epoch {
             self.gain_epoch = control.gain_epoch;
             self.law.k = control.gain;
@@ -221,15 +234,15 @@ impl AgentStepper {
             mode = Mode::Freeze { c: control.relay };
         }
         match &self.noise {
-            None => step_mode_read(&self.law, &mode, x, x, &self.h, self.terms(state_of)),
+            None => step_mode_input(&self.law, &mode, x, x, &self.h, self.terms(state_of)),
             Some(noise) => {
                 let read = self.measured(noise, k, x);
-                let next =
-                    step_mode_read(&self.law, &mode, x, &read, &self.h, self.terms(state_of));
+                let (next, u) =
+                    step_mode_input(&self.law, &mode, x, &read, &self.h, self.terms(state_of));
                 if matches!(mode, Mode::Freeze { .. }) {
-                    next
+                    (next, u)
                 } else {
-                    noise.perturb(self.id, k, &next)
+                    (noise.perturb(self.id, k, &next), u)
                 }
             }
         }

@@ -307,7 +307,8 @@ impl Identifier {
         let mut found = Found::default();
         if let Some(prev) = &self.prev {
             for (i, y) in ys.iter().enumerate() {
-                let expected = self.honest[i].step(k - 1, &prev[i], issued, |n| &prev[n.id]);
+                let (expected, u) =
+                    self.honest[i].step_input(k - 1, &prev[i], issued, |n| &prev[n.id]);
                 if issued.grounded.contains(i) {
                     // Grounded by the defender: it publishes the relay through
                     // its sensor. An attack that takes it over leaves that at
@@ -331,7 +332,9 @@ impl Identifier {
                     continue;
                 }
                 let honest = &self.honest[i];
-                let u = honest.law_input(&prev[i], |n| &prev[n.id]);
+                // Not grounded by the defender, so the honest step is the law's
+                // and computed its input.
+                let u = u.unwrap_or_else(|| honest.law_input(&prev[i], |n| &prev[n.id]));
                 let err = honest.law().advance_error(&prev[i], u);
                 let alarm = det.test(&mut self.chains[i], y, &expected, &err);
                 match (alarm, self.deviant.binary_search(&i)) {
