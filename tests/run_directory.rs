@@ -298,3 +298,109 @@ fn a_zero_noise_leaves_every_shipped_scenario_byte_identical() {
     }
     assert!(seen >= 9, "{seen} scenarios");
 }
+
+#[test]
+fn ground_more_grounds_the_nodes_its_strategy_chooses() {
+    // The 6.3 story with M(A) = 1.33: node 0 frozen leaves δ̄ ≈ 1.056, and
+    // three more nodes are needed whichever strategy picks them. The defender
+    // grounds what `topology` chooses by the same strategy, and `exact`'s
+    // three reach the largest δ̄ any three do (greedy's: 1.345, exact's: 1.375).
+    let base = include_str!("../scenarios/section-6-3.toml")
+        .replace("[[1.07, 1.0], [0.0, 1.0]]", "[[1.33, 1.0], [0.0, 1.0]]");
+    assert!(base.contains("1.33"));
+    let mut deltas = vec![];
+    for (strategy, extra) in [
+        ("greedy", ""),
+        ("exact", "strategy_budget = 100000\n"),
+        ("degree", ""),
+        ("random", "strategy_seed = 3\n"),
+    ] {
+        let text = base.replace(
+            "policy = \"ground-more\"\n",
+            &format!("policy = \"ground-more\"\nstrategy = \"{strategy}\"\n{extra}"),
+        );
+        let ls = parse(Path::new("s.toml"), text.clone()).expect("scenario");
+        let plan = Plan::build(&ls, &runtime::host::LIMITS).expect("plan");
+        let (_g, run, a) = Run::of(&format!("{strategy}.toml"), &text);
+        let m = metrics(&run, &a);
+        let added: Vec<usize> = get(&m, "added")
+            .as_array()
+            .expect("added")
+            .iter()
+            .map(|v| v.as_u64().expect("node") as usize)
+            .collect();
+        let d = topology::Dynamics::parse("1.33,1;0,1", "0;1").expect("dynamics");
+        let k = d.gain(&plan.k()).expect("K");
+        let sel = topology::countermeasure::Selection {
+            strategy: plan.network.defence_strategy,
+            min_added: 0,
+            max_added: topology::countermeasure::DEFAULT_MAX_ADDED,
+        };
+        assert_eq!(sel.strategy.name(), strategy);
+        let cm = topology::countermeasure::ground_more(
+            &plan.graph,
+            &topology::GroundSet::new(20, &[0]).expect("set"),
+            d.unstable_product(),
+            Some(topology::countermeasure::Gains {
+                dynamics: &d,
+                current: Some(&k),
+                zeta: None,
+            }),
+            topology::Method::Auto,
+            &sel,
+        )
+        .expect("countermeasure");
+        assert_eq!(added, cm.added, "{strategy}");
+        assert!(cm.achieved, "{strategy}");
+        let report = viewer::report::summary_text(&run.summary);
+        assert_eq!(
+            report.contains(&format!("({strategy})")),
+            strategy != "greedy",
+            "{report}"
+        );
+        deltas.push((
+            strategy,
+            added.len(),
+            get(&m, "delta_bar_after").as_f64().expect("δ̄"),
+        ));
+    }
+    let (greedy, exact) = (deltas[0], deltas[1]);
+    assert_eq!((greedy.1, exact.1), (3, 3), "{deltas:?}");
+    for other in &deltas {
+        assert!(
+            other.1 > exact.1 || other.2 <= exact.2 + 1e-12,
+            "{deltas:?}"
+        );
+    }
+    assert!(exact.2 > greedy.2 + 0.02, "{deltas:?}");
+
+    // The keys are checked: only ground-more picks nodes, only exact has a
+    // budget, only random a seed, and an unknown strategy is named.
+    for (defence, key) in [
+        (
+            "policy = \"redesign\"\nstrategy = \"exact\"",
+            "defence.strategy",
+        ),
+        (
+            "policy = \"ground-more\"\nstrategy = \"best\"",
+            "defence.strategy",
+        ),
+        (
+            "policy = \"ground-more\"\nstrategy_budget = 10",
+            "defence.strategy_budget",
+        ),
+        (
+            "policy = \"ground-more\"\nstrategy = \"exact\"\nstrategy_seed = 1",
+            "defence.strategy_seed",
+        ),
+        (
+            "policy = \"ground-more\"\nstrategy = \"exact\"\nstrategy_budget = 0",
+            "defence.strategy",
+        ),
+    ] {
+        let text = base.replace("policy = \"ground-more\"", defence);
+        let ls = parse(Path::new("s.toml"), text).expect("scenario");
+        let e = Plan::build(&ls, &runtime::host::LIMITS).expect_err(defence);
+        assert!(e.to_string().contains(key), "{defence}: {e}");
+    }
+}

@@ -317,12 +317,30 @@ def design(graph, a, b, ground=None, robust=False, zeta=None, method="auto"):
 
 
 def countermeasure(
-    graph, a, b, ground, k=None, target=None, method="auto", max_added=DEFAULT_MAX_ADDED, min_added=0
+    graph,
+    a,
+    b,
+    ground,
+    k=None,
+    target=None,
+    method="auto",
+    max_added=DEFAULT_MAX_ADDED,
+    min_added=0,
+    strategy="greedy",
+    budget=None,
+    seed=None,
 ):
-    """Grounds more nodes after ``ground``, greedily (Lemma 3), until the
-    network is consensusable again and a stabilising gain exists: the dict
-    ``topology countermeasure --json`` prints. ``k`` is the gain in use
-    (the designed leaderless one when absent)."""
+    """Grounds more nodes after ``ground`` until the network is consensusable
+    again and a stabilising gain exists: the dict ``topology countermeasure
+    --json`` prints. ``strategy`` picks the nodes: "greedy" (Lemma 3, one at a
+    time), "exact" (a smallest set, the largest δ̄ among those, within
+    ``budget`` grounded spectra), "degree" or "random" (by ``seed``). ``k`` is
+    the gain in use (the designed leaderless one when absent)."""
+    extra = {}
+    if budget is not None:
+        extra["budget"] = budget
+    if seed is not None:
+        extra["seed"] = seed
     text, note = _call(
         _native.countermeasure,
         _graph_for_nodes(graph, ground),
@@ -334,6 +352,8 @@ def countermeasure(
         method,
         max_added,
         min_added,
+        strategy,
+        **extra,
     )
     if note is not None:
         warnings.warn(note, stacklevel=2)

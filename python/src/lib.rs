@@ -11,8 +11,9 @@ use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use topology::analysis::{self, AnalyzeOptions};
 use topology::answer::{self, DesignAnswer, DesignFor};
-use topology::countermeasure::DEFAULT_MAX_ADDED;
+use topology::countermeasure::{DEFAULT_MAX_ADDED, Selection};
 use topology::generate::{self, RegularMethod};
+use topology::select::{DEFAULT_EXACT_BUDGET, DEFAULT_RANDOM_SEED, Strategy};
 use topology::{Dynamics, Error, Graph, GroundSet, Method, linalg};
 
 create_exception!(
@@ -335,7 +336,7 @@ fn design(
 /// `topology countermeasure --json`, as JSON text, and the note the command
 /// line prints on stderr (no leaderless gain to check), if any.
 #[pyfunction]
-#[pyo3(signature = (graph, a, b, ground, k = None, target = None, method = "auto", max_added = DEFAULT_MAX_ADDED as i128, min_added = 0))]
+#[pyo3(signature = (graph, a, b, ground, k = None, target = None, method = "auto", max_added = DEFAULT_MAX_ADDED as i128, min_added = 0, strategy = "greedy", budget = DEFAULT_EXACT_BUDGET as i128, seed = DEFAULT_RANDOM_SEED as i128))]
 #[allow(clippy::too_many_arguments)]
 fn countermeasure(
     py: Python<'_>,
@@ -348,18 +349,27 @@ fn countermeasure(
     method: &str,
     max_added: i128,
     min_added: i128,
+    strategy: &str,
+    budget: i128,
+    seed: i128,
 ) -> PyResult<(String, Option<String>)> {
     let g = &graph.get().inner;
     let d = required(dynamics(Some(a), Some(b))?)?;
     let set = GroundSet::new(g.n(), &indices("a grounded node", &ground)?).map_err(raise)?;
-    let (min_added, max_added) = (
-        index("min_added", min_added)?,
-        index("max_added", max_added)?,
-    );
+    let sel = Selection {
+        strategy: Strategy::from_name(
+            strategy,
+            Some(index("budget", budget)? as u64),
+            Some(index("seed", seed)? as u64),
+        )
+        .map_err(raise)?,
+        min_added: index("min_added", min_added)?,
+        max_added: index("max_added", max_added)?,
+    };
     let k = k.map(|k| d.gain(&k)).transpose().map_err(raise)?;
     let (target, method) = (finite("target", target)?, self::method(method)?);
     let answer = py
-        .detach(|| answer::countermeasure(g, &d, &set, k, target, method, min_added, max_added))
+        .detach(|| answer::countermeasure(g, &d, &set, k, target, method, &sel))
         .map_err(raise)?;
     Ok((to_json(&answer.countermeasure)?, answer.note))
 }

@@ -95,6 +95,10 @@ def test_design_countermeasure_and_cheeger_equal_the_command_line(bins, tmp_path
         (["--min-added", "2"], {"min_added": 2}),
         (["--k", "0.04,0.2"], {"k": [0.04, 0.2]}),
         (["--target", "1.1"], {"target": 1.1}),
+        (["--target", "1.2", "--strategy", "exact"], {"target": 1.2, "strategy": "exact"}),
+        (["--strategy", "exact", "--budget", "500"], {"strategy": "exact", "budget": 500}),
+        (["--strategy", "random", "--seed", "4"], {"strategy": "random", "seed": 4}),
+        (["--strategy", "degree"], {"strategy": "degree"}),
     ]:
         assert gs.countermeasure(g, unstable, b, ground=[0], **kwargs) == cli_json(
             bins, "countermeasure", *flags, "--ground", "0", *extra
@@ -214,6 +218,7 @@ A, B = [[1.07, 1.0], [0.0, 1.0]], [0.0, 1.0]
         (lambda: gs.analyze(GRAPH, ground=True), None, "ground holds True"),
         (lambda: gs.analyze(GRAPH, ground=[1.0]), None, "ground holds 1.0"),
         (lambda: gs.countermeasure(GRAPH, A, B, ground=[0], max_added=-1), None, "max_added = -1"),
+        (lambda: gs.countermeasure(GRAPH, A, B, ground=[0], strategy="best"), None, "greedy, exact, degree, random"),
         (lambda: gs.analyze(GRAPH, a=A, b=B, target=1.1), None, "a target sets the countermeasure's bound"),
         (lambda: gs.random_regular(20, 6, seed=-1), None, "seed = -1"),
         (lambda: gs.analyze(gs.cycle(20_000), method="dense"), None, "up to 10000 rows"),

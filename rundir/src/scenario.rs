@@ -109,6 +109,14 @@ pub struct DefenceSpec {
     /// (absent: the midpoint of the admissible range, searched outwards when it
     /// certifies none).
     pub zeta: Option<f64>,
+    /// ground-more: which nodes — `greedy` (the default: Lemma 3's largest
+    /// eigenratio, one at a time), `exact` (a smallest set, the largest δ̄
+    /// among those), `degree` or `random`.
+    pub strategy: Option<String>,
+    /// ground-more with `exact`: grounded spectra the search may evaluate.
+    pub strategy_budget: Option<u64>,
+    /// ground-more with `random`: the seed of the draws.
+    pub strategy_seed: Option<u64>,
 }
 
 /// `[noise]`: agent i steps x_i(k+1) = A x_i + B u_i + w_i(k) and publishes

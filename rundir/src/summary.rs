@@ -455,6 +455,9 @@ pub enum Event {
         /// ground-more: the nodes grounded by the defender, in the order chosen.
         #[serde(default, skip_serializing_if = "Vec::is_empty")]
         added: Vec<usize>,
+        /// ground-more: the strategy that chose them, when not greedy.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        strategy: Option<String>,
         /// ground-more: δ̄ after each addition.
         #[serde(
             default,
@@ -582,6 +585,9 @@ pub struct PlanFacts {
     /// The ζ of the defender's designs, when the scenario fixes it.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub defence_zeta: Option<f64>,
+    /// ground-more's strategy, when not greedy.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub defence_strategy: Option<String>,
     /// Under noise, the residual detector as set (none: the exact detector).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub detector: Option<DetectorFacts>,

@@ -9,6 +9,7 @@ use crate::defence::residual::Residual;
 use rundir::scenario::{DetectorKind, LoadedScenario, Policy, ScenarioError, Spread, Trigger};
 use rundir::summary::{AppliedAttack, GainSource, OrderSource, PlanFacts};
 use topology::generate::{self, RegularMethod};
+use topology::select::Strategy;
 use topology::{Dynamics, Graph, Method, synthesis};
 
 /// What a transport can carry, which every plan it runs must fit. The plan is
@@ -49,6 +50,8 @@ pub struct Network {
     pub trigger: Trigger,
     /// The ζ of the gains the defender designs (None: searched).
     pub defence_zeta: Option<f64>,
+    /// How ground-more picks its nodes.
+    pub defence_strategy: Strategy,
     /// The noise's covariances, as the defender knows them (never its seed).
     pub noise: Option<NoiseModel>,
     /// How the defender tells agents out of the law.
@@ -228,6 +231,49 @@ fn dynamics_of(ls: &LoadedScenario) -> Result<(usize, Vec<State>, Dynamics), Sce
     let b_mat = nalgebra::DMatrix::from_column_slice(dim, 1, &s.dynamics.b);
     let dynamics = Dynamics::new(a_mat, b_mat).map_err(|e| ls.error("dynamics", e.to_string()))?;
     Ok((dim, a_rows, dynamics))
+}
+
+/// `[defence] strategy` (with its budget and seed): how ground-more picks its
+/// nodes; greedy when unset. Only ground-more picks nodes.
+fn strategy_of(ls: &LoadedScenario, policy: Policy) -> Result<Strategy, ScenarioError> {
+    let Some(d) = ls.scenario.defence.as_ref() else {
+        return Ok(Strategy::Greedy);
+    };
+    for (key, set) in [
+        ("defence.strategy", d.strategy.is_some()),
+        ("defence.strategy_budget", d.strategy_budget.is_some()),
+        ("defence.strategy_seed", d.strategy_seed.is_some()),
+    ] {
+        if set && policy != Policy::GroundMore {
+            return Err(ls.error(
+                key,
+                format!(
+                    "picks the nodes ground-more adds: needs policy ground-more, not {}",
+                    policy.name()
+                ),
+            ));
+        }
+    }
+    let name = d.strategy.as_deref().unwrap_or("greedy");
+    let strategy = Strategy::from_name(name, d.strategy_budget, d.strategy_seed)
+        .map_err(|e| ls.error("defence.strategy", e.to_string()))?;
+    for (key, set, used) in [
+        (
+            "defence.strategy_budget",
+            d.strategy_budget.is_some(),
+            matches!(strategy, Strategy::Exact { .. }),
+        ),
+        (
+            "defence.strategy_seed",
+            d.strategy_seed.is_some(),
+            matches!(strategy, Strategy::Random { .. }),
+        ),
+    ] {
+        if set && !used {
+            return Err(ls.error(key, format!("strategy {name} does not use it")));
+        }
+    }
+    Ok(strategy)
 }
 
 /// K: the scenario's, checked, or designed by `topology` (for the leaderless
@@ -666,6 +712,7 @@ impl Plan {
                 ));
             }
         }
+        let defence_strategy = strategy_of(ls, policy)?;
         let (k, gain_source) = gain_of(ls, &graph, &dynamics, policy, dim)?;
         let x0 = initial_states(ls, n_agents, dim)?;
         let offsets = formation_offsets(ls, n_agents, dim, &a_rows)?;
@@ -697,6 +744,7 @@ impl Plan {
             policy,
             trigger,
             defence_zeta,
+            defence_strategy,
             noise: noise_model,
             detector,
             residual,
@@ -785,6 +833,8 @@ impl Network {
             policy: self.policy,
             trigger: self.trigger,
             defence_zeta: self.defence_zeta,
+            defence_strategy: (self.defence_strategy != Strategy::Greedy)
+                .then(|| self.defence_strategy.name().to_string()),
             detector: self
                 .residual
                 .as_ref()

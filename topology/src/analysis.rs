@@ -292,8 +292,7 @@ pub fn analyze(g: &Graph, opts: &AnalyzeOptions) -> Result<Analysis> {
                 target,
                 gains,
                 opts.method,
-                0,
-                opts.max_added,
+                &countermeasure::Selection::greedy(0, opts.max_added),
             )?);
         }
     }
@@ -421,11 +420,13 @@ pub fn render(a: &Analysis) -> String {
 /// Human-readable countermeasure.
 pub fn render_countermeasure(cm: &Countermeasure) -> String {
     let mut out = format!(
-        "{:<16}target {:.6}; δ̄({:?}) = {}\n",
+        "{:<16}target {:.6}; δ̄({:?}) = {}; {} ({} grounded spectra evaluated)\n",
         "countermeasure",
         cm.target,
         cm.initial,
-        fmt_delta(cm.initial_delta)
+        fmt_delta(cm.initial_delta),
+        cm.strategy,
+        cm.spectra
     );
     if !cm.achieved {
         out.push_str(&format!(
@@ -619,8 +620,7 @@ mod tests {
                     1.07,
                     None,
                     Method::Dense,
-                    0,
-                    countermeasure::DEFAULT_MAX_ADDED,
+                    &countermeasure::Selection::greedy(0, countermeasure::DEFAULT_MAX_ADDED),
                 )
                 .unwrap();
                 if cm.added.len() == 1 {

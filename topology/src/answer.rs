@@ -104,7 +104,7 @@ pub fn design(
 /// A countermeasure and what it was checked against.
 #[derive(Debug, Clone)]
 pub struct CountermeasureAnswer {
-    /// The greedy choice and its consequences.
+    /// The choice and its consequences.
     pub countermeasure: Countermeasure,
     /// Set when no gain was given and no leaderless one could be designed to
     /// check (the countermeasure was still computed, with a gain designed for
@@ -112,10 +112,9 @@ pub struct CountermeasureAnswer {
     pub note: Option<String>,
 }
 
-/// Grounds more nodes after `set` (greedy, Lemma 3) against `target` (M(A) when
-/// absent), checking the gain `k` — or, when none is given, the designed
+/// Grounds more nodes after `set` (by `sel`'s strategy) against `target` (M(A)
+/// when absent), checking the gain `k` — or, when none is given, the designed
 /// leaderless gain — on the result.
-#[allow(clippy::too_many_arguments)]
 pub fn countermeasure(
     g: &Graph,
     d: &Dynamics,
@@ -123,8 +122,7 @@ pub fn countermeasure(
     k: Option<DMatrix<f64>>,
     target: Option<f64>,
     method: Method,
-    min_added: usize,
-    max_added: usize,
+    sel: &countermeasure::Selection,
 ) -> Result<CountermeasureAnswer> {
     let mut note = None;
     let k = match k {
@@ -159,8 +157,10 @@ pub fn countermeasure(
             zeta: None,
         }),
         method,
-        min_added,
-        max_added.max(min_added),
+        &countermeasure::Selection {
+            max_added: sel.max_added.max(sel.min_added),
+            ..*sel
+        },
     )?;
     Ok(CountermeasureAnswer {
         countermeasure,
@@ -267,8 +267,16 @@ mod tests {
         let g =
             generate::random_regular(20, 6, 1051, generate::RegularMethod::Auto).expect("graph");
         let set = GroundSet::new(20, &[0]).expect("set");
-        let a = countermeasure(&g, &platoon(), &set, None, None, Method::Auto, 0, 8)
-            .expect("countermeasure");
+        let a = countermeasure(
+            &g,
+            &platoon(),
+            &set,
+            None,
+            None,
+            Method::Auto,
+            &countermeasure::Selection::greedy(0, 8),
+        )
+        .expect("countermeasure");
         assert!(a.note.is_none());
         assert!(a.countermeasure.achieved);
         assert!(a.countermeasure.current_k_stabilises.is_some());
@@ -280,8 +288,7 @@ mod tests {
                 None,
                 Some(f64::NAN),
                 Method::Auto,
-                0,
-                8
+                &countermeasure::Selection::greedy(0, 8),
             ),
             Err(Error::NotFinite(_))
         ));

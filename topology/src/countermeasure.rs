@@ -1,14 +1,18 @@
-//! Choosing extra nodes to ground (Lemma 3, section 5 item 2b).
+//! Grounding extra nodes (Lemma 3, section 5 item 2b).
 //!
 //! Grounding more nodes never lowers λ̄1 nor raises λ̄max (Lemma 3), so the grounded
 //! eigenratio can be pushed back above the consensusability bound. Starting from
-//! the set already grounded, the greedy rule adds, one at a time, the node whose
-//! addition gives the largest grounded eigenratio (ties within [`TIE_TOL`] go to the
-//! lowest id), until M(A) — or a given target — is below δ̄.
+//! the set already grounded, nodes are added until M(A) — or a given target — is
+//! below δ̄ (and, with dynamics, a stabilising gain exists). Which nodes is the
+//! strategy's ([`crate::select`]): by default the greedy rule, the node whose
+//! addition gives the largest grounded eigenratio, one at a time (ties within
+//! [`TIE_TOL`] go to the lowest id).
 
 use crate::consensus::{self, Dynamics};
 use crate::error::{Error, Result};
 use crate::graph::{Graph, GroundSet};
+use crate::rng::Rng;
+use crate::select::{self, Strategy};
 use crate::spectrum::{self, Method, Spectrum};
 use crate::synthesis::{self, Design, LoopRadius};
 use nalgebra::DMatrix;
@@ -22,9 +26,35 @@ pub const TIE_TOL: f64 = 1e-12;
 /// graph far from its target would run for hours; the paper needed fewer than 5.
 pub const DEFAULT_MAX_ADDED: usize = 8;
 
-/// The greedy choice and what it leads to.
+/// How many nodes to add, and by which strategy.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Selection {
+    /// Which nodes.
+    pub strategy: Strategy,
+    /// At least this many, even once δ̄ exceeds the target (more converge faster).
+    pub min_added: usize,
+    /// At most this many.
+    pub max_added: usize,
+}
+
+impl Selection {
+    /// The greedy rule, adding `min_added` to `max_added` nodes.
+    pub fn greedy(min_added: usize, max_added: usize) -> Selection {
+        Selection {
+            strategy: Strategy::Greedy,
+            min_added,
+            max_added,
+        }
+    }
+}
+
+/// The choice and what it leads to.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Countermeasure {
+    /// The strategy that chose the nodes ([`Strategy::NAMES`]).
+    pub strategy: String,
+    /// Grounded spectra the choice evaluated (its cost).
+    pub spectra: u64,
     /// The bound δ̄ must exceed (M(A) or the user's target).
     pub target: f64,
     /// The set grounded before the countermeasure.
@@ -35,7 +65,8 @@ pub struct Countermeasure {
     /// Whether δ̄ exceeds the target after the additions (false only when the
     /// `max_added` budget ran out first).
     pub achieved: bool,
-    /// Nodes added, in the order chosen.
+    /// Nodes added, in the order chosen (ascending for `exact`, which
+    /// chooses them together).
     pub added: Vec<usize>,
     /// δ̄ after each addition (same length as `added`).
     #[serde(serialize_with = "crate::analysis::ser_vec_inf")]
@@ -75,22 +106,24 @@ pub struct Gains<'a> {
     pub zeta: Option<f64>,
 }
 
-/// Grows `initial` greedily until `target` < δ̄(S) and at least `min_added` nodes
-/// are added, adding at most `max_added` (`min_added` = `max_added` = m grounds
-/// exactly m more: the paper's "two more nodes" converge faster than one). With
-/// dynamics, it also keeps adding until a stabilising gain exists — the current
-/// gain `k`, or one designed for the grounded set: just above the target a
-/// design may find no certificate — then checks `k` on the result and redesigns
-/// when it fails (and the target was reached).
+/// Grows `initial` by `sel`'s strategy until `target` < δ̄(S) and at least
+/// `min_added` nodes are added, adding at most `max_added` (`min_added` =
+/// `max_added` = m grounds exactly m more: the paper's "two more nodes"
+/// converge faster than one). With dynamics, it also keeps adding until a
+/// stabilising gain exists — the current gain `k`, or one designed for the
+/// grounded set: just above the target a design may find no certificate — then
+/// checks `k` on the result and redesigns when it fails (and the target was
+/// reached). `exact` takes the smallest size whose best set (largest δ̄)
+/// passes both; when none up to `max_added` does, the best set of `max_added`.
 pub fn ground_more(
     g: &Graph,
     initial: &GroundSet,
     target: f64,
     gains: Option<Gains<'_>>,
     method: Method,
-    min_added: usize,
-    max_added: usize,
+    sel: &Selection,
 ) -> Result<Countermeasure> {
+    let (min_added, max_added) = (sel.min_added, sel.max_added);
     if !target.is_finite() {
         return Err(Error::NotFinite("the countermeasure target".into()));
     }
@@ -135,23 +168,85 @@ pub fn ground_more(
         }
         Ok(synthesis::grounded_for(spec, set, dynamics, zeta).is_ok())
     };
-    loop {
-        let enough = added.len() >= min_added && consensus::consensusable(target, spec.delta());
-        if (enough && gain_exists(&set, &spec)?)
-            || added.len() >= max_added
-            || set.len() + 1 >= g.n()
-        {
-            break;
+    let mut spectra = 1u64;
+    if let Strategy::Exact { budget } = sel.strategy {
+        let top = max_added.min(g.n() - 1 - initial.len());
+        let mut left = budget;
+        // Greedy's sets start each size's search off: exact is never worse.
+        let mut greedy = (initial.clone(), Vec::new());
+        let mut chosen: Option<(Vec<usize>, Spectrum)> = None;
+        for size in min_added..=top {
+            if size == 0 {
+                if consensus::consensusable(target, spec.delta()) && gain_exists(&set, &spec)? {
+                    break;
+                }
+                continue;
+            }
+            while greedy.1.len() < size {
+                let (v, _) = best_addition(g, &greedy.0, method)?;
+                spectra += (g.n() - greedy.0.len()) as u64;
+                greedy.0 = greedy.0.with(v);
+                greedy.1.push(v);
+            }
+            let last = size == top;
+            // Below the last size, only a set past the target is of use.
+            let floor = if last { f64::NEG_INFINITY } else { target };
+            let (best, used) =
+                select::best_of_size(g, initial, size, floor, Some(&greedy.1), left)?;
+            spectra += used;
+            left = left.saturating_sub(used);
+            let Some(best) = best else { continue };
+            let passes = consensus::consensusable(target, best.spectrum.delta()) && {
+                let s = best.added.iter().fold(initial.clone(), |s, &v| s.with(v));
+                gain_exists(&s, &best.spectrum)?
+            };
+            if passes || last {
+                chosen = Some((best.added, best.spectrum));
+                break;
+            }
         }
-        let (v, s) = best_addition(g, &set, method)?;
-        set = set.with(v);
-        added.push(v);
-        delta_history.push(s.delta());
-        lambda_min_history.push(s.lo);
-        spec = s;
+        if let Some((nodes, final_spec)) = chosen {
+            // δ̄ after each addition, in ascending order, for the history.
+            for (i, &v) in nodes.iter().enumerate() {
+                set = set.with(v);
+                let s = if i + 1 == nodes.len() {
+                    final_spec.clone()
+                } else {
+                    spectra += 1;
+                    spectrum::grounded_spectrum(g, &set, method, false)?
+                };
+                delta_history.push(s.delta());
+                lambda_min_history.push(s.lo);
+            }
+            added = nodes;
+            spec = final_spec;
+        }
+    } else {
+        let mut rng = Rng::new(match sel.strategy {
+            Strategy::Random { seed } => seed,
+            _ => 0,
+        });
+        loop {
+            let enough = added.len() >= min_added && consensus::consensusable(target, spec.delta());
+            if (enough && gain_exists(&set, &spec)?)
+                || added.len() >= max_added
+                || set.len() + 1 >= g.n()
+            {
+                break;
+            }
+            let (v, s, used) = select::next_node(&sel.strategy, g, &set, method, &mut rng)?;
+            spectra += used;
+            set = set.with(v);
+            added.push(v);
+            delta_history.push(s.delta());
+            lambda_min_history.push(s.lo);
+            spec = s;
+        }
     }
     let achieved = consensus::consensusable(target, spec.delta());
     let mut cm = Countermeasure {
+        strategy: sel.strategy.name().into(),
+        spectra,
         target,
         initial: initial.nodes().to_vec(),
         initial_delta,
@@ -286,24 +381,40 @@ mod tests {
     fn min_added_grounds_more_than_the_target_needs() {
         let g = generate::random_regular(20, 6, 1051, RegularMethod::Auto).unwrap();
         let s0 = GroundSet::new(20, &[0]).unwrap();
-        let one = ground_more(&g, &s0, 1.07, None, Method::Dense, 0, DEFAULT_MAX_ADDED).unwrap();
+        let one = ground_more(
+            &g,
+            &s0,
+            1.07,
+            None,
+            Method::Dense,
+            &Selection::greedy(0, DEFAULT_MAX_ADDED),
+        )
+        .unwrap();
         assert_eq!(
             one.added.len(),
             1,
             "one node suffices on the paper's network"
         );
-        let two = ground_more(&g, &s0, 1.07, None, Method::Dense, 2, 2).unwrap();
+        let two =
+            ground_more(&g, &s0, 1.07, None, Method::Dense, &Selection::greedy(2, 2)).unwrap();
         assert_eq!(two.added.len(), 2);
         // Greedy: the first pick is the same; the second raises λ̄1 further.
         assert_eq!(two.added[0], one.added[0]);
         assert!(two.final_interval[0] > one.final_interval[0]);
         assert!(two.achieved);
         assert!(matches!(
-            ground_more(&g, &s0, 1.07, None, Method::Dense, 3, 2),
+            ground_more(&g, &s0, 1.07, None, Method::Dense, &Selection::greedy(3, 2)),
             Err(Error::InvalidArgument(_))
         ));
         assert!(matches!(
-            ground_more(&g, &s0, 1.07, None, Method::Dense, 19, 19),
+            ground_more(
+                &g,
+                &s0,
+                1.07,
+                None,
+                Method::Dense,
+                &Selection::greedy(19, 19)
+            ),
             Err(Error::InvalidGroundSet(_))
         ));
     }
@@ -314,7 +425,7 @@ mod tests {
         // certified at such a margin, so greedy goes on to a node where one can.
         let g = generate::random_regular(20, 6, 1051, RegularMethod::Auto).unwrap();
         let s0 = GroundSet::new(20, &[0]).unwrap();
-        let one = ground_more(&g, &s0, 1.0, None, Method::Dense, 1, 1).unwrap();
+        let one = ground_more(&g, &s0, 1.0, None, Method::Dense, &Selection::greedy(1, 1)).unwrap();
         let m = one.delta_history[0] - 1e-6;
         let a = format!("{m},1;0,1");
         let dynamics = Dynamics::parse(&a, "0;1").unwrap();
@@ -330,7 +441,15 @@ mod tests {
             current: None,
             zeta: None,
         };
-        let cm = ground_more(&g, &s0, m, Some(gains), Method::Dense, 0, 8).unwrap();
+        let cm = ground_more(
+            &g,
+            &s0,
+            m,
+            Some(gains),
+            Method::Dense,
+            &Selection::greedy(0, 8),
+        )
+        .unwrap();
         assert!(cm.added.len() >= 2, "{:?}", cm.added);
         assert_eq!(cm.added[0], one.added[0]);
         let design = cm.redesigned.expect("a gain for the final set");
@@ -341,7 +460,15 @@ mod tests {
     fn greedy_picks_the_best_and_stops_at_the_target() {
         let g = generate::random_regular(20, 6, 1051, RegularMethod::Auto).unwrap();
         let s0 = GroundSet::new(20, &[0]).unwrap();
-        let cm = ground_more(&g, &s0, 1.07, None, Method::Dense, 0, DEFAULT_MAX_ADDED).unwrap();
+        let cm = ground_more(
+            &g,
+            &s0,
+            1.07,
+            None,
+            Method::Dense,
+            &Selection::greedy(0, DEFAULT_MAX_ADDED),
+        )
+        .unwrap();
         assert!(*cm.delta_history.last().unwrap() > 1.07);
         assert_eq!(cm.added.len(), cm.delta_history.len());
         // Each step is the best single addition, checked by brute force.
@@ -363,10 +490,19 @@ mod tests {
         }
         assert!(cm.achieved);
         // A budget too small leaves the target unreached, and says so.
-        let short = ground_more(&g, &s0, 1.3, None, Method::Dense, 0, 1).unwrap();
+        let short =
+            ground_more(&g, &s0, 1.3, None, Method::Dense, &Selection::greedy(0, 1)).unwrap();
         assert!(!short.achieved && short.added.len() == 1);
         // Already above the target: nothing added.
-        let none = ground_more(&g, &s0, 1.0, None, Method::Dense, 0, DEFAULT_MAX_ADDED).unwrap();
+        let none = ground_more(
+            &g,
+            &s0,
+            1.0,
+            None,
+            Method::Dense,
+            &Selection::greedy(0, DEFAULT_MAX_ADDED),
+        )
+        .unwrap();
         assert!(none.added.is_empty());
     }
 

@@ -30,6 +30,7 @@ pub mod graph;
 pub mod lanczos;
 pub mod linalg;
 pub mod rng;
+pub mod select;
 pub mod spectrum;
 pub mod sweep;
 pub mod synthesis;

@@ -232,6 +232,16 @@ struct CountermeasureArgs {
     /// Fewest nodes to add, even once δ̄ exceeds the target (more converge faster).
     #[arg(long, default_value_t = 0)]
     min_added: usize,
+    /// Which nodes: greedy (Lemma 3's largest eigenratio, one at a time), exact
+    /// (a smallest set, the largest δ̄ among those), degree or random.
+    #[arg(long, default_value = "greedy")]
+    strategy: String,
+    /// exact: grounded spectra the search may evaluate before it gives up.
+    #[arg(long, default_value_t = topology::select::DEFAULT_EXACT_BUDGET)]
+    budget: u64,
+    /// random: the seed of the draws.
+    #[arg(long, default_value_t = topology::select::DEFAULT_RANDOM_SEED)]
+    seed: u64,
 }
 
 #[derive(Args)]
@@ -605,6 +615,9 @@ fn run(cli: Cli) -> Result<String> {
             let d = required_dynamics(&a.dynamics)?;
             let set = GroundSet::parse(g.n(), &a.ground)?;
             let k = a.k.as_deref().map(|k| d.parse_gain(k)).transpose()?;
+            let strategy =
+                topology::select::Strategy::from_name(&a.strategy, Some(a.budget), Some(a.seed))
+                    .context("--strategy")?;
             let answer = answer::countermeasure(
                 &g,
                 &d,
@@ -612,8 +625,11 @@ fn run(cli: Cli) -> Result<String> {
                 k,
                 finite("--target", a.target)?,
                 a.graph.method.into(),
-                a.min_added,
-                a.max_added,
+                &countermeasure::Selection {
+                    strategy,
+                    min_added: a.min_added,
+                    max_added: a.max_added,
+                },
             )?;
             if let Some(note) = &answer.note {
                 eprintln!("topology: note: {note}");

@@ -801,6 +801,7 @@ pub fn summary_text(s: &Summary) -> String {
                 step,
                 policy,
                 added,
+                strategy,
                 delta,
                 k_old,
                 k_new,
@@ -811,10 +812,10 @@ pub fn summary_text(s: &Summary) -> String {
                 t += &format!(
                     "  defence     {} at step {step}: {}δ̄ = {}, K {}{}\n",
                     policy.name(),
-                    if added.is_empty() {
-                        String::new()
-                    } else {
-                        format!("grounded {added:?}, ")
+                    match (added.is_empty(), strategy) {
+                        (true, _) => String::new(),
+                        (false, None) => format!("grounded {added:?}, "),
+                        (false, Some(by)) => format!("grounded {added:?} ({by}), "),
                     },
                     topology::consensus::fmt_delta(*delta),
                     match zeta {
@@ -903,6 +904,7 @@ mod tests {
             policy: Default::default(),
             trigger: Default::default(),
             defence_zeta: None,
+            defence_strategy: None,
             detector: None,
         };
         let mut w = RunWriter::create(dir, scenario, &graph.to_json(), &facts).expect("create");

@@ -8,6 +8,7 @@ use crate::plan::Network;
 use law::{AgentSet, Law, MAX_DIM};
 use rundir::scenario::{Policy, Trigger};
 use rundir::summary::Event;
+use topology::select::Strategy;
 use topology::{Dynamics, GroundSet, Method, spectrum, synthesis};
 
 /// A decision: the event that reports it and what changes from the next step.
@@ -101,6 +102,7 @@ pub fn decide(
                         policy,
                         nodes,
                         added: Vec::new(),
+                        strategy: None,
                         delta_history: Vec::new(),
                         interval: design.interval,
                         delta: design.delta,
@@ -137,10 +139,13 @@ pub fn decide(
                     zeta: net.defence_zeta,
                 }),
                 Method::Auto,
-                trigger.add.unwrap_or(0),
-                trigger
-                    .add
-                    .unwrap_or(topology::countermeasure::DEFAULT_MAX_ADDED),
+                &topology::countermeasure::Selection {
+                    strategy: net.defence_strategy,
+                    min_added: trigger.add.unwrap_or(0),
+                    max_added: trigger
+                        .add
+                        .unwrap_or(topology::countermeasure::DEFAULT_MAX_ADDED),
+                },
             ) {
                 Ok(cm) => cm,
                 Err(e) => return Some(refused(e.to_string())),
@@ -177,6 +182,8 @@ pub fn decide(
                     policy,
                     nodes: cm.final_set.clone(),
                     added: cm.added.clone(),
+                    strategy: (net.defence_strategy != Strategy::Greedy)
+                        .then(|| cm.strategy.clone()),
                     delta_history: cm.delta_history.clone(),
                     interval: cm.final_interval,
                     delta: *cm.delta_history.last().unwrap_or(&cm.initial_delta),
