@@ -174,6 +174,10 @@ pub enum Error {
     /// Occurs when a parameter of a computation is out of its range (e.g. a sweep with no seeds).
     #[error("invalid argument: {0}")]
     InvalidArgument(String),
+    /// Occurs when an exact search evaluated every grounded spectrum its budget
+    /// allowed before it could prove its answer (the message says what it found).
+    #[error("{0}")]
+    BudgetExceeded(String),
     /// Occurs when a graph would have more nodes than [`crate::graph::MAX_NODES`]:
     /// refused before anything is allocated for it.
     #[error("a graph of {n} nodes is larger than this tool takes ({max})")]
@@ -202,6 +206,7 @@ impl Error {
                 | Error::VerificationFailed { .. }
                 | Error::NoConvergence { .. }
                 | Error::GenerationFailed { .. }
+                | Error::BudgetExceeded(_)
         )
     }
 }

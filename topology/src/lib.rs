@@ -31,6 +31,7 @@ pub mod lanczos;
 pub mod linalg;
 pub mod rng;
 pub mod select;
+pub mod selection;
 pub mod spectrum;
 pub mod sweep;
 pub mod synthesis;

@@ -52,6 +52,13 @@ enum Cmd {
         after_help = "Example:\n  topology sweep --d 4 --n 10,20,50 --seeds 5 --nodes 8 -o sweep.json"
     )]
     Sweep(SweepArgs),
+    /// Which nodes to ground: the extra nodes greedy, degree and random need
+    /// against the fewest (exact) and the paper's worst case, over random
+    /// graphs and a sweep of M(A) from δ̄({0}) to δ.
+    #[command(
+        after_help = "Example:\n  topology selection --n 14 --d 4 --seeds 3 --fractions 0.3,0.7"
+    )]
+    Selection(SelectionArgs),
     /// Where a countermeasure's numbers fall: λ̄1 and δ̄ after grounding m more
     /// nodes, chosen greedily and at random, over seeded random graphs.
     #[command(
@@ -276,11 +283,87 @@ struct SweepArgs {
     progress: Progress,
 }
 
+#[derive(Args)]
+struct SelectionArgs {
+    /// Degree d.
+    #[arg(long, default_value_t = 6)]
+    d: usize,
+    /// Graph sizes, e.g. "20,50".
+    #[arg(long, default_value = "20,50")]
+    n: String,
+    /// Graphs (seeds) per size.
+    #[arg(long, default_value_t = 100)]
+    seeds: usize,
+    /// First seed.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Targets M(A), as fractions of the way from δ̄({0}) to δ.
+    #[arg(long, default_value = "0.05,0.25,0.5,0.75,0.95")]
+    fractions: String,
+    /// Grounded spectra one size's exact search may evaluate (beyond it the
+    /// case's exact count is reported unknown, with a lower bound).
+    #[arg(long, default_value_t = topology::selection::DEFAULT_STUDY_BUDGET)]
+    budget: u64,
+    /// Also write the JSON to this file.
+    #[arg(short, long)]
+    output: Option<std::path::PathBuf>,
+    /// Print JSON instead of a table.
+    #[arg(long)]
+    json: bool,
+    /// Progress bar on stderr: auto (when stderr is a terminal), always, never.
+    #[arg(long, value_enum, default_value = "auto")]
+    progress: Progress,
+}
+
 #[derive(Clone, Copy, PartialEq, ValueEnum)]
 enum Progress {
     Auto,
     Always,
     Never,
+}
+
+/// The selection study's table: per size, target and strategy, the nodes
+/// added against exact's count, and λ̄1 at exact's count against exact's.
+fn render_selection(s: &topology::selection::SelectionStudy) -> String {
+    let rows = topology::selection::summarise(s);
+    let unknown = s
+        .cases
+        .iter()
+        .filter(|c| c.exact_at_least.is_some())
+        .count();
+    let mut out = format!(
+        "selection       d = {}, {} graphs per size, grounded [0]; {} cases, exact's count unknown in {unknown} (budget {} spectra per size)\n\
+         {:>5} {:>6} {:<8} {:>6} {:>9} {:>5} {:>9} {:>7} {:>10}\n",
+        s.d,
+        s.seeds,
+        s.cases.len(),
+        s.budget,
+        "N",
+        "M at",
+        "strategy",
+        "cases",
+        "mean add",
+        "max",
+        "optimal",
+        "excess",
+        "λ̄1/exact"
+    );
+    for r in rows {
+        out += &format!(
+            "{:>5} {:>6.2} {:<8} {:>6} {:>9.2} {:>5} {:>8.0}% {:>7} {:>10}\n",
+            r.n,
+            r.fraction,
+            r.strategy,
+            r.cases,
+            r.mean_needed,
+            r.max_needed,
+            100.0 * r.optimal as f64 / r.cases as f64,
+            r.max_excess,
+            r.lambda_bar1_ratio
+                .map_or_else(|| "–".to_string(), |v| format!("{v:.3}"))
+        );
+    }
+    out
 }
 
 /// A one-line progress bar redrawn in place on stderr.
@@ -662,6 +745,52 @@ fn run(cli: Cli) -> Result<String> {
                     .with_context(|| format!("writing {}", path.display()))?;
             }
             emit(a.json, &s, || render_sweep(&s))
+        }
+        Cmd::Selection(a) => {
+            let list = |what: &str, text: &str| -> anyhow::Result<Vec<String>> {
+                let v: Vec<String> = text.split(',').map(|s| s.trim().to_string()).collect();
+                anyhow::ensure!(
+                    !v.iter().any(String::is_empty),
+                    "{what} {text:?} has an empty entry"
+                );
+                Ok(v)
+            };
+            let sizes = list("--n", &a.n)?
+                .iter()
+                .map(|s| s.parse::<usize>())
+                .collect::<std::result::Result<Vec<_>, _>>()
+                .with_context(|| format!("--n {:?} is not a list of sizes", a.n))?;
+            let fractions = list("--fractions", &a.fractions)?
+                .iter()
+                .map(|s| s.parse::<f64>())
+                .collect::<std::result::Result<Vec<_>, _>>()
+                .with_context(|| {
+                    format!("--fractions {:?} is not a list of numbers", a.fractions)
+                })?;
+            let opts = topology::selection::SelectionOptions {
+                sizes,
+                d: a.d,
+                seeds: a.seeds,
+                base_seed: a.seed,
+                fractions,
+                budget: a.budget,
+            };
+            let show = match a.progress {
+                Progress::Auto => std::io::IsTerminal::is_terminal(&std::io::stderr()),
+                Progress::Always => true,
+                Progress::Never => false,
+            };
+            let bar = std::sync::Mutex::new(progress_bar(show));
+            let s = topology::selection::study(&opts, &|done, total| {
+                if let Ok(mut b) = bar.lock() {
+                    b(done, total)
+                }
+            })?;
+            if let Some(path) = &a.output {
+                std::fs::write(path, serde_json::to_string_pretty(&s)? + "\n")
+                    .with_context(|| format!("writing {}", path.display()))?;
+            }
+            emit(a.json, &s, || render_selection(&s))
         }
         Cmd::Cheeger(a) => {
             let g = read_graph(&a.graph)?;

@@ -11,9 +11,14 @@
 //! The bound behind `exact`: L̄(S ∪ T) is a principal submatrix of L̄(S) with
 //! |T| = r rows and columns deleted, so by Cauchy interlacing its smallest
 //! eigenvalue is at most μ_{r+1} and its largest at least μ_{m−r} (μ ascending,
-//! the m eigenvalues of L̄(S)). Every completion of a partial set by r more
-//! nodes therefore has an eigenratio at most μ_{r+1}/μ_{m−r}: a branch whose
-//! bound cannot beat the best set found is not searched.
+//! the m eigenvalues of L̄(S)). With the all-ones vector on the followers, the
+//! Rayleigh quotient bounds λ̄1 too: λ̄1(S) ≤ e(S, V∖S)/|V∖S|, and grounding a
+//! node t more raises the cut by at most deg(t) − 2·(t's edges to S), a number
+//! known before any eigenvalue is computed. Every completion of a partial set
+//! by r more nodes therefore has an eigenratio at most min(μ_{r+1}, Rayleigh)
+//! / μ_{m−r}: a branch whose bound cannot beat the best set found is not
+//! searched, and a child whose edge count already rules it out is not even
+//! decomposed.
 
 use crate::consensus;
 use crate::countermeasure::{TIE_TOL, best_addition};
@@ -183,6 +188,13 @@ struct Search<'g> {
     /// Prune below this too: a set that cannot exceed it is of no use.
     floor: f64,
     size: usize,
+    /// Whether each node is grounded (the initial set and the branch's).
+    grounded: Vec<bool>,
+}
+
+/// An upper bound on the δ̄ of any completion, from bounds on λ̄1 and λ̄max.
+fn delta_bound(lo_max: f64, hi_min: f64) -> f64 {
+    consensus::delta(spectrum::ratio(lo_max, hi_min) * (1.0 + BOUND_SLACK) + BOUND_SLACK)
 }
 
 impl Search<'_> {
@@ -192,7 +204,7 @@ impl Search<'_> {
                 .best
                 .as_ref()
                 .map_or((f64::NAN, vec![]), |(d, s, _)| (*d, s.clone()));
-            return Err(Error::InvalidArgument(format!(
+            return Err(Error::BudgetExceeded(format!(
                 "the exact search evaluated its budget of {} grounded spectra before it \
                  finished the sets of {} more nodes (the best found: {set:?}, δ̄ = {}, not \
                  proven optimal); raise the budget or choose the greedy strategy",
@@ -214,47 +226,84 @@ impl Search<'_> {
                 .is_none_or(|(b, _, _)| delta > b + TIE_TOL)
     }
 
+    /// Edges from node v to the grounded set.
+    fn to_grounded(&self, v: usize) -> usize {
+        self.g
+            .neighbors(v)
+            .iter()
+            .filter(|&&w| self.grounded[w])
+            .count()
+    }
+
+    /// The Rayleigh bound (x = 1 on the followers): λ̄1(S) ≤ e(S, V∖S)/|V∖S|.
+    /// Grounding a node t more changes e(S, V∖S) by deg(t) − 2·(t's edges to
+    /// S) at most, so `r` more from `candidates` raise it by at most the sum of
+    /// the r largest of those; `cut` is e(S, V∖S), `followers` |V∖S|.
+    fn rayleigh(&self, cut: usize, followers: usize, candidates: &[usize], r: usize) -> f64 {
+        let mut gains: Vec<i64> = candidates
+            .iter()
+            .map(|&u| self.g.degree(u) as i64 - 2 * self.to_grounded(u) as i64)
+            .collect();
+        gains.sort_unstable_by(|a, b| b.cmp(a));
+        let raise: i64 = gains.iter().take(r).sum();
+        (cut as i64 + raise).max(0) as f64 / (followers - r) as f64
+    }
+
     /// Grounds `r` more of the rows from `from` on of `m` (whose rows are the
-    /// nodes `ids`, ascending), `chosen` already grounded beyond the initial set.
+    /// nodes `ids`, ascending, `eig` its eigenvalues, `cut` the edges between
+    /// the grounded set and them), `chosen` already grounded beyond the
+    /// initial set.
+    #[allow(clippy::too_many_arguments)]
     fn branch(
         &mut self,
         m: &DMatrix<f64>,
         eig: &[f64],
         ids: &[usize],
+        cut: usize,
         from: usize,
         r: usize,
         chosen: &mut Vec<usize>,
     ) -> Result<()> {
         let rows = ids.len();
-        // Interlacing: every completion's eigenratio is at most μ_{r+1}/μ_{m−r}.
-        let bound = consensus::delta(
-            spectrum::ratio(eig[r], eig[rows - 1 - r]) * (1.0 + BOUND_SLACK) + BOUND_SLACK,
-        );
-        if !self.useful(bound) {
+        // Interlacing: every completion's λ̄1 is at most μ_{r+1}, its λ̄max at
+        // least μ_{m−r}; and the Rayleigh bound on λ̄1.
+        let hi_min = eig[rows - 1 - r];
+        let lo_max = eig[r].min(self.rayleigh(cut, rows, &ids[from..], r));
+        if !self.useful(delta_bound(lo_max, hi_min)) {
             return Ok(());
         }
         // r candidates from `from` on (the caller leaves at least one follower).
         for p in from..=(rows - r) {
-            let child = m.clone().remove_row(p).remove_column(p);
-            let mut child_ids = ids.to_vec();
-            let v = child_ids.remove(p);
-            chosen.push(v);
-            let child_eig = self.eigen(&child)?;
-            if r == 1 {
-                let s = Spectrum {
-                    lo: child_eig[0],
-                    hi: child_eig[child_eig.len() - 1],
-                    eigenvalues: Some(child_eig),
-                    method: Method::Dense,
-                };
-                let d = s.delta();
-                if self.useful(d) {
-                    self.best = Some((d, chosen.clone(), s));
+            let v = ids[p];
+            let child_cut = (cut + self.g.degree(v)).saturating_sub(2 * self.to_grounded(v));
+            self.grounded[v] = true;
+            // Before any eigenvalue: the Rayleigh bound of the child's
+            // completions against the λ̄max interlacing keeps (the child's
+            // λ̄max after r − 1 more is still at least μ_{m−r} here).
+            let child_lo = self.rayleigh(child_cut, rows - 1, &ids[p + 1..], r - 1);
+            if self.useful(delta_bound(child_lo, hi_min)) {
+                chosen.push(v);
+                let child = m.clone().remove_row(p).remove_column(p);
+                let child_eig = self.eigen(&child)?;
+                if r == 1 {
+                    let s = Spectrum {
+                        lo: child_eig[0],
+                        hi: child_eig[child_eig.len() - 1],
+                        eigenvalues: Some(child_eig),
+                        method: Method::Dense,
+                    };
+                    let d = s.delta();
+                    if self.useful(d) {
+                        self.best = Some((d, chosen.clone(), s));
+                    }
+                } else {
+                    let mut child_ids = ids.to_vec();
+                    child_ids.remove(p);
+                    self.branch(&child, &child_eig, &child_ids, child_cut, p, r - 1, chosen)?;
                 }
-            } else {
-                self.branch(&child, &child_eig, &child_ids, p, r - 1, chosen)?;
+                chosen.pop();
             }
-            chosen.pop();
+            self.grounded[v] = false;
         }
         Ok(())
     }
@@ -288,6 +337,14 @@ pub fn best_of_size(
             spectrum::DENSE_LIMIT
         )));
     }
+    let mut grounded = vec![false; g.n()];
+    for &v in initial.nodes() {
+        grounded[v] = true;
+    }
+    let cut = ids
+        .iter()
+        .map(|&v| g.neighbors(v).iter().filter(|&&w| grounded[w]).count())
+        .sum();
     let mut search = Search {
         g,
         budget,
@@ -295,6 +352,7 @@ pub fn best_of_size(
         best: None,
         floor,
         size,
+        grounded,
     };
     if let Some(inc) = incumbent {
         let set = inc.iter().fold(initial.clone(), |s, &v| s.with(v));
@@ -308,7 +366,7 @@ pub fn best_of_size(
     }
     let root = spectrum::grounded_laplacian(g, initial);
     let eig = search.eigen(&root)?;
-    search.branch(&root, &eig, &ids, 0, size, &mut Vec::new())?;
+    search.branch(&root, &eig, &ids, cut, 0, size, &mut Vec::new())?;
     let evaluated = search.evaluated;
     Ok((
         search
@@ -416,6 +474,7 @@ mod tests {
         let g = generate::random_regular(30, 6, 1, RegularMethod::Auto).unwrap();
         let s0 = GroundSet::new(30, &[0]).unwrap();
         let e = best_of_size(&g, &s0, 3, f64::NEG_INFINITY, None, 50).unwrap_err();
+        assert!(matches!(e, Error::BudgetExceeded(_)) && e.is_no_answer());
         let text = e.to_string();
         assert!(text.contains("budget of 50"), "{text}");
         assert!(text.contains("3 more nodes"), "{text}");
