@@ -298,7 +298,7 @@ fn bad_input_is_exit_2_naming_the_path() {
         (vec![empty.display().to_string()], "summary.json".into()),
         (
             vec![],
-            "run directories, --sweep FILE or --noise DIR".into(),
+            "run directories, --sweep FILE, --noise DIR or --selection FILE".into(),
         ),
         (
             vec![
@@ -464,5 +464,91 @@ fn detect_measures_the_noisy_detector_and_its_figure_is_drawn() {
         let err = String::from_utf8_lossy(&o.stderr);
         assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
         assert!(err.contains(says), "{args:?}: {err}");
+    }
+}
+
+#[test]
+fn the_selection_study_draws_its_figure_and_bad_input_is_named() {
+    let s = Scratch::new("selection");
+    let study = s.0.join("selection.json");
+    let study_arg = study.display().to_string();
+    let table = ok(
+        "topology",
+        &[
+            "selection",
+            "--n",
+            "14",
+            "--d",
+            "4",
+            "--seeds",
+            "3",
+            "--fractions",
+            "0.3,0.7",
+            "--progress",
+            "never",
+            "-o",
+            &study_arg,
+        ],
+    );
+    // Exact's count is proven on every case at N = 14, and it is optimal.
+    assert!(table.contains("exact's count unknown in 0"), "{table}");
+    assert!(
+        table
+            .lines()
+            .any(|l| l.contains(" exact ") && l.contains("100%")),
+        "{table}"
+    );
+    let stem = s.0.join("fig/selection");
+    ok(
+        "coordinator",
+        &[
+            "plot",
+            "--selection",
+            &study_arg,
+            "--out",
+            &stem.display().to_string(),
+        ],
+    );
+    let png = stem.with_extension("png");
+    let px = png_pixels(&png, 1400, 620);
+    // Greedy's curve in the honest agents' blue.
+    assert_drawn(&png, &px, [70, 110, 160], "greedy");
+    assert_svg(&stem.with_extension("svg"), 1400, 620, "nodes added until");
+
+    let junk = s.0.join("junk.json");
+    std::fs::write(&junk, "{\"cases\": 3}").expect("write");
+    for (args, names) in [
+        (
+            vec!["plot", "--selection", &study_arg],
+            "--selection needs --out",
+        ),
+        (
+            vec![
+                "plot",
+                "--selection",
+                junk.to_str().expect("utf-8"),
+                "--out",
+                "x",
+            ],
+            "junk.json",
+        ),
+    ] {
+        let o = run("coordinator", &args);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains(names), "{args:?}: {err}");
+    }
+    for (args, names) in [
+        (
+            vec!["selection", "--n", "14", "--d", "4", "--fractions", "1.5"],
+            "1.5",
+        ),
+        (vec!["selection", "--n", "3", "--d", "2"], "not 3"),
+        (vec!["selection", "--n", "14,x", "--d", "4"], "--n"),
+    ] {
+        let o = run("topology", &args);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains(names), "{args:?}: {err}");
     }
 }

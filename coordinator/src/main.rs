@@ -100,6 +100,10 @@ struct PlotArgs {
     /// delay/, roc/; needs --out): the noisy detector's figure.
     #[arg(long)]
     noise: Option<PathBuf>,
+    /// A study written by `topology selection -o` (needs --out): which nodes
+    /// to ground, the strategies against the fewest.
+    #[arg(long)]
+    selection: Option<PathBuf>,
 }
 
 #[derive(Args)]
@@ -631,8 +635,11 @@ fn plot(a: PlotArgs) -> ExitCode {
         &a.labels,
         a.component,
         a.title.as_deref(),
-        a.sweep.as_deref(),
-        a.noise.as_deref(),
+        viewer::commands::Studies {
+            sweep: a.sweep.as_deref(),
+            noise: a.noise.as_deref(),
+            selection: a.selection.as_deref(),
+        },
     ) {
         Ok(files) => {
             for f in files {

@@ -16,7 +16,7 @@ use crate::graph::{Graph, GroundSet};
 use crate::rng::Rng;
 use crate::select::{self, Strategy};
 use crate::spectrum::{self, Method};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// Where the targets sit between δ̄({0}) (0) and the leaderless δ (1).
 pub const DEFAULT_FRACTIONS: [f64; 5] = [0.05, 0.25, 0.5, 0.75, 0.95];
@@ -42,7 +42,7 @@ pub struct SelectionOptions {
 }
 
 /// One strategy on one case.
-#[derive(Debug, Clone, Serialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct Pick {
     /// [`Strategy::NAMES`].
     pub strategy: String,
@@ -57,7 +57,7 @@ pub struct Pick {
 }
 
 /// One graph and one target.
-#[derive(Debug, Clone, Serialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct Case {
     /// N.
     pub n: usize,
@@ -77,12 +77,12 @@ pub struct Case {
     pub picks: Vec<Pick>,
     /// When exact's count is unknown (its search ran out of budget at this
     /// size, every smaller one ruled out): it is at least this.
-    #[serde(skip_serializing_if = "Option::is_none")]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub exact_at_least: Option<usize>,
 }
 
-/// The study.
-#[derive(Debug, Clone, Serialize, PartialEq)]
+/// The study (what `topology selection --json` prints).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct SelectionStudy {
     /// d.
     pub d: usize,

@@ -25,26 +25,44 @@ pub enum ViewError {
     Usage(String),
 }
 
+/// The studies `coordinator plot` draws beside run directories (each needs
+/// `--out`).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Studies<'a> {
+    /// A `topology sweep -o` file: figure 5.
+    pub sweep: Option<&'a Path>,
+    /// A directory of `coordinator detect --json` studies: the noise figure.
+    pub noise: Option<&'a Path>,
+    /// A `topology selection -o` file: the selection figure.
+    pub selection: Option<&'a Path>,
+}
+
 /// `coordinator plot`: each run directory's figures and report, then the
-/// side-by-side figure (or figure 5 from a sweep) when `out` is given. Returns the
-/// files written.
-#[allow(clippy::too_many_arguments)]
+/// side-by-side figure (and the studies' figures) when `out` is given.
+/// Returns the files written.
 pub fn plot(
     runs: &[PathBuf],
     out: Option<&Path>,
     labels: &[String],
     component: usize,
     title: Option<&str>,
-    sweep: Option<&Path>,
-    noise: Option<&Path>,
+    studies: Studies<'_>,
 ) -> Result<Vec<PathBuf>, ViewError> {
-    if runs.is_empty() && sweep.is_none() && noise.is_none() {
+    let Studies {
+        sweep,
+        noise,
+        selection,
+    } = studies;
+    if runs.is_empty() && sweep.is_none() && noise.is_none() && selection.is_none() {
         return Err(ViewError::Usage(
-            "plot needs run directories, --sweep FILE or --noise DIR".into(),
+            "plot needs run directories, --sweep FILE, --noise DIR or --selection FILE".into(),
         ));
     }
     if noise.is_some() && out.is_none() {
         return Err(ViewError::Usage("--noise needs --out STEM".into()));
+    }
+    if selection.is_some() && out.is_none() {
+        return Err(ViewError::Usage("--selection needs --out STEM".into()));
     }
     if !labels.is_empty() && labels.len() != runs.len() {
         return Err(ViewError::Usage(format!(
@@ -81,6 +99,9 @@ pub fn plot(
         }
         if let Some(dir) = noise {
             files.extend(crate::plot::plot_noise(dir, stem, NOISE_ROC_WITHIN)?);
+        }
+        if let Some(file) = selection {
+            files.extend(crate::plot::plot_selection(file, stem)?);
         }
         if !runs.is_empty() {
             let named: Vec<(&crate::rundata::RunData, String)> = data

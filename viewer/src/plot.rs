@@ -1078,23 +1078,7 @@ fn draw_loglog<DB: DrawingBackend>(
             .build_cartesian_2d(log_axis(xlo, xhi), 0.0..1.05)
             .map_err(de)?;
         draw_mesh(&mut chart, x_desc, y_desc, (true, false))?;
-        for c in curves {
-            let color = c.color;
-            chart
-                .draw_series(LineSeries::new(c.points.clone(), color.stroke_width(2)))
-                .map_err(de)?
-                .label(c.label.as_str())
-                .legend(move |(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
-                });
-            chart
-                .draw_series(c.points.iter().map(|&p| Circle::new(p, 4, color.filled())))
-                .map_err(de)?;
-        }
-        if !curves.is_empty() {
-            draw_legend(&mut chart, legend)?;
-        }
-        return Ok(());
+        return draw_curves(&mut chart, curves, |_| true, legend);
     }
     let area = area.titled(title, font(18)).map_err(de)?;
     let all = || curves.iter().flat_map(|c| c.points.iter().copied());
@@ -1119,14 +1103,29 @@ fn draw_loglog<DB: DrawingBackend>(
             .label("y = x")
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], style));
     }
+    draw_curves(
+        &mut chart,
+        curves,
+        |p| p.0 > 0.0 && p.1 > 0.0 && p.0.is_finite() && p.1.is_finite(),
+        legend,
+    )
+}
+
+/// Each curve's points (those `keep` keeps) joined and marked, and the legend.
+fn draw_curves<'a, DB, X, Y>(
+    chart: &mut ChartContext<'a, DB, Cartesian2d<X, Y>>,
+    curves: &[Curve],
+    keep: impl Fn(&(f64, f64)) -> bool,
+    legend: SeriesLabelPosition,
+) -> Result<(), String>
+where
+    DB: DrawingBackend + 'a,
+    X: Ranged<ValueType = f64>,
+    Y: Ranged<ValueType = f64>,
+{
     for c in curves {
         let color = c.color;
-        let pts: Vec<(f64, f64)> = c
-            .points
-            .iter()
-            .copied()
-            .filter(|p| p.0 > 0.0 && p.1 > 0.0 && p.0.is_finite() && p.1.is_finite())
-            .collect();
+        let pts: Vec<(f64, f64)> = c.points.iter().copied().filter(|p| keep(p)).collect();
         chart
             .draw_series(LineSeries::new(pts.clone(), color.stroke_width(2)))
             .map_err(de)?
@@ -1139,7 +1138,7 @@ fn draw_loglog<DB: DrawingBackend>(
             .map_err(de)?;
     }
     if !curves.is_empty() {
-        draw_legend(&mut chart, legend)?;
+        draw_legend(chart, legend)?;
     }
     Ok(())
 }
@@ -1345,6 +1344,195 @@ pub fn plot_noise(dir: &Path, stem: &Path, within: u64) -> Result<Vec<PathBuf>, 
             roc: roc_curves,
             within,
             floor,
+        },
+        stem,
+    )
+}
+
+/// The selection study's figure: the nodes each strategy adds against the
+/// target's place between δ̄({0}) and δ, and λ̄1 at exact's count.
+struct SelectionFigure {
+    title: String,
+    /// (a) mean nodes added, per size and strategy.
+    needed: Vec<Curve>,
+    /// (b) mean λ̄1 at exact's count relative to exact's set.
+    speed: Vec<Curve>,
+}
+
+fn strategy_color(strategy: &str, size_rank: usize) -> RGBColor {
+    let base = match strategy {
+        "exact" => RGBColor(20, 20, 20),
+        "greedy" => HONEST,
+        "degree" => ALARM,
+        _ => DISTURBED,
+    };
+    lighter(base, (1.0 - 0.4 * size_rank as f64).max(0.3))
+}
+
+/// One panel on linear axes: points joined per curve.
+fn draw_lines<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    (title, x_desc, y_desc): (&str, &str, &str),
+    curves: &[Curve],
+    y: (f64, f64),
+    legend: SeriesLabelPosition,
+) -> Result<(), String> {
+    let area = area.titled(title, font(18)).map_err(de)?;
+    let mut chart = ChartBuilder::on(&area)
+        .margin(14)
+        .x_label_area_size(44)
+        .y_label_area_size(70)
+        .build_cartesian_2d(0.0..1.0, y.0..y.1)
+        .map_err(de)?;
+    chart
+        .configure_mesh()
+        .x_desc(x_desc)
+        .y_desc(y_desc)
+        .label_style(font(14))
+        .axis_desc_style(font(16))
+        .light_line_style(RGBColor(235, 235, 235))
+        .x_label_formatter(&|v| format!("{v:.1}"))
+        .y_label_formatter(&|v| linear_label(*v, y.1 - y.0))
+        .draw()
+        .map_err(de)?;
+    draw_curves(&mut chart, curves, |_| true, legend)
+}
+
+impl Figure for SelectionFigure {
+    fn size(&self) -> (u32, u32) {
+        (1400, 620)
+    }
+    fn draw<DB: DrawingBackend>(&self, area: &DrawingArea<DB, Shift>) -> Result<(), String> {
+        let area = area.titled(&self.title, font(22)).map_err(de)?;
+        let p = area.split_evenly((1, 2));
+        let top = self
+            .needed
+            .iter()
+            .flat_map(|c| c.points.iter().map(|p| p.1))
+            .fold(1.0f64, f64::max);
+        draw_lines(
+            &p[0],
+            (
+                "(a) nodes added until δ̄ > M(A)",
+                "M(A)'s place between δ̄({0}) (0) and the leaderless δ (1)",
+                "mean nodes added",
+            ),
+            &self.needed,
+            (0.0, (top * 1.1).ceil()),
+            SeriesLabelPosition::UpperLeft,
+        )?;
+        let (lo, hi) = self
+            .speed
+            .iter()
+            .flat_map(|c| c.points.iter().map(|p| p.1))
+            .fold((1.0f64, 1.0f64), |(a, b), v| (a.min(v), b.max(v)));
+        draw_lines(
+            &p[1],
+            (
+                "(b) how fast, with exact's number of nodes",
+                "M(A)'s place between δ̄({0}) (0) and the leaderless δ (1)",
+                "mean λ̄1 relative to exact's set",
+            ),
+            &self.speed,
+            ((lo - 0.05).max(0.0), hi + 0.05),
+            SeriesLabelPosition::LowerLeft,
+        )?;
+        Ok(())
+    }
+}
+
+/// The selection figure from a study written by `topology selection -o`.
+/// Panel (a) averages every case (exact's count where proven, its lower
+/// bound where its search ran out of budget, said in the legend); panel (b)
+/// the cases where exact's best set is known.
+pub fn plot_selection(study: &Path, stem: &Path) -> Result<Vec<PathBuf>, PlotError> {
+    use topology::selection::{SelectionStudy, summarise};
+    let text =
+        std::fs::read_to_string(study).map_err(|e| PlotError::input(study, e.to_string()))?;
+    let s: SelectionStudy = serde_json::from_str(&text).map_err(|e| {
+        PlotError::input(
+            study,
+            format!("not a study written by `topology selection -o`: {e}"),
+        )
+    })?;
+    if s.cases.is_empty() {
+        return Err(PlotError::input(study, "the study has no cases"));
+    }
+    let mut sizes: Vec<usize> = s.cases.iter().map(|c| c.n).collect();
+    sizes.sort_unstable();
+    sizes.dedup();
+    let mut fractions: Vec<f64> = s.cases.iter().map(|c| c.fraction).collect();
+    fractions.sort_by(f64::total_cmp);
+    fractions.dedup();
+    let names = ["exact", "greedy", "degree", "random"];
+    let mut needed = vec![];
+    for (rank, &n) in sizes.iter().enumerate() {
+        for name in names {
+            let mut bounded = false;
+            let points = fractions
+                .iter()
+                .filter_map(|&f| {
+                    let counts: Vec<f64> = s
+                        .cases
+                        .iter()
+                        .filter(|c| c.n == n && c.fraction == f)
+                        .filter_map(|c| {
+                            let p = c.picks.iter().find(|p| p.strategy == name)?;
+                            match (p.needed, c.exact_at_least) {
+                                (Some(k), _) => Some(k as f64),
+                                (None, Some(k)) if name == "exact" => {
+                                    bounded = true;
+                                    Some(k as f64)
+                                }
+                                _ => None,
+                            }
+                        })
+                        .collect();
+                    (!counts.is_empty())
+                        .then(|| (f, counts.iter().sum::<f64>() / counts.len() as f64))
+                })
+                .collect();
+            needed.push(Curve {
+                label: format!(
+                    "N = {n}, {name}{}",
+                    if bounded {
+                        " (a lower bound where unproven)"
+                    } else {
+                        ""
+                    }
+                ),
+                color: strategy_color(name, rank),
+                points,
+            });
+        }
+    }
+    let rows = summarise(&s);
+    let mut speed = vec![];
+    for (rank, &n) in sizes.iter().enumerate() {
+        for name in ["greedy", "degree", "random"] {
+            let points: Vec<(f64, f64)> = rows
+                .iter()
+                .filter(|r| r.n == n && r.strategy == name)
+                .filter_map(|r| r.lambda_bar1_ratio.map(|v| (r.fraction, v)))
+                .collect();
+            if !points.is_empty() {
+                speed.push(Curve {
+                    label: format!("N = {n}, {name}"),
+                    color: strategy_color(name, rank),
+                    points,
+                });
+            }
+        }
+    }
+    let title = format!(
+        "Which nodes to ground: random {}-regular graphs grounded at node 0, {} per size (the paper's worst case: N − 3 added)",
+        s.d, s.seeds
+    );
+    save(
+        &SelectionFigure {
+            title,
+            needed,
+            speed,
         },
         stem,
     )
