@@ -121,6 +121,22 @@ fn two_more_nodes_at_step_150_converge_faster_than_one() {
         report.contains("| λ̄1 after the countermeasure | 0.5654 | 0.630579 |"),
         "{report}"
     );
+    // `metrics --threshold`: two more nodes take D below a thousandth of its
+    // value at the countermeasure sooner, and below 10⁻³ sooner too.
+    let t = |run: &RunData| {
+        let m = viewer::report::threshold_metrics(run, 1e-3);
+        (
+            get(&m, "below_threshold_step").as_u64().expect("absolute"),
+            get(&m, "below_relative_threshold_steps")
+                .as_u64()
+                .expect("relative"),
+        )
+    };
+    let ((abs1, rel1), (abs2, rel2)) = (t(&one), t(&two));
+    assert!(abs2 < abs1 && rel2 < rel1, "{abs1} {rel1} {abs2} {rel2}");
+    assert!(abs1 > 150 && rel1 > 0, "{abs1} {rel1}");
+    assert!(one.disagreement[abs1 as usize..].iter().all(|&d| d < 1e-3));
+    assert!(one.disagreement[abs1 as usize - 1] >= 1e-3);
 }
 
 #[test]

@@ -95,7 +95,7 @@ impl From<BridgeError> for Failure {
 }
 
 fn run(cli: &Cli, signal: &AtomicUsize) -> Result<(), Failure> {
-    let (ls, plan) = runtime::commands::load_plan(Some(&cli.scenario))
+    let (ls, plan) = runtime::commands::load_plan(Some(&cli.scenario), &[])
         .map_err(|e| Failure::Usage(e.to_string()))?;
     let text = std::fs::read_to_string(&cli.hosts)
         .map_err(|e| Failure::Usage(format!("{}: {e}", cli.hosts.display())))?;

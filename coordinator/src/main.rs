@@ -53,7 +53,9 @@ enum Cmd {
     )]
     Detect(DetectArgs),
     /// Validate a scenario and print "NAME N" (or JSON): nothing is created.
-    #[command(after_help = "Example:\n  coordinator check scenarios/network.toml")]
+    #[command(
+        after_help = "Example:\n  coordinator check scenarios/network.toml --set graph.d=4 --set graph.seed=3"
+    )]
     Check(CheckArgs),
     /// Figures (PNG and SVG) and report.md of run directories; with --out, one
     /// figure comparing them (or, with --sweep, figure 5 from `topology sweep -o`;
@@ -73,6 +75,11 @@ struct MetricsArgs {
     /// Print one JSON object.
     #[arg(long)]
     json: bool,
+    /// Also the step from which D stays below ε (below_threshold_step) and the
+    /// steps after the countermeasure until D stays below ε·D there
+    /// (below_relative_threshold_steps).
+    #[arg(long, value_name = "ε", allow_hyphen_values = true)]
+    threshold: Option<f64>,
 }
 
 #[derive(Args)]
@@ -113,6 +120,9 @@ struct CheckArgs {
     /// Print JSON.
     #[arg(long)]
     json: bool,
+    /// Override a scenario key (as `run --set`).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    sets: Vec<String>,
 }
 
 #[derive(Args)]
@@ -134,6 +144,11 @@ struct Common {
     /// `robust` is chosen in the scenario: it shapes the plan's K before anything runs).
     #[arg(long, value_parser = policy_parser())]
     policy: Option<Policy>,
+    /// Override a scenario key, e.g. `--set graph.seed=7 --set defence.policy=redesign`
+    /// (a TOML value, or a string when it is not one; repeatable; the run
+    /// directory records the scenario as overridden).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    sets: Vec<String>,
 }
 
 /// `--policy`: the names of the policies that act at run time.
@@ -404,7 +419,8 @@ use tracing_subscriber::Layer;
 
 /// Loads the scenario, makes the run directory and starts logging into it.
 fn prepare(common: &Common, swarm: bool) -> Result<(LoadedScenario, Plan, PathBuf), ExitCode> {
-    let (ls, mut plan) = commands::load_plan(common.scenario.as_deref()).map_err(|e| fail(&e))?;
+    let (ls, mut plan) =
+        commands::load_plan(common.scenario.as_deref(), &common.sets).map_err(|e| fail(&e))?;
     // Before any file is touched: the live run of a swarm of this name (whose
     // directory may well be the default one here) must not be harmed.
     if swarm && let Err(e) = runtime::host::ensure_not_running(&plan.name) {
@@ -614,7 +630,7 @@ fn detect(a: DetectArgs) -> ExitCode {
 
 /// `coordinator check`: the plan's facts, or why the scenario is refused.
 fn check(a: CheckArgs) -> ExitCode {
-    match commands::load_plan(a.scenario.as_deref()) {
+    match commands::load_plan(a.scenario.as_deref(), &a.sets) {
         Ok((_, plan)) => {
             if a.json {
                 out(&json(&plan.facts()));
@@ -653,7 +669,7 @@ fn plot(a: PlotArgs) -> ExitCode {
 
 /// `coordinator metrics`: a run's numbers as `key value` lines or one JSON object.
 fn metrics(a: MetricsArgs) -> ExitCode {
-    match viewer::commands::metrics(&a.run) {
+    match viewer::commands::metrics(&a.run, a.threshold) {
         Ok(m) => {
             if a.json {
                 let obj: serde_json::Map<String, serde_json::Value> = m.into_iter().collect();

@@ -479,9 +479,174 @@ pub const DEFAULT_SCENARIO: &str = include_str!("../../scenarios/section-6-3.tom
 /// B = [0; 1], gain designed, no attack): the base the tests vary.
 pub const NETWORK_SCENARIO: &str = include_str!("../../scenarios/network.toml");
 
+/// The scenario with `--set KEY=VALUE` overrides applied, in order: KEY a
+/// dotted path (`graph.seed`, `defence.policy`, `attack[0].at`; a missing
+/// table is made), VALUE a TOML value (`7`, `1e-3`, `[0.0, 1.0]`, `"x"`) or,
+/// when it is not one, a string (`redesign`). None given: the scenario as it
+/// is, its text untouched. Otherwise its text is the overridden scenario
+/// written out (floats as the shortest text that reads back to the same
+/// bits), under a comment naming the file and the overrides, so a run
+/// directory records what ran. A malformed override, an unknown key or a bad
+/// value is an error naming the `--set`.
+pub fn with_overrides(
+    ls: LoadedScenario,
+    sets: &[String],
+) -> Result<LoadedScenario, ScenarioError> {
+    if sets.is_empty() {
+        return Ok(ls);
+    }
+    let file = ls.path.display().to_string();
+    let bad = |set: &str, why: String| ScenarioError {
+        file: file.clone(),
+        field: format!("--set {set}"),
+        why,
+    };
+    let mut doc: toml::Table = toml::from_str(&ls.text).map_err(|e| ScenarioError {
+        file: file.clone(),
+        field: "toml".into(),
+        why: e.message().to_string(),
+    })?;
+    let mut scenario = ls.scenario;
+    for set in sets {
+        let Some((key, raw)) = set.split_once('=') else {
+            return Err(bad(set, "expected KEY=VALUE".into()));
+        };
+        let value = toml::from_str::<toml::Table>(&format!("v = {raw}"))
+            .ok()
+            .and_then(|mut t| t.remove("v"))
+            .unwrap_or_else(|| toml::Value::String(raw.to_string()));
+        set_key(&mut doc, key.trim(), value).map_err(|why| bad(set, why))?;
+        // Checked one at a time, so an error names the override that made it.
+        scenario = doc
+            .clone()
+            .try_into()
+            .map_err(|e: toml::de::Error| bad(set, e.message().to_string()))?;
+    }
+    let body = toml::to_string(&doc).map_err(|e| ScenarioError {
+        file: file.clone(),
+        field: "--set".into(),
+        why: e.to_string(),
+    })?;
+    let text = format!(
+        "# {file}, with --set {}\n{body}",
+        sets.join(" --set ").replace('\n', " ")
+    );
+    Ok(LoadedScenario {
+        scenario,
+        path: ls.path,
+        text,
+    })
+}
+
+/// Sets the dotted `key` of `doc` to `value`; why not, when it cannot be.
+fn set_key(doc: &mut toml::Table, key: &str, value: toml::Value) -> Result<(), String> {
+    if key.is_empty() || key.split('.').any(str::is_empty) {
+        return Err(format!("{key:?} is not a dotted key such as graph.seed"));
+    }
+    let parts: Vec<&str> = key.split('.').collect();
+    let mut table = doc;
+    for (i, part) in parts.iter().enumerate() {
+        let last = i + 1 == parts.len();
+        // `name[index]`: an element of an array of tables (`attack[0]`).
+        let (name, index) = match part.split_once('[') {
+            Some((name, rest)) => {
+                let idx = rest
+                    .strip_suffix(']')
+                    .and_then(|n| n.parse::<usize>().ok())
+                    .ok_or_else(|| format!("{part:?}: write name[index], e.g. attack[0]"))?;
+                (name, Some(idx))
+            }
+            None => (*part, None),
+        };
+        match index {
+            None if last => {
+                table.insert(name.to_string(), value);
+                return Ok(());
+            }
+            None => {
+                let entry = table
+                    .entry(name.to_string())
+                    .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+                table = entry
+                    .as_table_mut()
+                    .ok_or_else(|| format!("{name} is not a table"))?;
+            }
+            Some(idx) => {
+                let array = table
+                    .get_mut(name)
+                    .and_then(toml::Value::as_array_mut)
+                    .ok_or_else(|| format!("{name} is not a list of tables here"))?;
+                let len = array.len();
+                let element = array
+                    .get_mut(idx)
+                    .ok_or_else(|| format!("{name}[{idx}]: the scenario has {len}"))?;
+                if last {
+                    *element = value;
+                    return Ok(());
+                }
+                table = element
+                    .as_table_mut()
+                    .ok_or_else(|| format!("{name}[{idx}] is not a table"))?;
+            }
+        }
+    }
+    Ok(())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn overrides_set_any_key_and_name_the_bad_ones() {
+        let base = parse(Path::new("n.toml"), NETWORK_SCENARIO.to_string()).expect("network");
+        let set = |sets: &[&str]| {
+            let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+            with_overrides(base.clone(), &sets)
+        };
+        let ls = set(&[
+            "graph.seed=7",
+            "steps=600",
+            "defence.policy=redesign",
+            "initial.scale=0.5",
+        ])
+        .expect("overrides");
+        assert_eq!(ls.scenario.graph.seed, Some(7));
+        assert_eq!(ls.scenario.steps, 600);
+        assert_eq!(
+            ls.scenario.defence.as_ref().map(|d| d.policy),
+            Some(Policy::Redesign)
+        );
+        // The recorded text reads back to the same scenario, and says how it came.
+        assert_eq!(
+            parse(Path::new("r.toml"), ls.text.clone())
+                .expect("text")
+                .scenario,
+            ls.scenario
+        );
+        assert!(
+            ls.text
+                .starts_with("# n.toml, with --set graph.seed=7 --set steps=600"),
+            "{}",
+            ls.text
+        );
+        // None: the text untouched.
+        assert_eq!(set(&[]).expect("none").text, NETWORK_SCENARIO);
+        for (sets, says) in [
+            (
+                vec!["graph.sed=7"],
+                "--set graph.sed=7: unknown field `sed`",
+            ),
+            (vec!["steps=many"], "--set steps=many"),
+            (vec!["steps"], "expected KEY=VALUE"),
+            (vec!["graph..n=3"], "not a dotted key"),
+            (vec!["attack[3].at=5"], "attack[3]"),
+            (vec!["steps.n=5"], "steps is not a table"),
+        ] {
+            let e = set(&sets).expect_err(says).to_string();
+            assert!(e.contains(says), "{sets:?}: {e}");
+        }
+    }
 
     #[test]
     fn the_embedded_scenarios_parse() {

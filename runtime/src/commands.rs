@@ -41,7 +41,10 @@ pub enum CommandError {
 }
 
 /// Loads and validates a scenario file (or the embedded default when `path` is None).
-pub fn load_plan(path: Option<&Path>) -> Result<(LoadedScenario, Plan), CommandError> {
+pub fn load_plan(
+    path: Option<&Path>,
+    sets: &[String],
+) -> Result<(LoadedScenario, Plan), CommandError> {
     let ls = match path {
         Some(p) => scenario::load(p)?,
         None => scenario::parse(
@@ -49,6 +52,7 @@ pub fn load_plan(path: Option<&Path>) -> Result<(LoadedScenario, Plan), CommandE
             scenario::DEFAULT_SCENARIO.to_string(),
         )?,
     };
+    let ls = scenario::with_overrides(ls, sets)?;
     let plan = Plan::build(&ls, &crate::host::LIMITS)?;
     Ok((ls, plan))
 }

@@ -135,11 +135,27 @@ pub fn plot(
 /// comes within this many steps (what `coordinator detect --within` defaults to).
 pub const NOISE_ROC_WITHIN: u64 = 10;
 
-/// A run directory's figures (see [`crate::report::metrics`]).
-pub fn metrics(dir: &Path) -> Result<Vec<(String, serde_json::Value)>, ViewError> {
+/// A run directory's figures (see [`crate::report::metrics`]); with a
+/// `threshold` ε, also the steps until D stays below ε and below ε·D at the
+/// countermeasure ([`crate::report::threshold_metrics`]).
+pub fn metrics(
+    dir: &Path,
+    threshold: Option<f64>,
+) -> Result<Vec<(String, serde_json::Value)>, ViewError> {
+    if let Some(eps) = threshold
+        && !(eps.is_finite() && eps > 0.0)
+    {
+        return Err(ViewError::Usage(format!(
+            "--threshold {eps}: ε is a positive finite number"
+        )));
+    }
     let run = crate::rundata::RunData::load(dir)?;
     let a = crate::report::analyse(&run)?;
-    Ok(crate::report::metrics(&run, &a))
+    let mut m = crate::report::metrics(&run, &a);
+    if let Some(eps) = threshold {
+        m.extend(crate::report::threshold_metrics(&run, eps));
+    }
+    Ok(m)
 }
 
 /// One metric as a single shell word: numbers as JSON prints them, lists joined

@@ -139,6 +139,33 @@ pub fn settling_from(run: &RunData) -> u64 {
         .unwrap_or(0)
 }
 
+/// The first step from `from` on after which D(k) stays below `eps` to the
+/// end of the run (none when its last value is not below, or there is none;
+/// a NaN is not below).
+pub fn stays_below(d: &[f64], eps: f64, from: usize) -> Option<usize> {
+    match d.iter().rposition(|&v| v >= eps || v.is_nan()) {
+        Some(last_above) if last_above + 1 >= d.len() => None,
+        Some(last_above) => Some((last_above + 1).max(from)),
+        None => (!d.is_empty()).then_some(from),
+    }
+}
+
+/// With `metrics --threshold ε`: the step from which D(k) stays below ε, and
+/// the steps after the last countermeasure until D stays below ε·D(k_c).
+pub fn threshold_metrics(run: &RunData, eps: f64) -> Vec<(String, Value)> {
+    let d = &run.disagreement;
+    let absolute = stays_below(d, eps, 0);
+    let relative = applied(&run.summary).and_then(|c| {
+        let at = c.step as usize;
+        stays_below(d.get(at..)?, eps * d.get(at).copied()?, 0)
+    });
+    vec![
+        ("threshold".into(), eps.into()),
+        ("below_threshold_step".into(), absolute.into()),
+        ("below_relative_threshold_steps".into(), relative.into()),
+    ]
+}
+
 /// The run's figures in one flat list, for scripts (`coordinator metrics`): the
 /// network's numbers, the events, the rates and the settling times. Absent
 /// quantities are null.
@@ -953,6 +980,17 @@ mod tests {
         .expect("summary");
         w.summary(&summary).expect("summary");
         RunData::load(dir).expect("load")
+    }
+
+    #[test]
+    fn stays_below_is_the_step_after_the_last_value_at_or_above() {
+        let d = [5.0, 0.5, 2.0, 0.4, 0.3, 0.2];
+        assert_eq!(stays_below(&d, 1.0, 0), Some(3));
+        assert_eq!(stays_below(&d, 1.0, 4), Some(4));
+        assert_eq!(stays_below(&d, 10.0, 0), Some(0));
+        assert_eq!(stays_below(&d, 0.2, 0), None, "the last value is not below");
+        assert_eq!(stays_below(&[0.1, f64::NAN], 1.0, 0), None);
+        assert_eq!(stays_below(&[], 1.0, 0), None);
     }
 
     #[test]
