@@ -90,14 +90,20 @@ fn every_help_ends_with_an_example_that_works() {
     );
     assert_ne!(scenario, rundir::scenario::NETWORK_SCENARIO);
     std::fs::write(dir.0.join("scenarios/network.toml"), scenario).expect("write");
-    // `detect` runs in process (no swarm), so the shipped noisy scenario is
-    // copied as it is.
-    let noisy = "scenarios/section-6-3-noisy.toml";
-    std::fs::copy(
-        Path::new(env!("CARGO_MANIFEST_DIR")).join(noisy),
-        dir.0.join(noisy),
-    )
-    .expect("copy the noisy scenario");
+    // `detect` and `campaign` run in process (no swarm), so the shipped
+    // scenarios they name are copied as they are.
+    std::fs::create_dir_all(dir.0.join("campaigns")).expect("mkdir");
+    for shipped in [
+        "scenarios/section-6-3-noisy.toml",
+        "campaigns/policies.toml",
+        "scenarios/section-6-3.toml",
+    ] {
+        std::fs::copy(
+            Path::new(env!("CARGO_MANIFEST_DIR")).join(shipped),
+            dir.0.join(shipped),
+        )
+        .unwrap_or_else(|e| panic!("copy {shipped}: {e}"));
+    }
 
     for bin in ["topology", "coordinator"] {
         let top = help(bin, &[]);

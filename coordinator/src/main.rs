@@ -52,6 +52,14 @@ enum Cmd {
         after_help = "Example:\n  coordinator detect scenarios/section-6-3-noisy.toml --runs 20 --alpha 1e-3"
     )]
     Detect(DetectArgs),
+    /// Many runs of one scenario over axes of overrides (a grid, or a seeded
+    /// sample of it), in process on every core: one row of results.csv per run;
+    /// `merge` joins shards, `rerun` writes one row's run directory.
+    #[command(
+        args_conflicts_with_subcommands = true,
+        after_help = "Example:\n  coordinator campaign campaigns/policies.toml --out runs/campaign --shard 1/4"
+    )]
+    Campaign(CampaignArgs),
     /// Validate a scenario and print "NAME N" (or JSON): nothing is created.
     #[command(
         after_help = "Example:\n  coordinator check scenarios/network.toml --set graph.d=4 --set graph.seed=3"
@@ -111,6 +119,61 @@ struct PlotArgs {
     /// to ground, the strategies against the fewest.
     #[arg(long)]
     selection: Option<PathBuf>,
+}
+
+#[derive(Args)]
+struct CampaignArgs {
+    #[command(subcommand)]
+    cmd: Option<CampaignCmd>,
+    /// The campaign file (TOML): a base scenario and [axes].
+    file: Option<PathBuf>,
+    /// The campaign's directory: results.csv, campaign.json.
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Run only the K-th of M disjoint slices of the rows (for a batch system's
+    /// array jobs); `campaign merge` joins them.
+    #[arg(long, value_name = "K/M")]
+    shard: Option<String>,
+    /// Go on with the rows already in --out's results.csv (after Ctrl-C or a crash).
+    #[arg(long)]
+    resume: bool,
+    /// Run a grid of more than 10⁷ rows.
+    #[arg(long)]
+    yes: bool,
+    /// Runs at once (default: every core).
+    #[arg(long)]
+    jobs: Option<usize>,
+    /// Print campaign.json instead of a line.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Subcommand)]
+enum CampaignCmd {
+    /// Join shard directories of one campaign into one results.csv.
+    #[command(
+        after_help = "Example:\n  coordinator campaign merge runs/c-1 runs/c-2 runs/c-3 --out runs/c"
+    )]
+    Merge {
+        /// The shards' directories.
+        dirs: Vec<PathBuf>,
+        /// Where the merged results.csv and campaign.json go.
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Write the full run directory of one row, bit-equal to the campaign's run.
+    #[command(
+        after_help = "Example:\n  coordinator campaign rerun runs/campaign 3 --out runs/row-3"
+    )]
+    Rerun {
+        /// The campaign's directory.
+        dir: PathBuf,
+        /// The row (results.csv's `row`).
+        row: u64,
+        /// The run directory to write.
+        #[arg(long)]
+        out: PathBuf,
+    },
 }
 
 #[derive(Args)]
@@ -510,6 +573,116 @@ fn main() -> ExitCode {
         Cmd::Run(a) => run(a, &signal),
         Cmd::Bench(a) => bench(a, &signal),
         Cmd::Detect(a) => detect(a),
+        Cmd::Campaign(a) => campaign(a, &signal),
+    }
+}
+
+/// `coordinator campaign` (and its `merge` and `rerun`).
+fn campaign(a: CampaignArgs, signal: &AtomicUsize) -> ExitCode {
+    use runtime::campaign::{self, Campaign, Shard};
+    match a.cmd {
+        Some(CampaignCmd::Merge { dirs, out: dir }) => {
+            return match campaign::merge(&dirs, &dir) {
+                Ok(m) => {
+                    out(&format!(
+                        "merged {} shards: {} of {} rows ({} failed, {} missing) into {}\n",
+                        dirs.len(),
+                        m.rows,
+                        m.rows_total,
+                        m.failed,
+                        m.missing,
+                        dir.join("results.csv").display()
+                    ));
+                    ExitCode::SUCCESS
+                }
+                Err(e) => usage_error(&e.to_string()),
+            };
+        }
+        Some(CampaignCmd::Rerun { dir, row, out: run }) => {
+            return match campaign::rerun(&dir, row, &run, signal) {
+                Ok(s) => {
+                    out(&summary_text(&s));
+                    ExitCode::SUCCESS
+                }
+                Err(e) => fail(&e),
+            };
+        }
+        None => {}
+    }
+    let (Some(file), Some(dir)) = (a.file, a.out) else {
+        return usage_error("campaign needs a campaign file and --out DIR (or merge, rerun)");
+    };
+    let shard = match a.shard.as_deref().map(Shard::parse).transpose() {
+        Ok(s) => s,
+        Err(e) => return usage_error(&e),
+    };
+    if a.jobs == Some(0) {
+        return usage_error("--jobs 0: at least one run at a time");
+    }
+    let c = match Campaign::load(&file, a.yes) {
+        Ok(c) => c,
+        Err(e) => return usage_error(&e.to_string()),
+    };
+    init_logging(None);
+    let jobs = a
+        .jobs
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let show = std::io::IsTerminal::is_terminal(&std::io::stderr());
+    let start = std::time::Instant::now();
+    let drawn = std::sync::Mutex::new(start);
+    let bar = |done: u64, total: u64| {
+        let Ok(mut last) = drawn.lock() else { return };
+        if !show || (done < total && last.elapsed().as_millis() < 100) {
+            return;
+        }
+        *last = std::time::Instant::now();
+        let (per, left) = campaign::rate(done, total, start.elapsed());
+        let filled = (done * 30 / total.max(1)) as usize;
+        eprint!(
+            "\r[{}{}] {done}/{total} runs, {per:.0} runs/s, ~{left:.0} s left ",
+            "#".repeat(filled),
+            "-".repeat(30 - filled)
+        );
+        if done == total {
+            eprintln!();
+        }
+    };
+    match campaign::run(&c, &dir, shard, a.resume, jobs, signal, &bar) {
+        Ok(done) => {
+            let m = &done.manifest;
+            if a.json {
+                out(&json(m));
+            } else {
+                out(&format!(
+                    "campaign {}: {} of {} rows{} ({} run now, {} failed, {} missing) in {:.1} s ({:.0} runs/s): {}\n",
+                    file.display(),
+                    m.rows,
+                    m.rows_total,
+                    shard.map_or_else(String::new, |s| format!(" in shard {}/{}", s.index, s.of)),
+                    done.ran,
+                    m.failed,
+                    m.missing,
+                    m.wall_s,
+                    done.ran as f64 / m.wall_s.max(1e-9),
+                    dir.join("results.csv").display()
+                ));
+            }
+            if done.interrupted {
+                eprintln!(
+                    "coordinator: campaign interrupted: every finished row is kept; --resume goes on"
+                );
+                ExitCode::from(130)
+            } else {
+                ExitCode::SUCCESS
+            }
+        }
+        Err(e) => {
+            eprintln!("coordinator: error: {e}");
+            ExitCode::from(match e {
+                campaign::CampaignError::Input { .. } => 2,
+                campaign::CampaignError::Io { .. } => 1,
+            })
+        }
     }
 }
 

@@ -65,7 +65,7 @@ fn recorder(dir: &Path, plan: &Plan, ls: &LoadedScenario) -> Result<Recorder, Co
 }
 
 /// How a run ended, for its summary: `error`, if any, decides the outcome.
-fn ending(
+pub(crate) fn ending(
     mode: RunMode,
     wall: Duration,
     loop_time: Duration,

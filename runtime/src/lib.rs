@@ -14,6 +14,7 @@
 //!
 //! **Invariant:** no plotting here; the viewer crate reads what this writes.
 
+pub mod campaign;
 pub mod children;
 pub mod commands;
 pub mod defence;
