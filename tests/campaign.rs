@@ -74,6 +74,21 @@ fn shards_merge_to_the_whole_and_an_interrupted_campaign_resumes() {
     );
     assert!(all[1..].iter().all(|r| r.contains(",0,0,true,")), "{all:?}");
 
+    // With --keep-runs, the same rows, and each row's run directory beside them.
+    let kept = s.0.join("kept");
+    ok(&[
+        "campaign",
+        &file,
+        "--out",
+        kept.to_str().expect("utf-8"),
+        "--keep-runs",
+    ]);
+    assert_eq!(rows(&kept), all);
+    for r in 0..20 {
+        let d = kept.join("runs").join(format!("row-{r}"));
+        assert!(d.join("trajectories.csv").is_file(), "{}", d.display());
+    }
+
     // Three shards at once, merged.
     let shard_dirs: Vec<PathBuf> = (1..=3).map(|k| s.0.join(format!("shard-{k}"))).collect();
     let children: Vec<_> = shard_dirs
@@ -166,6 +181,11 @@ fn shards_merge_to_the_whole_and_an_interrupted_campaign_resumes() {
         "{row7}"
     );
     assert_eq!(summary["detection_step"].to_string(), col("detection_step"));
+    // The rerun is the kept run of that row, bit for bit.
+    assert_eq!(
+        std::fs::read(run.join("trajectories.csv")).expect("rerun"),
+        std::fs::read(kept.join("runs/row-7/trajectories.csv")).expect("kept")
+    );
 
     // Interrupted, then resumed: the same rows. (A campaign large enough to
     // be stopped part way, one run at a time.)

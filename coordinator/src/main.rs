@@ -146,6 +146,10 @@ struct CampaignArgs {
     /// Print campaign.json instead of a line.
     #[arg(long)]
     json: bool,
+    /// Also write each row's run directory (as `simulate` writes it) to
+    /// DIR/runs/row-N.
+    #[arg(long)]
+    keep_runs: bool,
 }
 
 #[derive(Subcommand)]
@@ -647,7 +651,13 @@ fn campaign(a: CampaignArgs, signal: &AtomicUsize) -> ExitCode {
             eprintln!();
         }
     };
-    match campaign::run(&c, &dir, shard, a.resume, jobs, signal, &bar) {
+    let opts = campaign::Options {
+        shard,
+        resume: a.resume,
+        jobs,
+        keep_runs: a.keep_runs,
+    };
+    match campaign::run(&c, &dir, &opts, signal, &bar) {
         Ok(done) => {
             let m = &done.manifest;
             if a.json {

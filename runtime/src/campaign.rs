@@ -429,8 +429,14 @@ pub struct RowRun {
     pub seeds: String,
 }
 
-/// The run of one row in process (or why it could not run).
-pub fn run_row(c: &Campaign, row: u64, signal: &AtomicUsize) -> Result<RowRun, String> {
+/// The run of one row in process (or why it could not run); with `keep`, its
+/// run directory is written there too (what `coordinator simulate` writes).
+pub fn run_row(
+    c: &Campaign,
+    row: u64,
+    keep: Option<&Path>,
+    signal: &AtomicUsize,
+) -> Result<RowRun, String> {
     let ls =
         scenario::with_overrides(c.base.clone(), &c.overrides(row)).map_err(|e| e.to_string())?;
     let plan =
@@ -443,12 +449,20 @@ pub fn run_row(c: &Campaign, row: u64, signal: &AtomicUsize) -> Result<RowRun, S
         seed(sc.initial.seed),
         seed(sc.noise.as_ref().and_then(|n| n.seed))
     );
-    let t = Instant::now();
-    let mut obs = Observers::new(&plan.network, Defender::for_plan(&plan));
-    let result = crate::reference::simulate_into(&plan, &mut obs, signal);
-    let wall = t.elapsed();
-    let end = commands::ending(RunMode::Reference, wall, wall, None, result.as_ref().err());
-    let (summary, _) = obs.finish(&plan, "", end);
+    let summary = match keep {
+        Some(dir) => match commands::simulate(&ls, &plan, dir, Default::default(), signal) {
+            Ok(s) => s,
+            Err(e) => return Err(e.to_string()),
+        },
+        None => {
+            let t = Instant::now();
+            let mut obs = Observers::new(&plan.network, Defender::for_plan(&plan));
+            let result = crate::reference::simulate_into(&plan, &mut obs, signal);
+            let wall = t.elapsed();
+            let end = commands::ending(RunMode::Reference, wall, wall, None, result.as_ref().err());
+            obs.finish(&plan, "", end).0
+        }
+    };
     Ok(RowRun {
         plan,
         summary,
@@ -591,6 +605,20 @@ pub struct Done {
     pub interrupted: bool,
 }
 
+/// How a campaign runs.
+#[derive(Debug, Clone, Copy)]
+pub struct Options {
+    /// Only this slice of the rows.
+    pub shard: Option<Shard>,
+    /// Go on with the rows already in `results.csv`.
+    pub resume: bool,
+    /// Runs at once.
+    pub jobs: usize,
+    /// Also write each row's run directory, to `runs/row-N` under the
+    /// campaign's directory.
+    pub keep_runs: bool,
+}
+
 /// Row indices already in a `results.csv` (for `--resume`); its header must
 /// be this campaign's.
 fn done_rows(path: &Path, header: &str) -> Result<BTreeSet<u64>, CampaignError> {
@@ -620,7 +648,7 @@ fn done_rows(path: &Path, header: &str) -> Result<BTreeSet<u64>, CampaignError> 
     Ok(rows)
 }
 
-/// Runs the campaign's rows (its shard's), `jobs` at a time, appending each
+/// Runs the campaign's rows (`opts.shard`'s), `opts.jobs` at a time, appending each
 /// finished row to `out/results.csv` as it comes (so an interruption keeps every
 /// finished row), then writes the rows in order and `campaign.json`. With
 /// `resume`, rows already in `results.csv` are skipped. `progress(done,
@@ -628,12 +656,16 @@ fn done_rows(path: &Path, header: &str) -> Result<BTreeSet<u64>, CampaignError> 
 pub fn run(
     c: &Campaign,
     out: &Path,
-    shard: Option<Shard>,
-    resume: bool,
-    jobs: usize,
+    opts: &Options,
     signal: &AtomicUsize,
     progress: &(dyn Fn(u64, u64) + Sync),
 ) -> Result<Done, CampaignError> {
+    let Options {
+        shard,
+        resume,
+        jobs,
+        keep_runs,
+    } = *opts;
     let t = Instant::now();
     std::fs::create_dir_all(out).map_err(io(out))?;
     let results = out.join("results.csv");
@@ -684,7 +716,8 @@ pub fn run(
                     }
                     let i = next.fetch_add(1, Ordering::Relaxed);
                     let Some(&row) = todo.get(i) else { break };
-                    let result = run_row(c, row, signal);
+                    let keep = keep_runs.then(|| out.join("runs").join(format!("row-{row}")));
+                    let result = run_row(c, row, keep.as_deref(), signal);
                     // A run cut short by the signal is not a row: --resume runs it.
                     if signal.load(Ordering::Relaxed) != 0 {
                         break;
