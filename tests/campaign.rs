@@ -369,3 +369,44 @@ fn overrides_reach_the_plan_are_recorded_and_rerun_bit_for_bit() {
         assert!(!bad.exists(), "{set}: wrote {}", bad.display());
     }
 }
+
+#[test]
+fn vector_axes_are_quoted_and_resume_refuses_another_campaign() {
+    let s = Scratch(std::env::temp_dir().join(format!("gs-campaign-vec-{}", std::process::id())));
+    std::fs::create_dir_all(&s.0).expect("mkdir");
+    let file = campaign_file(
+        &s,
+        "a.toml",
+        "\"dynamics.a\" = [[[1.07, 1.0], [0.0, 1.0]], [[1.33, 1.0], [0.0, 1.0]]]\n\"graph.seed\" = [1, 2]\nsteps = [300]\n",
+    );
+    let out = s.0.join("a");
+    ok(&["campaign", &file, "--out", out.to_str().expect("utf-8")]);
+    let m: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(out.join("campaign.json")).expect("campaign.json"),
+    )
+    .expect("json");
+    assert_eq!(
+        (m["rows"].as_u64(), m["failed"].as_u64()),
+        (Some(4), Some(0)),
+        "{m}"
+    );
+    let text = std::fs::read_to_string(out.join("results.csv")).expect("results");
+    // The matrix is one quoted field; every line has the header's width.
+    assert!(text.contains(",\"[[1.33, 1.0], [0.0, 1.0]]\","), "{text}");
+    // The same directory, another campaign: --resume refuses it by its hash.
+    let other = campaign_file(
+        &s,
+        "a.toml",
+        "\"dynamics.a\" = [[[1.07, 1.0], [0.0, 1.0]], [[1.33, 1.0], [0.0, 1.0]]]\n\"graph.seed\" = [1, 3]\nsteps = [300]\n",
+    );
+    let o = coordinator(&[
+        "campaign",
+        &other,
+        "--out",
+        out.to_str().expect("utf-8"),
+        "--resume",
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("holds rows of campaign"), "{err}");
+}

@@ -35,6 +35,9 @@ use std::time::{Duration, Instant};
 /// The largest grid run without `--yes`.
 pub const GRID_MAX_UNASKED: u64 = 10_000_000;
 
+/// The most values one axis may have.
+pub const AXIS_VALUES_MAX: u64 = 1_000_000;
+
 /// Axes of up to this many values have a plan built for each before anything
 /// runs; longer ones (seed ranges) for their first and last.
 pub const PLAN_CHECKED_VALUES: usize = 64;
@@ -190,10 +193,13 @@ impl Campaign {
             }
         };
         let grid = grid_size(&axes);
-        if grid > GRID_MAX_UNASKED && !yes {
+        let runs = sample.map_or(grid, |s| s.count.min(grid));
+        if runs > GRID_MAX_UNASKED && !yes {
             return Err(input(
                 path,
-                format!("the grid has {grid} rows, over {GRID_MAX_UNASKED}: pass --yes to run it"),
+                format!(
+                    "the campaign has {runs} rows, over {GRID_MAX_UNASKED}: pass --yes to run it"
+                ),
             ));
         }
         // Every value against the scenario alone: a value it would refuse is
@@ -289,6 +295,12 @@ fn axis_values(path: &Path, key: &str, v: &toml::Value) -> Result<Vec<String>, C
                     format!("axis {key}: from {from} to {to} is no range"),
                 ));
             }
+            if to.abs_diff(from) >= AXIS_VALUES_MAX {
+                return Err(input(
+                    path,
+                    format!("axis {key}: from {from} to {to} is over {AXIS_VALUES_MAX} values"),
+                ));
+            }
             (from..=to).map(|i| i.to_string()).collect()
         }
         _ => {
@@ -310,8 +322,13 @@ fn axis_values(path: &Path, key: &str, v: &toml::Value) -> Result<Vec<String>, C
 /// A TOML value as `--set` reads it back.
 fn toml_text(v: &toml::Value) -> String {
     match v {
-        // Bare strings read back as strings; quoting keeps `"7"` a string.
-        toml::Value::String(s) if s.parse::<f64>().is_err() && !s.is_empty() => s.clone(),
+        // A string is written bare only where `--set` cannot read it as any
+        // other value (`redesign`); `"true"`, `"7"`, `"[1]"` keep their quotes.
+        toml::Value::String(s)
+            if !s.is_empty() && toml::from_str::<toml::Table>(&format!("v = {s}")).is_err() =>
+        {
+            s.clone()
+        }
         other => other.to_string(),
     }
 }
@@ -402,11 +419,32 @@ pub fn header(c: &Campaign) -> String {
 
 /// A CSV field: quoted when it holds a comma, a quote or a newline.
 fn csv(s: &str) -> String {
-    if s.contains([',', '"', '\n']) {
+    // One record per line: a newline (in an error message, say) becomes a space.
+    let s = s.replace(['\n', '\r'], " ");
+    if s.contains([',', '"']) {
         format!("\"{}\"", s.replace('"', "\"\""))
     } else {
-        s.to_string()
+        s
     }
+}
+
+/// A `results.csv` line's fields, quotes understood (`csv`'s inverse).
+fn fields(line: &str) -> Vec<String> {
+    let (mut out, mut cur, mut quoted) = (Vec::new(), String::new(), false);
+    let mut chars = line.chars().peekable();
+    while let Some(ch) = chars.next() {
+        match (ch, quoted) {
+            ('"', true) if chars.peek() == Some(&'"') => {
+                cur.push('"');
+                chars.next();
+            }
+            ('"', _) => quoted = !quoted,
+            (',', false) => out.push(std::mem::take(&mut cur)),
+            (c, _) => cur.push(c),
+        }
+    }
+    out.push(cur);
+    out
 }
 
 /// A list of ids as one field: "0 7" (space-separated, pandas reads it as text).
@@ -449,20 +487,18 @@ pub fn run_row(
         seed(sc.initial.seed),
         seed(sc.noise.as_ref().and_then(|n| n.seed))
     );
-    let summary = match keep {
-        Some(dir) => match commands::simulate(&ls, &plan, dir, Default::default(), signal) {
-            Ok(s) => s,
-            Err(e) => return Err(e.to_string()),
-        },
-        None => {
-            let t = Instant::now();
-            let mut obs = Observers::new(&plan.network, Defender::for_plan(&plan));
-            let result = crate::reference::simulate_into(&plan, &mut obs, signal);
-            let wall = t.elapsed();
-            let end = commands::ending(RunMode::Reference, wall, wall, None, result.as_ref().err());
-            obs.finish(&plan, "", end).0
-        }
-    };
+    let t = Instant::now();
+    let mut obs = Observers::new(&plan.network, Defender::for_plan(&plan));
+    if let Some(dir) = keep {
+        // The run directory `coordinator simulate` writes, beside the row.
+        obs = obs.witness(commands::recorder(dir, &plan, &ls).map_err(|e| e.to_string())?);
+    }
+    let result = crate::reference::simulate_into(&plan, &mut obs, signal);
+    let wall = t.elapsed();
+    let end = commands::ending(RunMode::Reference, wall, wall, None, result.as_ref().err());
+    let dir = keep.map_or_else(String::new, |d| d.display().to_string());
+    let (summary, written) = obs.finish(&plan, &dir, end);
+    written.map_err(|e| format!("run directory {dir}: {e}"))?;
     Ok(RowRun {
         plan,
         summary,
@@ -621,11 +657,20 @@ pub struct Options {
 
 /// Row indices already in a `results.csv` (for `--resume`); its header must
 /// be this campaign's.
-fn done_rows(path: &Path, header: &str) -> Result<BTreeSet<u64>, CampaignError> {
+fn done_rows(path: &Path, header: &str, hash: &str) -> Result<BTreeSet<u64>, CampaignError> {
     let Ok(text) = std::fs::read_to_string(path) else {
         return Ok(BTreeSet::new());
     };
-    let mut lines = text.lines();
+    // A last line without its newline was cut short (a crash mid-write): it
+    // is dropped here and from the file, and its row runs again.
+    let complete = match text.rfind('\n') {
+        Some(i) => &text[..=i],
+        None => "",
+    };
+    if complete.len() < text.len() {
+        std::fs::write(path, complete).map_err(io(path))?;
+    }
+    let mut lines = complete.lines();
     match lines.next() {
         Some(h) if h == header => {}
         None => return Ok(BTreeSet::new()),
@@ -636,12 +681,26 @@ fn done_rows(path: &Path, header: &str) -> Result<BTreeSet<u64>, CampaignError> 
             ));
         }
     }
+    let width = fields(header).len();
     let mut rows = BTreeSet::new();
     for line in lines {
-        // A line cut short by a crash has no final field: it is run again.
-        if let Some(r) = line.split(',').next().and_then(|r| r.parse::<u64>().ok())
-            && line.split(',').count() >= header.split(',').count()
-        {
+        let f = fields(line);
+        if f.len() != width {
+            return Err(input(
+                path,
+                format!("a line of {} fields, not {width}: {line}", f.len()),
+            ));
+        }
+        if f[1] != hash {
+            return Err(input(
+                path,
+                format!(
+                    "holds rows of campaign {} (this one is {hash}): choose another --out",
+                    f[1]
+                ),
+            ));
+        }
+        if let Ok(r) = f[0].parse::<u64>() {
             rows.insert(r);
         }
     }
@@ -671,7 +730,7 @@ pub fn run(
     let results = out.join("results.csv");
     let head = header(c);
     let mut have = if resume {
-        done_rows(&results, &head)?
+        done_rows(&results, &head, &c.hash)?
     } else {
         if results.exists() {
             return Err(input(
@@ -732,7 +791,8 @@ pub fn run(
         let mut err = None;
         for (row, line) in rx {
             if err.is_none() {
-                if let Err(e) = writeln!(file, "{line}").and_then(|()| file.flush()) {
+                // One write per row, its newline with it.
+                if let Err(e) = file.write_all(format!("{line}\n").as_bytes()) {
                     err = Some(e);
                     signal.store(1, Ordering::Relaxed);
                     continue;
@@ -773,24 +833,26 @@ fn sort_results(path: &Path) -> Result<u64, CampaignError> {
     let text = std::fs::read_to_string(path).map_err(io(path))?;
     let mut lines = text.lines();
     let head = lines.next().unwrap_or("").to_string();
-    let width = head.split(',').count();
-    let mut rows: Vec<(u64, &str)> = lines
-        .filter(|l| l.split(',').count() >= width)
-        .filter_map(|l| Some((l.split(',').next()?.parse().ok()?, l)))
+    let names = fields(&head);
+    let width = names.len();
+    let error_col = names
+        .iter()
+        .position(|h| h == "error")
+        .unwrap_or(usize::MAX);
+    let mut rows: Vec<(u64, bool, &str)> = lines
+        .filter_map(|l| {
+            let f = fields(l);
+            (f.len() == width).then_some(())?;
+            let failed = f.get(error_col).is_some_and(|e| !e.is_empty());
+            Some((f[0].parse().ok()?, failed, l))
+        })
         .collect();
     rows.sort_by_key(|r| r.0);
     rows.dedup_by_key(|r| r.0);
-    let error_col = head
-        .split(',')
-        .position(|h| h == "error")
-        .unwrap_or(usize::MAX);
-    let failed = rows
-        .iter()
-        .filter(|(_, l)| l.split(',').nth(error_col).is_some_and(|e| !e.is_empty()))
-        .count() as u64;
+    let failed = rows.iter().filter(|r| r.1).count() as u64;
     let tmp = path.with_extension("csv.tmp");
     let mut body = head + "\n";
-    for (_, l) in rows {
+    for (_, _, l) in rows {
         body.push_str(l);
         body.push('\n');
     }
@@ -848,11 +910,26 @@ pub fn campaign_of(dir: &Path) -> Result<Campaign, CampaignError> {
             ),
         ));
     }
+    // The axes from the hashed text itself, not from the manifest.
+    let file = dir.join("campaign.toml");
+    let doc: toml::Table = toml::from_str(&text).map_err(|e| input(&file, e.message()))?;
+    let mut axes = Vec::new();
+    if let Some(t) = doc.get("axes").and_then(toml::Value::as_table) {
+        for (key, v) in t {
+            axes.push(Axis {
+                key: key.clone(),
+                values: axis_values(&file, key, v)?,
+            });
+        }
+    }
+    if axes.is_empty() {
+        return Err(input(&file, "[axes]: the grid is empty"));
+    }
     Ok(Campaign {
         path: PathBuf::from(m.campaign.clone()),
         text,
         base,
-        axes: m.axes,
+        axes,
         sample: m.sample,
         hash,
     })
@@ -890,7 +967,7 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<Manifest, CampaignError> {
             return Err(input(&p, "its header is not the campaign's"));
         }
         for l in lines {
-            let Some(r) = l.split(',').next().and_then(|r| r.parse::<u64>().ok()) else {
+            let Some(r) = fields(l).first().and_then(|r| r.parse::<u64>().ok()) else {
                 continue;
             };
             if !seen.insert(r) {
@@ -991,6 +1068,23 @@ mod tests {
     }
 
     #[test]
+    fn fields_read_back_what_csv_writes_and_values_round_trip() {
+        for v in ["plain", "a,b", "say \"x\"", "[[1.07, 1.0], [0.0, 1.0]]", ""] {
+            let line = format!("1,{},z", csv(v));
+            assert_eq!(fields(&line), ["1", v, "z"], "{v}");
+        }
+        assert_eq!(fields(&csv("two\nlines")), ["two lines"]);
+        for v in ["redesign", "true", "7", "[1]", "1979-05-27", "0x10"] {
+            let text = toml_text(&toml::Value::String(v.into()));
+            let back = toml::from_str::<toml::Table>(&format!("v = {text}"))
+                .ok()
+                .and_then(|mut t| t.remove("v"))
+                .unwrap_or_else(|| toml::Value::String(text.clone()));
+            assert_eq!(back, toml::Value::String(v.into()), "{v} written {text}");
+        }
+    }
+
+    #[test]
     fn bad_campaigns_are_named_before_anything_runs() {
         for (axes, says) in [
             ("[axes]\n", "the grid is empty"),
@@ -1010,6 +1104,10 @@ mod tests {
             (
                 "[axes]\n\"graph.seed\" = { from = 1, to = 10000 }\n\"initial.seed\" = { from = 1, to = 10000 }\n",
                 "pass --yes",
+            ),
+            (
+                "[axes]\n\"graph.seed\" = { from = 1, to = 10000000000 }\n[sample]\ncount = 5\nseed = 1\n",
+                "over 1000000 values",
             ),
         ] {
             let e = campaign(axes).expect_err(axes).to_string();

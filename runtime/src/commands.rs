@@ -57,7 +57,11 @@ pub fn load_plan(
     Ok((ls, plan))
 }
 
-fn recorder(dir: &Path, plan: &Plan, ls: &LoadedScenario) -> Result<Recorder, CommandError> {
+pub(crate) fn recorder(
+    dir: &Path,
+    plan: &Plan,
+    ls: &LoadedScenario,
+) -> Result<Recorder, CommandError> {
     Recorder::create(dir, plan, &ls.text).map_err(|err| CommandError::Output {
         dir: dir.display().to_string(),
         err,
