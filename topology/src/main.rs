@@ -322,6 +322,17 @@ enum Progress {
     Never,
 }
 
+impl Progress {
+    /// Whether the bar is drawn: auto draws it when stderr is a terminal.
+    fn shown(self) -> bool {
+        match self {
+            Progress::Auto => std::io::IsTerminal::is_terminal(&std::io::stderr()),
+            Progress::Always => true,
+            Progress::Never => false,
+        }
+    }
+}
+
 /// The selection study's table: per size, target and strategy, the nodes
 /// added against exact's count, and λ̄1 at exact's count against exact's.
 fn render_selection(s: &topology::selection::SelectionStudy) -> String {
@@ -734,11 +745,7 @@ fn run(cli: Cli) -> Result<String> {
                 nodes: a.nodes,
                 method: a.method.into(),
             };
-            let show = match a.progress {
-                Progress::Auto => std::io::IsTerminal::is_terminal(&std::io::stderr()),
-                Progress::Always => true,
-                Progress::Never => false,
-            };
+            let show = a.progress.shown();
             let s = topology::sweep::sweep(&opts, progress_bar(show))?;
             if let Some(path) = &a.output {
                 std::fs::write(path, serde_json::to_string_pretty(&s)? + "\n")
@@ -775,11 +782,7 @@ fn run(cli: Cli) -> Result<String> {
                 fractions,
                 budget: a.budget,
             };
-            let show = match a.progress {
-                Progress::Auto => std::io::IsTerminal::is_terminal(&std::io::stderr()),
-                Progress::Always => true,
-                Progress::Never => false,
-            };
+            let show = a.progress.shown();
             let bar = std::sync::Mutex::new(progress_bar(show));
             let s = topology::selection::study(&opts, &|done, total| {
                 if let Ok(mut b) = bar.lock() {
